@@ -1,0 +1,1053 @@
+//! Name resolution and the scene: globals resolved on demand, robots (URDF or built-in),
+//! frames and objects placed, options read.
+//!
+//! Top-level names (robots, frames, objects, macros, `let`s) share one namespace and may be
+//! used before they are declared; each is resolved once, on first use, and a definition that
+//! depends on itself is reported. Local names (macro parameters, DOFs, `let`s in a macro or
+//! phase) live in scopes; a macro body sees the globals and its own scope only.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use secmpc_dsl::ast::{self, Call, ClauseKind, ItemKind};
+use secmpc_dsl::diag::did_you_mean;
+use secmpc_dsl::{Diagnostic, FileId, SourceMap, Span};
+use secmpc_runtime::geom::matrix_to_quat;
+use secmpc_runtime::program::{Geometry, Joint, JointKind, Options, Pose, RobotModel, Shape};
+
+use crate::load::Loader;
+use crate::typed::{Checked, FrameIr, ObjectIr, RobotIr, TExpr, TKind, Ty};
+use crate::urdf::parse_urdf;
+
+/// What a name stands for.
+#[derive(Debug, Clone)]
+pub enum Binding {
+    Value(TExpr),
+    Frame(usize),
+    Robot(usize),
+    Macro(usize),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GlobalKind {
+    Robot,
+    Frame,
+    Object,
+    Let,
+    Macro,
+}
+
+#[derive(Debug)]
+struct Global<'a> {
+    kind: GlobalKind,
+    item: &'a ast::Item,
+    file: FileId,
+    span: Span,
+    state: State,
+}
+
+#[derive(Debug, Clone)]
+enum State {
+    Unresolved,
+    InProgress,
+    Done(Option<Binding>),
+}
+
+/// One scope of local names.
+#[derive(Debug, Default, Clone)]
+pub struct Scope {
+    pub names: HashMap<String, (Binding, Span)>,
+}
+
+/// The checker: scene, DOFs, phases being built, and the diagnostics found.
+pub struct Checker<'a> {
+    pub sources: &'a SourceMap,
+    pub loader: &'a Loader,
+    pub dirs: &'a HashMap<FileId, PathBuf>,
+    pub diags: Vec<Diagnostic>,
+    pub out: Checked,
+    globals: HashMap<String, Global<'a>>,
+    /// Global names in declaration order (for resolving everything and for hints).
+    global_order: Vec<String>,
+    /// Macro definitions, by index.
+    pub macros: Vec<(&'a ast::MacroDef, Span)>,
+    /// Local scopes, innermost last.
+    pub scopes: Vec<Scope>,
+    /// The skeleton (root file only) and its span.
+    pub skeleton: Option<&'a ast::Block>,
+    pub scenarios: Vec<&'a ast::Scenario>,
+    options: Vec<&'a ast::OptionEntry>,
+}
+
+impl std::fmt::Debug for Checker<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Checker").field("diags", &self.diags.len()).finish_non_exhaustive()
+    }
+}
+
+impl<'a> Checker<'a> {
+    /// Registers the top-level items of all files (root last).
+    pub fn new(
+        sources: &'a SourceMap,
+        loader: &'a Loader,
+        dirs: &'a HashMap<FileId, PathBuf>,
+        files: &'a [(FileId, ast::File)],
+        root: Option<FileId>,
+    ) -> Self {
+        let mut c = Checker {
+            sources,
+            loader,
+            dirs,
+            diags: Vec::new(),
+            out: Checked::default(),
+            globals: HashMap::new(),
+            global_order: Vec::new(),
+            macros: Vec::new(),
+            scopes: Vec::new(),
+            skeleton: None,
+            scenarios: Vec::new(),
+            options: Vec::new(),
+        };
+        c.out.scene.frames.push(FrameIr {
+            name: "world".into(),
+            parent: None,
+            origin: Pose::IDENTITY,
+            joint: None,
+            object: None,
+            shapes: Vec::new(),
+            span: Span::default(),
+        });
+        for (file, f) in files {
+            for item in &f.items {
+                c.register(item, *file, Some(*file) == root);
+            }
+        }
+        c
+    }
+
+    fn register(&mut self, item: &'a ast::Item, file: FileId, is_root: bool) {
+        let (kind, name) = match &item.kind {
+            ItemKind::Robot(r) => (GlobalKind::Robot, &r.name),
+            ItemKind::Frame(f) => (GlobalKind::Frame, &f.name),
+            ItemKind::Object(o) => (GlobalKind::Object, &o.name),
+            ItemKind::Let(l) => (GlobalKind::Let, &l.name),
+            ItemKind::Macro(m) => (GlobalKind::Macro, &m.name),
+            ItemKind::Skeleton(b) => {
+                if !is_root {
+                    self.diags.push(
+                        Diagnostic::error(
+                            "misplaced-skeleton",
+                            "a skeleton in an imported file",
+                            b.span,
+                            "only the root file may have a skeleton",
+                        )
+                        .with_help("move it into the file you check or run, or turn it into a macro"),
+                    );
+                } else if let Some(first) = self.skeleton {
+                    self.diags.push(
+                        Diagnostic::error("duplicate-skeleton", "a second skeleton", b.span, "second skeleton")
+                            .with_label(first.span, "first skeleton here"),
+                    );
+                } else {
+                    self.skeleton = Some(b);
+                }
+                return;
+            }
+            ItemKind::Scenario(s) => {
+                self.scenarios.push(s);
+                return;
+            }
+            ItemKind::Options(entries) => {
+                self.options.extend(entries.iter());
+                return;
+            }
+            ItemKind::Import(_) => return,
+        };
+        if name.name == "world" || name.name == "pi" {
+            self.diags.push(Diagnostic::error(
+                "duplicate-name",
+                format!("`{}` is a built-in name", name.name),
+                name.span,
+                "cannot be redefined",
+            ));
+            return;
+        }
+        if let Some(prev) = self.globals.get(&name.name) {
+            self.diags.push(
+                Diagnostic::error(
+                    "duplicate-name",
+                    format!("`{}` is defined twice", name.name),
+                    name.span,
+                    "second definition",
+                )
+                .with_label(prev.span, "first defined here"),
+            );
+            return;
+        }
+        if kind == GlobalKind::Macro
+            && let ItemKind::Macro(m) = &item.kind
+        {
+            self.macros.push((m, name.span));
+        }
+        self.global_order.push(name.name.clone());
+        self.globals.insert(name.name.clone(), Global { kind, item, file, span: name.span, state: State::Unresolved });
+    }
+
+    /// Resolves every global (so errors in unused declarations are reported too) and reads the
+    /// options.
+    pub fn resolve_all(&mut self) {
+        let mut macro_index = 0;
+        for name in self.global_order.clone() {
+            if self.globals.get(&name).is_some_and(|g| g.kind == GlobalKind::Macro) {
+                if let Some(g) = self.globals.get_mut(&name) {
+                    g.state = State::Done(Some(Binding::Macro(macro_index)));
+                }
+                macro_index += 1;
+            }
+        }
+        for name in self.global_order.clone() {
+            self.global(&name);
+        }
+        self.read_options();
+    }
+
+    /// The binding of a global name, resolving it on first use. `None` if unknown or broken
+    /// (already reported).
+    pub fn global(&mut self, name: &str) -> Option<Binding> {
+        if name == "world" {
+            return Some(Binding::Frame(0));
+        }
+        if name == "pi" {
+            return Some(Binding::Value(TExpr::scalar(std::f64::consts::PI, Span::default())));
+        }
+        let g = self.globals.get_mut(name)?;
+        match &g.state {
+            State::Done(b) => return b.clone(),
+            State::InProgress => {
+                let span = g.span;
+                g.state = State::Done(None);
+                self.diags.push(
+                    Diagnostic::error(
+                        "cyclic-definition",
+                        format!("`{name}` is defined in terms of itself"),
+                        span,
+                        "this definition depends on itself",
+                    )
+                    .with_help("a frame cannot be placed on itself, and a `let` cannot use its own name"),
+                );
+                return None;
+            }
+            State::Unresolved => g.state = State::InProgress,
+        }
+        let (kind, item, file) = (g.kind, g.item, g.file);
+        let saved = std::mem::take(&mut self.scopes);
+        let binding = match (&item.kind, kind) {
+            (ItemKind::Robot(r), _) => self.robot(r, file).map(Binding::Robot),
+            (ItemKind::Frame(f), _) => self.frame(f).map(Binding::Frame),
+            (ItemKind::Object(o), _) => self.object(o).map(Binding::Frame),
+            (ItemKind::Let(l), _) => {
+                let e = self.expr(&l.value);
+                (e.ty != Ty::Error).then_some(Binding::Value(e))
+            }
+            _ => None,
+        };
+        self.scopes = saved;
+        if let Some(g) = self.globals.get_mut(name)
+            && matches!(g.state, State::InProgress)
+        {
+            g.state = State::Done(binding.clone());
+        }
+        binding
+    }
+
+    /// All names visible here, for "did you mean" hints.
+    pub fn visible_names(&self) -> Vec<String> {
+        let mut v: Vec<String> = self.scopes.iter().flat_map(|s| s.names.keys().cloned()).collect();
+        v.extend(self.global_order.iter().cloned());
+        v.push("world".into());
+        v
+    }
+
+    /// Looks a name up: innermost scope first, then the globals.
+    pub fn lookup(&mut self, name: &str) -> Option<Binding> {
+        for s in self.scopes.iter().rev() {
+            if let Some((b, _)) = s.names.get(name) {
+                return Some(b.clone());
+            }
+        }
+        self.global(name)
+    }
+
+    /// Whether a global with this name exists (resolved or not).
+    pub fn is_global(&self, name: &str) -> bool {
+        self.globals.contains_key(name) || name == "world" || name == "pi"
+    }
+
+    /// Binds a local name in the innermost scope; a duplicate in the same scope is an error.
+    pub fn bind(&mut self, name: &ast::Ident, b: Binding) {
+        let Some(scope) = self.scopes.last_mut() else { return };
+        if let Some((_, prev)) = scope.names.get(&name.name) {
+            let prev = *prev;
+            self.diags.push(
+                Diagnostic::error(
+                    "duplicate-name",
+                    format!("`{}` is defined twice in this scope", name.name),
+                    name.span,
+                    "second definition",
+                )
+                .with_label(prev, "first defined here"),
+            );
+            return;
+        }
+        scope.names.insert(name.name.clone(), (b, name.span));
+    }
+
+    // -----------------------------------------------------------------------------------------
+    // Constants
+
+    /// Evaluates a constant expression of the given type; reports an error otherwise.
+    pub fn constant(&mut self, e: &ast::Expr, ty: Ty, what: &str) -> Option<Vec<f64>> {
+        let t = self.expr(e);
+        if t.ty == Ty::Error {
+            return None;
+        }
+        if t.ty != ty {
+            self.diags.push(Diagnostic::error(
+                "type-mismatch",
+                format!("{what} must be a {ty}, found {}", t.ty),
+                e.span,
+                format!("expected {ty}"),
+            ));
+            return None;
+        }
+        match t.kind {
+            TKind::Const(v) => Some(v),
+            _ => {
+                self.diags.push(
+                    Diagnostic::error(
+                        "not-constant",
+                        format!("{what} must be a constant"),
+                        e.span,
+                        "depends on the robot, an object or a dof",
+                    )
+                    .with_help("use numbers, `let`s of numbers, and positions of frames fixed in the world"),
+                );
+                None
+            }
+        }
+    }
+
+    /// A constant number, optionally required positive.
+    pub fn number(&mut self, e: &ast::Expr, what: &str, positive: bool) -> Option<f64> {
+        let v = self.constant(e, Ty::SCALAR, what)?[0];
+        if positive && !(v > 0.0) {
+            self.diags.push(Diagnostic::error(
+                "invalid-value",
+                format!("{what} must be positive, found {v}"),
+                e.span,
+                "not positive",
+            ));
+            return None;
+        }
+        Some(v)
+    }
+
+    /// A pose from an `at` clause: a vec3 position and an optional rotation.
+    fn placement(&mut self, position: &ast::Expr, rotation: Option<&Call>) -> Option<Pose> {
+        let p = self.constant(position, Ty::VEC3, "a position")?;
+        let rot = match rotation {
+            Some(c) => {
+                let e = ast::Expr { kind: ast::ExprKind::Call(c.clone()), span: c.span };
+                self.constant(&e, Ty::Rot, "a rotation")?
+            }
+            None => vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        };
+        let m = nalgebra::Matrix3::from_column_slice(&rot);
+        Some(Pose { translation: [p[0], p[1], p[2]], rotation: matrix_to_quat(&m) })
+    }
+
+    /// A shape from `box(..)`, `sphere(..)`, `capsule(..)`, `cylinder(..)`.
+    fn shape(&mut self, c: &Call) -> Option<Shape> {
+        const SHAPES: [(&str, &[&str]); 4] = [
+            ("box", &["x", "y", "z"]),
+            ("sphere", &["radius"]),
+            ("capsule", &["radius", "length"]),
+            ("cylinder", &["radius", "length"]),
+        ];
+        let Some(&(name, params)) = SHAPES.iter().find(|(n, _)| *n == c.func.name) else {
+            let mut d = Diagnostic::error(
+                "unknown-shape",
+                format!("unknown shape `{}`", c.func.name),
+                c.func.span,
+                "not a shape",
+            );
+            d = match did_you_mean(&c.func.name, SHAPES.iter().map(|(n, _)| *n)) {
+                Some(s) => d.with_help(format!("did you mean `{s}`?")),
+                None => d.with_help(
+                    "shapes are box(x, y, z), sphere(radius), capsule(radius, length), cylinder(radius, length)",
+                ),
+            };
+            self.diags.push(d);
+            return None;
+        };
+        let values = self.bind_args(c, params, name)?;
+        let mut v = Vec::with_capacity(values.len());
+        for (p, e) in params.iter().zip(&values) {
+            v.push(self.number(e, &format!("the {p} of a {name}"), true)?);
+        }
+        let geometry = match name {
+            "box" => Geometry::Box { half_extents: [v[0] / 2.0, v[1] / 2.0, v[2] / 2.0] },
+            "sphere" => Geometry::Sphere { radius: v[0] },
+            "capsule" => Geometry::Capsule { radius: v[0], half_length: v[1] / 2.0 },
+            _ => Geometry::Cylinder { radius: v[0], half_length: v[1] / 2.0 },
+        };
+        Some(Shape { geometry, origin: Pose::IDENTITY })
+    }
+
+    /// Matches a call's arguments (positional or named) to parameter names; all required.
+    pub fn bind_args<'c>(&mut self, c: &'c Call, params: &[&str], what: &str) -> Option<Vec<&'c ast::Expr>> {
+        let mut slots: Vec<Option<&ast::Expr>> = vec![None; params.len()];
+        let mut ok = true;
+        for (i, a) in c.args.iter().enumerate() {
+            let idx = match &a.name {
+                Some(n) => match params.iter().position(|p| *p == n.name) {
+                    Some(k) => k,
+                    None => {
+                        self.diags.push(
+                            Diagnostic::error(
+                                "unknown-argument",
+                                format!("`{what}` has no parameter `{}`", n.name),
+                                n.span,
+                                "unknown parameter",
+                            )
+                            .with_help(format!("parameters: {}", params.join(", "))),
+                        );
+                        ok = false;
+                        continue;
+                    }
+                },
+                None => i,
+            };
+            if idx >= params.len() {
+                self.diags.push(Diagnostic::error(
+                    "extra-argument",
+                    format!("`{what}` takes {} argument{}", params.len(), if params.len() == 1 { "" } else { "s" }),
+                    a.span,
+                    "extra argument",
+                ));
+                ok = false;
+            } else if slots[idx].is_some() {
+                self.diags.push(Diagnostic::error(
+                    "duplicate-argument",
+                    format!("`{}` is given twice", params[idx]),
+                    a.span,
+                    "given again",
+                ));
+                ok = false;
+            } else {
+                slots[idx] = Some(&a.value);
+            }
+        }
+        let missing: Vec<&str> = params.iter().zip(&slots).filter(|(_, s)| s.is_none()).map(|(p, _)| *p).collect();
+        // With a misnamed or extra argument the missing one is likely that one: reported already.
+        if !missing.is_empty() && ok {
+            self.diags.push(Diagnostic::error(
+                "missing-argument",
+                format!(
+                    "`{what}` is missing {}",
+                    missing.iter().map(|m| format!("`{m}`")).collect::<Vec<_>>().join(", ")
+                ),
+                c.span,
+                "missing arguments",
+            ));
+            ok = false;
+        }
+        if ok { Some(slots.into_iter().flatten().collect()) } else { None }
+    }
+
+    // -----------------------------------------------------------------------------------------
+    // Scene
+
+    fn add_frame(&mut self, f: FrameIr) -> usize {
+        self.out.scene.frames.push(f);
+        self.out.scene.frames.len() - 1
+    }
+
+    fn robot(&mut self, r: &'a ast::Robot, file: FileId) -> Option<usize> {
+        let mut base = Pose::IDENTITY;
+        let mut home: Option<(Vec<f64>, Span)> = None;
+        let mut limits: Option<(f64, f64)> = None;
+        for c in self.unique_clauses(&r.clauses, &["at", "home", "limits"], "a robot") {
+            match &c.kind {
+                ClauseKind::At { position, rotation } => base = self.placement(position, rotation.as_ref())?,
+                ClauseKind::Home(values) => {
+                    let mut v = Vec::new();
+                    for e in values {
+                        v.push(self.number(e, "a home joint position", false)?);
+                    }
+                    home = Some((v, c.span));
+                }
+                ClauseKind::Limits(lo, hi) => {
+                    let (l, h) = (self.number(lo, "a joint limit", false)?, self.number(hi, "a joint limit", false)?);
+                    if !(l < h) {
+                        self.diags.push(Diagnostic::error(
+                            "invalid-value",
+                            "joint limits must have lower < upper",
+                            c.span,
+                            "empty range",
+                        ));
+                        return None;
+                    }
+                    limits = Some((l, h));
+                }
+                ClauseKind::Shape(_) => {}
+            }
+        }
+        let robot_index = self.out.scene.robots.len();
+        let first_joint = self.out.scene.joints.len();
+        let span = r.name.span;
+        let prefix = &r.name.name;
+        let mut links: Vec<(String, usize)> = Vec::new();
+        let model = match r.model.func.name.as_str() {
+            "urdf" => {
+                let [arg] = r.model.args.as_slice() else {
+                    self.diags.push(Diagnostic::error(
+                        "wrong-arguments",
+                        "`urdf` takes one path",
+                        r.model.span,
+                        "expected urdf(\"path\")",
+                    ));
+                    return None;
+                };
+                let ast::ExprKind::Str(path) = &arg.value.kind else {
+                    self.diags.push(Diagnostic::error(
+                        "type-mismatch",
+                        "`urdf` takes a path in quotes",
+                        arg.span,
+                        "expected a string",
+                    ));
+                    return None;
+                };
+                let full = if path.value.starts_with(crate::load::STD_PREFIX) {
+                    PathBuf::from(&path.value)
+                } else {
+                    self.dirs.get(&file).cloned().unwrap_or_default().join(&path.value)
+                };
+                let text = match self.loader.read(&full) {
+                    Ok(b) => String::from_utf8_lossy(&b).into_owned(),
+                    Err(e) => {
+                        self.diags.push(Diagnostic::error(
+                            "missing-file",
+                            format!("cannot read `{}`: {e}", path.value),
+                            r.model.span,
+                            "URDF file",
+                        ));
+                        return None;
+                    }
+                };
+                let model = match parse_urdf(&text) {
+                    Ok(m) => m,
+                    Err(e) => {
+                        self.diags.push(Diagnostic::error(
+                            "bad-urdf",
+                            format!("cannot load `{}`: {e}", path.value),
+                            r.model.span,
+                            "malformed URDF",
+                        ));
+                        return None;
+                    }
+                };
+                if model.skipped_meshes > 0 {
+                    self.diags.push(Diagnostic::warning(
+                        "mesh-skipped",
+                        format!("{} mesh collision shape(s) in `{}` are ignored", model.skipped_meshes, path.value),
+                        r.model.span,
+                        "meshes are not used",
+                    ));
+                }
+                let mut frame_of_link = Vec::with_capacity(model.links.len());
+                for link in &model.links {
+                    let (parent, origin) = match link.parent {
+                        None => (0, base),
+                        Some(p) => (frame_of_link[p], link.origin),
+                    };
+                    let joint = link.joint.as_ref().map(|j| {
+                        self.out.scene.joints.push(Joint {
+                            name: format!("{prefix}.{}", j.name),
+                            kind: j.kind,
+                            axis: j.axis,
+                            lower: j.lower,
+                            upper: j.upper,
+                            max_velocity: j.max_velocity,
+                            home: 0.0,
+                            frame: 0,
+                        });
+                        self.out.scene.joints.len() - 1
+                    });
+                    let f = self.add_frame(FrameIr {
+                        name: format!("{prefix}.{}", link.name),
+                        parent: Some(parent),
+                        origin,
+                        joint,
+                        object: None,
+                        shapes: link.shapes.clone(),
+                        span,
+                    });
+                    if let Some(j) = joint {
+                        self.out.scene.joints[j].frame = f;
+                    }
+                    frame_of_link.push(f);
+                    links.push((link.name.clone(), f));
+                }
+                RobotModel::Urdf { path: path.value.clone() }
+            }
+            name @ ("point" | "quadrotor") => {
+                let dim = if name == "point" {
+                    let [arg] = r.model.args.as_slice() else {
+                        self.diags.push(Diagnostic::error(
+                            "wrong-arguments",
+                            "`point` takes its dimension",
+                            r.model.span,
+                            "expected point(1), point(2) or point(3)",
+                        ));
+                        return None;
+                    };
+                    let d = self.number(&arg.value, "the dimension of a point robot", true)?;
+                    if ![1.0, 2.0, 3.0].contains(&d) {
+                        self.diags.push(Diagnostic::error(
+                            "invalid-value",
+                            format!("a point robot has 1, 2 or 3 dimensions, not {d}"),
+                            arg.span,
+                            "expected 1, 2 or 3",
+                        ));
+                        return None;
+                    }
+                    d as u8
+                } else {
+                    if !r.model.args.is_empty() {
+                        self.diags.push(Diagnostic::error(
+                            "wrong-arguments",
+                            "`quadrotor` takes no arguments",
+                            r.model.span,
+                            "expected quadrotor()",
+                        ));
+                        return None;
+                    }
+                    3
+                };
+                let (lo, hi) = limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+                let base_frame = self.add_frame(FrameIr {
+                    name: format!("{prefix}.base"),
+                    parent: Some(0),
+                    origin: base,
+                    joint: None,
+                    object: None,
+                    shapes: Vec::new(),
+                    span,
+                });
+                links.push(("base".into(), base_frame));
+                let mut parent = base_frame;
+                for (k, axis_name) in ["x", "y", "z"].iter().enumerate().take(dim as usize) {
+                    let mut axis = [0.0; 3];
+                    axis[k] = 1.0;
+                    let last = k + 1 == dim as usize;
+                    let link = if last { "body".to_string() } else { format!("{axis_name}_stage") };
+                    let shapes = if !last {
+                        Vec::new()
+                    } else if name == "quadrotor" {
+                        vec![Shape {
+                            geometry: Geometry::Box { half_extents: [0.15, 0.15, 0.03] },
+                            origin: Pose::IDENTITY,
+                        }]
+                    } else {
+                        vec![Shape { geometry: Geometry::Sphere { radius: 0.05 }, origin: Pose::IDENTITY }]
+                    };
+                    self.out.scene.joints.push(Joint {
+                        name: format!("{prefix}.{axis_name}"),
+                        kind: JointKind::Prismatic,
+                        axis,
+                        lower: lo,
+                        upper: hi,
+                        max_velocity: f64::INFINITY,
+                        home: 0.0,
+                        frame: 0,
+                    });
+                    let j = self.out.scene.joints.len() - 1;
+                    let f = self.add_frame(FrameIr {
+                        name: format!("{prefix}.{link}"),
+                        parent: Some(parent),
+                        origin: Pose::IDENTITY,
+                        joint: Some(j),
+                        object: None,
+                        shapes,
+                        span,
+                    });
+                    self.out.scene.joints[j].frame = f;
+                    links.push((link, f));
+                    parent = f;
+                }
+                if name == "point" { RobotModel::Point { dim } } else { RobotModel::Quadrotor }
+            }
+            other => {
+                let mut d = Diagnostic::error(
+                    "unknown-robot-model",
+                    format!("unknown robot model `{other}`"),
+                    r.model.func.span,
+                    "not a robot model",
+                );
+                d = match did_you_mean(other, ["urdf", "point", "quadrotor"]) {
+                    Some(s) => d.with_help(format!("did you mean `{s}`?")),
+                    None => d.with_help("robots are urdf(\"path\"), point(1|2|3) or quadrotor()"),
+                };
+                self.diags.push(d);
+                return None;
+            }
+        };
+        let joints: Vec<usize> = (first_joint..self.out.scene.joints.len()).collect();
+        self.set_home(&joints, home, r);
+        let base_frame = links.first().map_or(0, |(_, f)| *f);
+        self.out.scene.robots.push(RobotIr { name: prefix.clone(), model, base_frame, joints, links, span });
+        Some(robot_index)
+    }
+
+    /// Home positions: given (checked against count and limits), or 0 clamped into the limits.
+    fn set_home(&mut self, joints: &[usize], home: Option<(Vec<f64>, Span)>, r: &ast::Robot) {
+        match home {
+            Some((values, span)) => {
+                if values.len() != joints.len() {
+                    self.diags.push(
+                        Diagnostic::error(
+                            "wrong-arity",
+                            format!(
+                                "`{}` has {} joints but `home` gives {} values",
+                                r.name.name,
+                                joints.len(),
+                                values.len()
+                            ),
+                            span,
+                            format!("expected {} values", joints.len()),
+                        )
+                        .with_help(format!(
+                            "joints in order: {}",
+                            joints
+                                .iter()
+                                .map(|&j| self.out.scene.joints[j].name.clone())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        )),
+                    );
+                    return;
+                }
+                for (&j, v) in joints.iter().zip(values) {
+                    let jt = &mut self.out.scene.joints[j];
+                    if v < jt.lower || v > jt.upper {
+                        let msg = format!(
+                            "home position {v} of `{}` is outside its limits [{}, {}]",
+                            jt.name, jt.lower, jt.upper
+                        );
+                        self.diags.push(Diagnostic::error("invalid-value", msg, span, "outside the joint limits"));
+                    }
+                    jt.home = v;
+                }
+            }
+            None => {
+                for &j in joints {
+                    let jt = &mut self.out.scene.joints[j];
+                    jt.home = 0.0_f64.clamp(jt.lower, jt.upper);
+                }
+            }
+        }
+    }
+
+    /// The clauses, with unknown or repeated ones reported.
+    fn unique_clauses<'c>(&mut self, clauses: &'c [ast::Clause], allowed: &[&str], what: &str) -> Vec<&'c ast::Clause> {
+        let mut seen: Vec<(&str, Span)> = Vec::new();
+        let mut out = Vec::new();
+        for c in clauses {
+            let name = match c.kind {
+                ClauseKind::At { .. } => "at",
+                ClauseKind::Shape(_) => "shape",
+                ClauseKind::Home(_) => "home",
+                ClauseKind::Limits(..) => "limits",
+            };
+            if !allowed.contains(&name) {
+                self.diags.push(Diagnostic::error(
+                    "unexpected-clause",
+                    format!("{what} has no `{name}` clause"),
+                    c.span,
+                    "not allowed here",
+                ));
+            } else if let Some((_, prev)) = seen.iter().find(|(n, _)| *n == name) {
+                let prev = *prev;
+                self.diags.push(
+                    Diagnostic::error("duplicate-clause", format!("`{name}` is given twice"), c.span, "again here")
+                        .with_label(prev, "first here"),
+                );
+            } else {
+                seen.push((name, c.span));
+                out.push(c);
+            }
+        }
+        out
+    }
+
+    fn frame(&mut self, f: &'a ast::FrameDecl) -> Option<usize> {
+        let parent = self.frame_path(&f.parent)?;
+        let mut origin = Pose::IDENTITY;
+        let mut shapes = Vec::new();
+        for c in self.unique_clauses(&f.clauses, &["at", "shape"], "a frame") {
+            match &c.kind {
+                ClauseKind::At { position, rotation } => origin = self.placement(position, rotation.as_ref())?,
+                ClauseKind::Shape(s) => shapes.push(self.shape(s)?),
+                _ => {}
+            }
+        }
+        Some(self.add_frame(FrameIr {
+            name: f.name.name.clone(),
+            parent: Some(parent),
+            origin,
+            joint: None,
+            object: None,
+            shapes,
+            span: f.name.span,
+        }))
+    }
+
+    fn object(&mut self, o: &'a ast::ObjectDecl) -> Option<usize> {
+        let mut pose = None;
+        let mut shapes = Vec::new();
+        for c in self.unique_clauses(&o.clauses, &["at", "shape"], "an object") {
+            match &c.kind {
+                ClauseKind::At { position, rotation } => pose = Some(self.placement(position, rotation.as_ref())?),
+                ClauseKind::Shape(s) => shapes.push(self.shape(s)?),
+                _ => {}
+            }
+        }
+        let Some(pose) = pose else {
+            self.diags.push(
+                Diagnostic::error(
+                    "missing-pose",
+                    format!("object `{}` has no initial pose", o.name.name),
+                    o.name.span,
+                    "needs `at (x, y, z)`",
+                )
+                .with_help("objects are sensed at run time; `at` gives where the simulated plant puts them"),
+            );
+            return None;
+        };
+        let index = self.out.scene.objects.len();
+        let frame = self.add_frame(FrameIr {
+            name: o.name.name.clone(),
+            parent: Some(0),
+            origin: pose,
+            joint: None,
+            object: Some(index),
+            shapes,
+            span: o.name.span,
+        });
+        self.out.scene.objects.push(ObjectIr { name: o.name.name.clone(), frame, pose, span: o.name.span });
+        Some(frame)
+    }
+
+    /// A path that must name a frame: `world`, `stick`, `red`, `panda.hand`.
+    pub fn frame_path(&mut self, p: &ast::Path) -> Option<usize> {
+        let first = &p.segments[0];
+        match self.lookup(&first.name) {
+            Some(Binding::Frame(f)) if p.segments.len() == 1 => Some(f),
+            Some(Binding::Robot(r)) if p.segments.len() == 2 => self.robot_link(r, &p.segments[1]),
+            Some(Binding::Robot(r)) if p.segments.len() > 2 => {
+                let link = self.robot_link(r, &p.segments[1])?;
+                let (name, field) = (self.out.scene.frames[link].name.clone(), &p.segments[2]);
+                self.diags.push(
+                    Diagnostic::error(
+                        "type-mismatch",
+                        format!("`{name}` is a frame and has no `{}`", field.name),
+                        field.span,
+                        "not a field of a frame",
+                    )
+                    .with_help(format!("use `pos({name}).{}` for a coordinate of its position", field.name)),
+                );
+                None
+            }
+            Some(Binding::Robot(r)) if p.segments.len() == 1 => {
+                let robot = &self.out.scene.robots[r];
+                let links: Vec<&str> = robot.links.iter().map(|(n, _)| n.as_str()).collect();
+                self.diags.push(
+                    Diagnostic::error(
+                        "type-mismatch",
+                        format!("`{}` is a robot, not a frame", first.name),
+                        p.span,
+                        "a robot",
+                    )
+                    .with_help(format!(
+                        "name one of its links, e.g. `{}.{}`",
+                        first.name,
+                        links.last().copied().unwrap_or("base")
+                    )),
+                );
+                None
+            }
+            Some(_) => {
+                self.diags.push(Diagnostic::error(
+                    "type-mismatch",
+                    format!("`{}` is not a frame", p.dotted()),
+                    p.span,
+                    "expected a frame",
+                ));
+                None
+            }
+            None => {
+                self.unknown_name(first, "frame");
+                None
+            }
+        }
+    }
+
+    fn robot_link(&mut self, r: usize, link: &ast::Ident) -> Option<usize> {
+        let robot = &self.out.scene.robots[r];
+        if let Some((_, f)) = robot.links.iter().find(|(n, _)| *n == link.name) {
+            return Some(*f);
+        }
+        let names: Vec<&str> = robot.links.iter().map(|(n, _)| n.as_str()).collect();
+        let mut d = Diagnostic::error(
+            "unknown-name",
+            format!("robot `{}` has no link `{}`", robot.name, link.name),
+            link.span,
+            "unknown link",
+        )
+        .with_label(robot.span, "robot declared here");
+        d = match did_you_mean(&link.name, names.iter().copied()) {
+            Some(s) => d.with_help(format!("did you mean `{}.{s}`?", robot.name)),
+            None => d.with_help(format!("links: {}", names.join(", "))),
+        };
+        self.diags.push(d);
+        None
+    }
+
+    /// Reports an unknown name with a hint (silently accepts a known global whose definition
+    /// is broken: that was reported already).
+    pub fn unknown_name(&mut self, name: &ast::Ident, what: &str) {
+        if self.is_global(&name.name) {
+            return;
+        }
+        let names = self.visible_names();
+        let mut d =
+            Diagnostic::error("unknown-name", format!("unknown {what} `{}`", name.name), name.span, "not declared");
+        if let Some(s) = did_you_mean(&name.name, names.iter().map(String::as_str)) {
+            d = d.with_help(format!("did you mean `{s}`?"));
+        }
+        self.diags.push(d);
+    }
+
+    // -----------------------------------------------------------------------------------------
+    // Options
+
+    fn read_options(&mut self) {
+        let mut o = Options::default();
+        let mut seen: HashMap<String, Span> = HashMap::new();
+        for entry in self.options.clone() {
+            let key = entry.key.name.as_str();
+            if let Some(prev) = seen.get(key) {
+                let prev = *prev;
+                self.diags.push(
+                    Diagnostic::error(
+                        "duplicate-option",
+                        format!("option `{key}` is set twice"),
+                        entry.key.span,
+                        "again here",
+                    )
+                    .with_label(prev, "first set here"),
+                );
+                continue;
+            }
+            seen.insert(key.to_string(), entry.key.span);
+            let Some(slot) = option_slot(&mut o, key) else {
+                let mut d = Diagnostic::error(
+                    "unknown-option",
+                    format!("unknown option `{key}`"),
+                    entry.key.span,
+                    "not an option",
+                );
+                d = match did_you_mean(key, OPTION_NAMES.iter().copied()) {
+                    Some(s) => d.with_help(format!("did you mean `{s}`?")),
+                    None => d.with_help(format!("options: {}", OPTION_NAMES.join(", "))),
+                };
+                self.diags.push(d);
+                continue;
+            };
+            let Some(v) = self.number(&entry.value, &format!("option `{key}`"), false) else { continue };
+            match slot {
+                OptionSlot::Positive(s) if v > 0.0 => *s = v,
+                OptionSlot::NonNegative(s) if v >= 0.0 => *s = v,
+                OptionSlot::Count(s) if v >= 1.0 && v.fract() == 0.0 && v <= 1000.0 => *s = v as usize,
+                slot => {
+                    let need = match slot {
+                        OptionSlot::Positive(_) => "positive",
+                        OptionSlot::NonNegative(_) => "zero or positive",
+                        OptionSlot::Count(_) => "a whole number from 1 to 1000",
+                    };
+                    self.diags.push(Diagnostic::error(
+                        "invalid-value",
+                        format!("option `{key}` must be {need}, found {v}"),
+                        entry.value.span,
+                        format!("must be {need}"),
+                    ));
+                }
+            }
+        }
+        if o.step > o.horizon {
+            let span = seen.get("step").or(seen.get("horizon")).copied().unwrap_or_default();
+            self.diags.push(Diagnostic::error(
+                "invalid-value",
+                format!("the step {} is longer than the horizon {}", o.step, o.horizon),
+                span,
+                "step > horizon",
+            ));
+        }
+        self.out.options = o;
+    }
+
+    /// Converts a rotation value (column-major 3×3) to a quaternion.
+    pub fn rotation_quat(r: &[f64]) -> [f64; 4] {
+        matrix_to_quat(&nalgebra::Matrix3::from_column_slice(r))
+    }
+}
+
+/// The option names, in documentation order.
+pub const OPTION_NAMES: &[&str] = &[
+    "alpha",
+    "horizon",
+    "step",
+    "cutoff",
+    "waypoint_tol",
+    "running_tol",
+    "filter_radius",
+    "home_weight",
+    "motion_weight",
+    "tau_init",
+    "lookahead",
+];
+
+enum OptionSlot<'o> {
+    Positive(&'o mut f64),
+    NonNegative(&'o mut f64),
+    Count(&'o mut usize),
+}
+
+fn option_slot<'o>(o: &'o mut Options, key: &str) -> Option<OptionSlot<'o>> {
+    use OptionSlot::*;
+    Some(match key {
+        "alpha" => Positive(&mut o.alpha),
+        "horizon" => Positive(&mut o.horizon),
+        "step" => Positive(&mut o.step),
+        "cutoff" => NonNegative(&mut o.cutoff),
+        "waypoint_tol" => Positive(&mut o.waypoint_tol),
+        "running_tol" => Positive(&mut o.running_tol),
+        "filter_radius" => NonNegative(&mut o.filter_radius),
+        "home_weight" => NonNegative(&mut o.home_weight),
+        "motion_weight" => NonNegative(&mut o.motion_weight),
+        "tau_init" => Positive(&mut o.tau_init),
+        "lookahead" => Count(&mut o.lookahead),
+        _ => return None,
+    })
+}

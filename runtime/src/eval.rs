@@ -1,0 +1,331 @@
+//! Evaluating a program at one state: every frame's pose and every constraint's value, with
+//! exact Jacobians. This is `secmpc eval`, and the phase checks of the controller on the
+//! measured state.
+//!
+//! The local columns are `[q (joints) | q̇ (if any constraint reads velocities) | DOF
+//! coordinates | slide variables (dx, dy, ψ) of every object that slides in some phase]`.
+//! Objects follow the modes in force at the phase being evaluated: an attached object moves
+//! with its frame (its relative pose is where it is now), a sliding one gets its slide
+//! variables (at zero: where it is now), others stay at their given poses.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::distance::Shapes;
+use crate::feature::{EvalContext, Tape, TapeWork, TooManyArgs};
+use crate::geom::{log_so3, pose_parts};
+use crate::kin::{FrameTable, Kinematics, ObjectSource};
+use crate::program::{Mode, Pose, Program};
+
+/// A constraint prepared for evaluation.
+#[derive(Debug, Clone)]
+struct Prepared {
+    tape: Tape,
+    work: TapeWork,
+}
+
+/// Which constraint list of a phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Waypoint,
+    Running,
+}
+
+/// Evaluates a program's frames and constraints at given states.
+#[derive(Debug, Clone)]
+pub struct Evaluator {
+    kin: Kinematics,
+    shapes: Shapes,
+    table: FrameTable,
+    columns: Vec<String>,
+    qdot_column: Option<usize>,
+    dof_offsets: Vec<usize>,
+    dof_columns: Vec<Option<usize>>,
+    slide_column: Vec<Option<usize>>,
+    /// The mode of every object at every phase (`None`: at its given pose).
+    modes: Vec<Vec<Option<Mode>>>,
+    waypoint: Vec<Vec<Prepared>>,
+    running: Vec<Vec<Prepared>>,
+    dofs: Vec<f64>,
+    qdot: Vec<f64>,
+    n_joints: usize,
+}
+
+/// A state to evaluate at.
+#[derive(Debug, Clone, Copy)]
+pub struct State<'a> {
+    /// Joint positions (program order).
+    pub q: &'a [f64],
+    /// Joint velocities (may be empty: zero).
+    pub qdot: &'a [f64],
+    /// DOF coordinates, concatenated in program order.
+    pub dofs: &'a [f64],
+    /// The pose of every object.
+    pub objects: &'a [Pose],
+}
+
+/// A state of the wrong size.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum StateError {
+    #[error("expected {expected} {what}, got {got}")]
+    Dimension { what: &'static str, expected: usize, got: usize },
+    #[error("{what} contains a value that is not finite")]
+    NotFinite { what: &'static str },
+    #[error(transparent)]
+    Graph(#[from] TooManyArgs),
+}
+
+impl Evaluator {
+    /// Prepares a (valid) program.
+    ///
+    /// # Errors
+    /// A graph the evaluator cannot run.
+    pub fn new(program: &Program) -> Result<Self, StateError> {
+        let n = program.joints.len();
+        let uses_velocity = program
+            .phases
+            .iter()
+            .flat_map(|p| p.waypoint.iter().chain(&p.running))
+            .any(|c| c.graph.nodes.iter().any(|node| matches!(node.op, crate::program::Op::FrameVel { .. })));
+        let mut columns: Vec<String> = program.joints.iter().map(|j| j.name.clone()).collect();
+        let qdot_column = uses_velocity.then(|| {
+            columns.extend(program.joints.iter().map(|j| format!("d/dt {}", j.name)));
+            n
+        });
+        let mut dof_offsets = Vec::new();
+        let mut dof_columns = Vec::new();
+        let mut off = 0;
+        for d in &program.dofs {
+            dof_offsets.push(off);
+            dof_columns.push(Some(columns.len()));
+            let suffix: &[&str] = match d.kind.dim() {
+                1 => &[""],
+                2 => &[".x", ".y"],
+                3 => &[".x", ".y", ".z"],
+                _ => &[".x", ".y", ".z", ".rx", ".ry", ".rz"],
+            };
+            columns.extend(suffix.iter().map(|s| format!("{}{s}", d.name)));
+            off += d.kind.dim();
+        }
+        let mut modes = Vec::with_capacity(program.phases.len());
+        let mut current: Vec<Option<Mode>> = vec![None; program.objects.len()];
+        for p in &program.phases {
+            for m in &p.modes {
+                current[m.object] = Some(m.mode);
+            }
+            modes.push(current.clone());
+        }
+        let mut slide_column = vec![None; program.objects.len()];
+        for (o, sc) in slide_column.iter_mut().enumerate() {
+            if modes.iter().any(|ms| matches!(ms[o], Some(Mode::Sliding { .. }))) {
+                *sc = Some(columns.len());
+                let name = &program.objects[o].name;
+                columns.extend([format!("{name}.slide.x"), format!("{name}.slide.y"), format!("{name}.slide.yaw")]);
+            }
+        }
+        let m = columns.len();
+        let prepare = |c: &crate::program::Constraint| -> Result<Prepared, StateError> {
+            let tape = Tape::new(&c.graph, &program.dofs)?;
+            let work = tape.work(m, n);
+            Ok(Prepared { tape, work })
+        };
+        let mut waypoint = Vec::new();
+        let mut running = Vec::new();
+        for p in &program.phases {
+            waypoint.push(p.waypoint.iter().map(prepare).collect::<Result<Vec<_>, _>>()?);
+            running.push(p.running.iter().map(prepare).collect::<Result<Vec<_>, _>>()?);
+        }
+        Ok(Self {
+            kin: Kinematics::new(program),
+            shapes: Shapes::new(program),
+            table: FrameTable::new(program.scene.frames.len(), m),
+            columns,
+            qdot_column,
+            dof_offsets,
+            dof_columns,
+            slide_column,
+            modes,
+            waypoint,
+            running,
+            dofs: vec![0.0; off],
+            qdot: vec![0.0; n],
+            n_joints: n,
+        })
+    }
+
+    /// Names of the local columns of every Jacobian.
+    pub fn columns(&self) -> &[String] {
+        &self.columns
+    }
+
+    /// Number of robot joints (the first columns).
+    pub fn joints(&self) -> usize {
+        self.n_joints
+    }
+
+    /// Computes every frame at `state`, with the objects in the modes of `phase` (none: all at
+    /// their given poses).
+    ///
+    /// # Errors
+    /// Wrong dimensions or non-finite values; the evaluator is unchanged then.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn set_state(&mut self, state: &State<'_>, phase: Option<usize>) -> Result<(), StateError> {
+        check("joint positions", state.q, self.n_joints)?;
+        if !state.qdot.is_empty() {
+            check("joint velocities", state.qdot, self.n_joints)?;
+        }
+        check("dof coordinates", state.dofs, self.dofs.len())?;
+        if state.objects.len() != self.slide_column.len() {
+            return Err(StateError::Dimension {
+                what: "object poses",
+                expected: self.slide_column.len(),
+                got: state.objects.len(),
+            });
+        }
+        if state.objects.iter().any(|p| p.translation.iter().chain(&p.rotation).any(|v| !v.is_finite())) {
+            return Err(StateError::NotFinite { what: "object poses" });
+        }
+        self.dofs.copy_from_slice(state.dofs);
+        self.qdot.fill(0.0);
+        if !state.qdot.is_empty() {
+            self.qdot.copy_from_slice(state.qdot);
+        }
+        self.kin.update_robot(state.q, &mut self.table);
+        for (o, pose) in state.objects.iter().enumerate() {
+            let (t, r) = pose_parts(pose);
+            let mode = phase.and_then(|k| self.modes.get(k)).and_then(|ms| ms[o]);
+            let source = match mode {
+                Some(Mode::Attached { frame }) => {
+                    // The relative pose that puts the object where it is: R_Fᵀ (p − p_F), R_Fᵀ R.
+                    let (pf, rf) = (*self.table.pos(frame), *self.table.rot(frame));
+                    let t_rel = rf.transpose() * (t - pf);
+                    let phi = log_so3(&(rf.transpose() * r));
+                    ObjectSource::Attached { frame, rel: [t_rel.x, t_rel.y, t_rel.z, phi.x, phi.y, phi.z], col: None }
+                }
+                Some(Mode::Sliding { surface }) => {
+                    let surface = surface.map_or_else(Matrix3::identity, |s| *self.table.rot(s));
+                    let phi = log_so3(&r);
+                    let start = [t.x, t.y, t.z, phi.x, phi.y, phi.z];
+                    ObjectSource::Sliding { start, start_col: None, surface, d: [0.0; 3], col: self.slide_column[o] }
+                }
+                _ => ObjectSource::Fixed { t, r },
+            };
+            self.kin.place_object(o, &source, &mut self.table);
+        }
+        Ok(())
+    }
+
+    /// World position, orientation and Jacobians (3 × columns, row-major) of a frame.
+    pub fn frame(&self, f: usize) -> (&Vector3<f64>, &Matrix3<f64>, &[f64], &[f64]) {
+        (self.table.pos(f), self.table.rot(f), self.table.jac_p(f), self.table.jac_w(f))
+    }
+
+    /// Evaluates one constraint of a phase at the state last set: its value (the residual,
+    /// unscaled) and Jacobian (rows × columns, row-major).
+    ///
+    /// # Real-time
+    /// No allocation (barring deep shape penetration, see `distance`).
+    pub fn constraint(&mut self, phase: usize, kind: Kind, index: usize) -> Option<(&[f64], &[f64])> {
+        let list = match kind {
+            Kind::Waypoint => self.waypoint.get_mut(phase)?,
+            Kind::Running => self.running.get_mut(phase)?,
+        };
+        let p = list.get_mut(index)?;
+        let ctx = EvalContext {
+            kin: &self.kin,
+            frames: &self.table,
+            dofs: &self.dofs,
+            dof_offsets: &self.dof_offsets,
+            dof_columns: &self.dof_columns,
+            qdot: &self.qdot,
+            qdot_column: self.qdot_column,
+            shapes: &self.shapes,
+        };
+        p.tape.eval(&ctx, &mut p.work);
+        Some((p.tape.value(&p.work), p.tape.jacobian(&p.work)))
+    }
+
+    /// Number of constraints of a phase of the given kind.
+    pub fn count(&self, phase: usize, kind: Kind) -> usize {
+        match kind {
+            Kind::Waypoint => self.waypoint.get(phase).map_or(0, Vec::len),
+            Kind::Running => self.running.get(phase).map_or(0, Vec::len),
+        }
+    }
+}
+
+fn check(what: &'static str, v: &[f64], expected: usize) -> Result<(), StateError> {
+    if v.len() != expected {
+        return Err(StateError::Dimension { what, expected, got: v.len() });
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(StateError::NotFinite { what });
+    }
+    Ok(())
+}
+
+/// The DOFs' initial values: each `init` graph evaluated with the robot at home and the
+/// objects at the given poses; DOFs without one start at 0, clamped into their bounds.
+///
+/// # Errors
+/// As [`Evaluator::set_state`].
+pub fn initial_dofs(program: &Program, objects: &[Pose]) -> Result<Vec<f64>, StateError> {
+    let n = program.joints.len();
+    let total: usize = program.dofs.iter().map(|d| d.kind.dim()).sum();
+    let kin = Kinematics::new(program);
+    let shapes = Shapes::new(program);
+    let mut table = FrameTable::new(program.scene.frames.len(), 0);
+    let home: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
+    kin.update_robot(&home, &mut table);
+    if objects.len() != program.objects.len() {
+        return Err(StateError::Dimension {
+            what: "object poses",
+            expected: program.objects.len(),
+            got: objects.len(),
+        });
+    }
+    for (o, p) in objects.iter().enumerate() {
+        kin.set_object_pose(o, p, &mut table);
+    }
+    let mut values = vec![0.0; total];
+    let mut offsets = Vec::new();
+    let mut off = 0;
+    for d in &program.dofs {
+        offsets.push(off);
+        off += d.kind.dim();
+    }
+    let no_columns = vec![None; program.dofs.len()];
+    for (i, d) in program.dofs.iter().enumerate() {
+        let o = offsets[i];
+        if let Some(g) = &d.init {
+            let tape = Tape::new(g, &program.dofs)?;
+            let mut w = tape.work(0, n);
+            let ctx = EvalContext {
+                kin: &kin,
+                frames: &table,
+                dofs: &values,
+                dof_offsets: &offsets,
+                dof_columns: &no_columns,
+                qdot: &[],
+                qdot_column: None,
+                shapes: &shapes,
+            };
+            tape.eval(&ctx, &mut w);
+            let v = tape.value(&w);
+            if d.kind.dim() == 6 {
+                // A pose DOF stores translation and rotation vector; the graph gives p and R.
+                let r = Matrix3::from_column_slice(&v[3..12]);
+                let phi = log_so3(&r);
+                values[o..o + 3].copy_from_slice(&v[..3]);
+                values[o + 3..o + 6].copy_from_slice(phi.as_slice());
+            } else {
+                values[o..o + v.len()].copy_from_slice(v);
+            }
+        }
+        for k in 0..d.kind.dim() {
+            values[o + k] = values[o + k].clamp(d.lower[k], d.upper[k]);
+        }
+    }
+    Ok(values)
+}

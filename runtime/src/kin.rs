@@ -1,0 +1,429 @@
+//! Forward kinematics of the frame tree with geometric Jacobians.
+//!
+//! A frame's pose is `parent ∘ origin ∘ joint(q)`. Jacobians are kept in a *local* column
+//! space of `m` columns chosen by the caller (the robot joints occupy columns `0..n_joints`;
+//! further columns belong to DOFs and mode variables). For frame f with parent p and lever
+//! `r = p_f − p_p`:
+//!
+//! ```text
+//! J_ω(f) = J_ω(p) + [revolute] a_f e_j          (a_f: the joint axis in world coordinates)
+//! J_p(f) = J_p(p) − [r]× J_ω(p) + [prismatic] a_f e_j
+//! ```
+//!
+//! Objects are roots whose pose (and Jacobian, when a mode makes it depend on decision
+//! variables) is set by the caller; frames fixed on an object follow it.
+//!
+//! The velocity of a robot frame's origin is `v = Σ_j c_j q̇_j` with `c_j` column j of `J_p`.
+//! Its exact derivative (for constraints on velocities) is, with joints ordered from the root,
+//!
+//! ```text
+//! ∂v/∂q_i = [revolute i] a_i × (Σ_{j ≥ i} c_j q̇_j) + (Σ_{j < i, revolute} q̇_j a_j) × c_i .
+//! ```
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::geom::{exp_so3, left_jacobian_so3, pose_parts, rot_z};
+use crate::program::{JointKind, Pose, Program};
+
+#[derive(Debug, Clone)]
+struct KinFrame {
+    parent: Option<usize>,
+    origin_t: Vector3<f64>,
+    origin_r: Matrix3<f64>,
+    joint: Option<(usize, JointKind, Vector3<f64>)>,
+    /// The object this frame is, or the object it is fixed on.
+    under_object: Option<usize>,
+}
+
+/// How an object's pose is given in one evaluation (DESIGN §3, "Modes"). Variables are read
+/// from the arrays; `col` is the local column of their first entry when they are decision
+/// variables (`None`: held constant).
+#[derive(Debug, Clone, Copy)]
+pub enum ObjectSource {
+    /// A given pose, e.g. the sensed one.
+    Fixed { t: Vector3<f64>, r: Matrix3<f64> },
+    /// Rigidly attached to `frame` with relative pose `rel = [t, φ]`: `F ∘ (t, exp φ)`.
+    Attached { frame: usize, rel: [f64; 6], col: Option<usize> },
+    /// Sliding on a surface (rotation `surface`, normal = its z axis) from a start pose
+    /// `[t, φ]` by `d = [dx, dy, ψ]` in the surface's coordinates; the start is a decision
+    /// variable too when `start_col` is given (a released object that starts to slide).
+    Sliding { start: [f64; 6], start_col: Option<usize>, surface: Matrix3<f64>, d: [f64; 3], col: Option<usize> },
+    /// A free pose `[t, φ]`: position t, rotation exp φ (a released object).
+    Free { pose: [f64; 6], col: Option<usize> },
+}
+
+/// The kinematic structure of a program's scene.
+#[derive(Debug, Clone)]
+pub struct Kinematics {
+    frames: Vec<KinFrame>,
+    n_joints: usize,
+    /// Frames of each object's subtree (the object frame first), flattened.
+    object_frames: Vec<usize>,
+    object_ranges: Vec<(usize, usize)>,
+    /// Ancestor joints of each frame, root first, flattened.
+    chain: Vec<usize>,
+    chain_ranges: Vec<(usize, usize)>,
+    /// The frame each joint moves.
+    joint_frame: Vec<usize>,
+}
+
+/// World poses and Jacobians of every frame, in a local space of `m` columns.
+#[derive(Debug, Clone)]
+pub struct FrameTable {
+    m: usize,
+    pos: Vec<Vector3<f64>>,
+    rot: Vec<Matrix3<f64>>,
+    /// Row-major 3×m blocks, one per frame.
+    jac_p: Vec<f64>,
+    jac_w: Vec<f64>,
+}
+
+impl FrameTable {
+    /// A table for `frames` frames and `m` local columns.
+    pub fn new(frames: usize, m: usize) -> Self {
+        Self {
+            m,
+            pos: vec![Vector3::zeros(); frames],
+            rot: vec![Matrix3::identity(); frames],
+            jac_p: vec![0.0; frames * 3 * m],
+            jac_w: vec![0.0; frames * 3 * m],
+        }
+    }
+
+    /// Number of local columns.
+    pub fn columns(&self) -> usize {
+        self.m
+    }
+
+    /// World position of a frame's origin [m].
+    pub fn pos(&self, f: usize) -> &Vector3<f64> {
+        &self.pos[f]
+    }
+
+    /// World orientation of a frame.
+    pub fn rot(&self, f: usize) -> &Matrix3<f64> {
+        &self.rot[f]
+    }
+
+    /// ∂p/∂x, row-major 3×m.
+    pub fn jac_p(&self, f: usize) -> &[f64] {
+        &self.jac_p[f * 3 * self.m..(f + 1) * 3 * self.m]
+    }
+
+    /// The angular Jacobian (maps ẋ to the world angular velocity), row-major 3×m.
+    pub fn jac_w(&self, f: usize) -> &[f64] {
+        &self.jac_w[f * 3 * self.m..(f + 1) * 3 * self.m]
+    }
+
+    /// Sets a frame's pose and Jacobians (zero Jacobians if `jac` is `None`).
+    pub fn set(&mut self, f: usize, pos: Vector3<f64>, rot: Matrix3<f64>, jac: Option<(&[f64], &[f64])>) {
+        self.pos[f] = pos;
+        self.rot[f] = rot;
+        let m = self.m;
+        let (jp, jw) = (&mut self.jac_p[f * 3 * m..(f + 1) * 3 * m], &mut self.jac_w[f * 3 * m..(f + 1) * 3 * m]);
+        match jac {
+            Some((p, w)) => {
+                jp.copy_from_slice(p);
+                jw.copy_from_slice(w);
+            }
+            None => {
+                jp.fill(0.0);
+                jw.fill(0.0);
+            }
+        }
+    }
+}
+
+impl Kinematics {
+    /// The kinematics of a program's scene (which must be valid).
+    pub fn new(program: &Program) -> Self {
+        let frames: Vec<KinFrame> = program
+            .scene
+            .frames
+            .iter()
+            .map(|f| {
+                let (origin_t, origin_r) = pose_parts(&f.origin);
+                let joint = f.joint.map(|j| {
+                    let jt = &program.joints[j];
+                    (j, jt.kind, Vector3::from(jt.axis))
+                });
+                KinFrame { parent: f.parent, origin_t, origin_r, joint, under_object: None }
+            })
+            .collect();
+        let mut kin = Kinematics {
+            frames,
+            n_joints: program.joints.len(),
+            object_frames: Vec::new(),
+            object_ranges: Vec::new(),
+            chain: Vec::new(),
+            chain_ranges: Vec::new(),
+            joint_frame: program.joints.iter().map(|j| j.frame).collect(),
+        };
+        for i in 0..kin.frames.len() {
+            let under = match (program.scene.frames[i].object, kin.frames[i].parent) {
+                (Some(o), _) => Some(o),
+                (None, Some(p)) => kin.frames[p].under_object,
+                (None, None) => None,
+            };
+            kin.frames[i].under_object = under;
+        }
+        for o in 0..program.objects.len() {
+            let start = kin.object_frames.len();
+            kin.object_frames.extend((0..kin.frames.len()).filter(|&f| kin.frames[f].under_object == Some(o)));
+            kin.object_ranges.push((start, kin.object_frames.len()));
+        }
+        for f in 0..kin.frames.len() {
+            let start = kin.chain.len();
+            let mut joints = Vec::new();
+            let mut cur = Some(f);
+            while let Some(c) = cur {
+                if let Some((j, _, _)) = kin.frames[c].joint {
+                    joints.push(j);
+                }
+                cur = kin.frames[c].parent;
+            }
+            joints.reverse();
+            kin.chain.extend(joints);
+            kin.chain_ranges.push((start, kin.chain.len()));
+        }
+        kin
+    }
+
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Number of robot joints (the first local columns).
+    pub fn joints(&self) -> usize {
+        self.n_joints
+    }
+
+    /// The joints that move a frame (its ancestors' joints), root first.
+    pub fn ancestor_joints(&self, f: usize) -> &[usize] {
+        let (s, e) = self.chain_ranges[f];
+        &self.chain[s..e]
+    }
+
+    /// The object a frame belongs to (is, or is fixed on), if any.
+    pub fn object_of(&self, f: usize) -> Option<usize> {
+        self.frames[f].under_object
+    }
+
+    /// Computes every frame that is not part of an object subtree from the joint positions
+    /// `q`; their Jacobians occupy columns `0..n_joints` of the table.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn update_robot(&self, q: &[f64], table: &mut FrameTable) {
+        let m = table.m;
+        for f in 0..self.frames.len() {
+            let fr = &self.frames[f];
+            if fr.under_object.is_some() {
+                continue;
+            }
+            let Some(p) = fr.parent else {
+                table.set(f, Vector3::zeros(), Matrix3::identity(), None);
+                continue;
+            };
+            self.propagate(f, p, q, table, m);
+        }
+    }
+
+    /// Places an object (and the frames fixed on it) as its mode says, with the Jacobian of
+    /// its pose in the table's columns. Frames the object depends on (an attached object's
+    /// parent) must already be computed.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn place_object(&self, object: usize, source: &ObjectSource, table: &mut FrameTable) {
+        let (s, e) = self.object_ranges[object];
+        let m = table.m;
+        let Some(&of) = self.object_frames.get(s) else { return };
+        let base = of * 3 * m;
+        table.jac_p[base..base + 3 * m].fill(0.0);
+        table.jac_w[base..base + 3 * m].fill(0.0);
+        let (pos, rot) = match *source {
+            ObjectSource::Fixed { t, r } => (t, r),
+            ObjectSource::Attached { frame, rel, col } => {
+                let (pf, rf) = (table.pos[frame], table.rot[frame]);
+                let (t, phi) = (Vector3::new(rel[0], rel[1], rel[2]), Vector3::new(rel[3], rel[4], rel[5]));
+                let lever = rf * t;
+                // p = p_F + R_F t, R = R_F exp(φ):
+                // J_p = J_pF − [R_F t]× J_ωF + R_F dt,  J_ω = J_ωF + R_F J_l(φ) dφ.
+                let fb = frame * 3 * m;
+                for c in 0..m {
+                    let w = Vector3::new(table.jac_w[fb + c], table.jac_w[fb + m + c], table.jac_w[fb + 2 * m + c]);
+                    let dp = w.cross(&lever);
+                    for k in 0..3 {
+                        table.jac_w[base + k * m + c] = w[k];
+                        table.jac_p[base + k * m + c] = table.jac_p[fb + k * m + c] + dp[k];
+                    }
+                }
+                if let Some(c0) = col.filter(|c| c + 6 <= m) {
+                    let rj = rf * left_jacobian_so3(&phi);
+                    for k in 0..3 {
+                        for i in 0..3 {
+                            table.jac_p[base + k * m + c0 + i] += rf[(k, i)];
+                            table.jac_w[base + k * m + c0 + 3 + i] += rj[(k, i)];
+                        }
+                    }
+                }
+                (pf + lever, rf * exp_so3(&phi))
+            }
+            ObjectSource::Sliding { start, start_col, surface, d, col } => {
+                // From the start pose (t₀, exp φ₀): p = t₀ + R_S (dx, dy, 0),
+                // R = Rz_S(ψ) exp(φ₀) with Rz_S = R_S Rz(ψ) R_Sᵀ, so dp = dt₀ + R_S e_x dx + R_S e_y dy
+                // and ε = R_S e_z dψ + Rz_S J_l(φ₀) dφ₀.
+                let (t0, phi0) =
+                    (Vector3::new(start[0], start[1], start[2]), Vector3::new(start[3], start[4], start[5]));
+                let spin = surface * rot_z(d[2]) * surface.transpose();
+                if let Some(c0) = col.filter(|c| c + 3 <= m) {
+                    for k in 0..3 {
+                        table.jac_p[base + k * m + c0] = surface[(k, 0)];
+                        table.jac_p[base + k * m + c0 + 1] = surface[(k, 1)];
+                        table.jac_w[base + k * m + c0 + 2] = surface[(k, 2)];
+                    }
+                }
+                if let Some(c0) = start_col.filter(|c| c + 6 <= m) {
+                    let rj = spin * left_jacobian_so3(&phi0);
+                    for k in 0..3 {
+                        table.jac_p[base + k * m + c0 + k] += 1.0;
+                        for i in 0..3 {
+                            table.jac_w[base + k * m + c0 + 3 + i] += rj[(k, i)];
+                        }
+                    }
+                }
+                (t0 + surface * Vector3::new(d[0], d[1], 0.0), spin * exp_so3(&phi0))
+            }
+            ObjectSource::Free { pose, col } => {
+                let (t, phi) = (Vector3::new(pose[0], pose[1], pose[2]), Vector3::new(pose[3], pose[4], pose[5]));
+                if let Some(c0) = col.filter(|c| c + 6 <= m) {
+                    let jl = left_jacobian_so3(&phi);
+                    for k in 0..3 {
+                        table.jac_p[base + k * m + c0 + k] = 1.0;
+                        for i in 0..3 {
+                            table.jac_w[base + k * m + c0 + 3 + i] = jl[(k, i)];
+                        }
+                    }
+                }
+                (t, exp_so3(&phi))
+            }
+        };
+        table.pos[of] = pos;
+        table.rot[of] = rot;
+        for &f in &self.object_frames[s + 1..e] {
+            if let Some(p) = self.frames[f].parent {
+                self.propagate(f, p, &[], table, m);
+            }
+        }
+    }
+
+    /// Places an object at a given pose (no Jacobian).
+    pub fn set_object_pose(&self, object: usize, pose: &Pose, table: &mut FrameTable) {
+        let (t, r) = pose_parts(pose);
+        self.place_object(object, &ObjectSource::Fixed { t, r }, table);
+    }
+
+    /// Pose and Jacobian of frame f from its (already computed) parent p.
+    fn propagate(&self, f: usize, p: usize, q: &[f64], table: &mut FrameTable, m: usize) {
+        let fr = &self.frames[f];
+        let (pp, rp) = (table.pos[p], table.rot[p]);
+        let mut pos = pp + rp * fr.origin_t;
+        let mut rot = rp * fr.origin_r;
+        let mut joint_col: Option<(usize, JointKind, Vector3<f64>)> = None;
+        if let Some((j, kind, axis)) = fr.joint {
+            let qj = q.get(j).copied().unwrap_or(0.0);
+            let a_world = rot * axis;
+            match kind {
+                JointKind::Revolute | JointKind::Continuous => {
+                    rot *= nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), qj).into_inner();
+                }
+                JointKind::Prismatic => pos += a_world * qj,
+            }
+            joint_col = Some((j, kind, a_world));
+        }
+        let r = pos - pp;
+        table.pos[f] = pos;
+        table.rot[f] = rot;
+        let (src, dst) = (p * 3 * m, f * 3 * m);
+        for c in 0..m {
+            let w = Vector3::new(table.jac_w[src + c], table.jac_w[src + m + c], table.jac_w[src + 2 * m + c]);
+            let dp = w.cross(&r);
+            for k in 0..3 {
+                table.jac_w[dst + k * m + c] = w[k];
+                table.jac_p[dst + k * m + c] = table.jac_p[src + k * m + c] + dp[k];
+            }
+        }
+        if let Some((j, kind, a)) = joint_col
+            && j < m
+        {
+            let target = if kind == JointKind::Prismatic { &mut table.jac_p } else { &mut table.jac_w };
+            for k in 0..3 {
+                target[dst + k * m + j] += a[k];
+            }
+        }
+    }
+
+    /// The world linear velocity of a robot frame's origin for joint velocities `qdot`, and its
+    /// Jacobian: `dv_dq` (3×n_joints, row-major) and `dv_dqdot` (= J_p restricted to joints).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn velocity(
+        &self,
+        f: usize,
+        qdot: &[f64],
+        table: &FrameTable,
+        dv_dq: &mut [f64],
+        dv_dqdot: &mut [f64],
+    ) -> Vector3<f64> {
+        let n = self.n_joints;
+        let m = table.m;
+        let jp = table.jac_p(f);
+        let col = |j: usize| Vector3::new(jp[j], jp[m + j], jp[2 * m + j]);
+        let mut v = Vector3::zeros();
+        for j in 0..n.min(m) {
+            let c = col(j);
+            v += c * qdot.get(j).copied().unwrap_or(0.0);
+            for k in 0..3 {
+                dv_dqdot[k * n + j] = c[k];
+            }
+        }
+        dv_dq[..3 * n].fill(0.0);
+        let (s, e) = self.chain_ranges[f];
+        let chain = &self.chain[s..e];
+        // suffix[i] = Σ_{j ≥ i} c_j q̇_j over the chain; omega_before = Σ_{j < i, revolute} q̇_j a_j.
+        let mut suffix = v;
+        let mut omega_before = Vector3::zeros();
+        for &i in chain {
+            let jf = self.joint_frame[i];
+            let (kind, a_i) = match self.frames[jf].joint {
+                Some((_, kind, _)) => (kind, self.joint_axis_world(jf, table)),
+                None => continue,
+            };
+            let c_i = col(i);
+            let mut d = omega_before.cross(&c_i);
+            if kind != JointKind::Prismatic {
+                d += a_i.cross(&suffix);
+            }
+            for k in 0..3 {
+                dv_dq[k * n + i] = d[k];
+            }
+            let qd = qdot.get(i).copied().unwrap_or(0.0);
+            suffix -= c_i * qd;
+            if kind != JointKind::Prismatic {
+                omega_before += a_i * qd;
+            }
+        }
+        v
+    }
+
+    /// World axis of the joint that moves frame `jf` (its rotation about the axis keeps it).
+    fn joint_axis_world(&self, jf: usize, table: &FrameTable) -> Vector3<f64> {
+        match self.frames[jf].joint {
+            Some((_, _, axis)) => table.rot[jf] * axis,
+            None => Vector3::zeros(),
+        }
+    }
+}

@@ -1,0 +1,390 @@
+//! Symmetric positive-definite solves `K Δ = b` for the Newton system, in a fixed pattern.
+//!
+//! `K` is stored by its upper triangle (`i ≤ j`) in compressed sparse columns whose pattern is
+//! fixed when the solver is built; assembly writes values through precomputed slot indices.
+//! Two factorisations share that storage:
+//! - **dense**: the values are scattered into the lower triangle of an `n×n` column-major
+//!   array and factorised in place as `K = LLᵀ` (right-looking, so the inner loops are
+//!   vectorisable axpys), then `Ly = b`, `LᵀΔ = y`;
+//! - **sparse**: faer's `P K Pᵀ = L Lᵀ` with an AMD permutation `P`; the symbolic analysis
+//!   (ordering, elimination tree, pattern of `L`) is done once in [`Cholesky::new`], every
+//!   numeric factorisation reuses it with `Par::Seq` and a preallocated workspace.
+//!
+//! Either reports a non-positive (or non-finite) pivot as [`NotPositiveDefinite`]; the caller
+//! raises the damping and retries.
+//!
+//! # Memory
+//! All storage is allocated in [`UpperPattern::new`] and [`Cholesky::new`]; factorising and
+//! solving allocate nothing.
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::cholesky::{
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Conj, MatMut, Par, Side};
+
+use super::NlpError;
+
+/// The fixed upper-triangular CSC pattern of a symmetric `n×n` matrix; always holds the whole
+/// diagonal. Rows are sorted within each column.
+#[derive(Debug, Clone)]
+pub(crate) struct UpperPattern {
+    n: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    diag: Vec<usize>,
+}
+
+impl UpperPattern {
+    /// The pattern holding `entries` (each `(i, j)` is stored as `(min, max)`) and the
+    /// diagonal. `entries` is sorted and deduplicated in place. Every index must be `< n`.
+    pub(crate) fn new(n: usize, entries: &mut Vec<(usize, usize)>) -> Self {
+        for e in entries.iter_mut() {
+            if e.0 > e.1 {
+                *e = (e.1, e.0);
+            }
+        }
+        entries.extend((0..n).map(|i| (i, i)));
+        // Column-major order: by column, then row.
+        entries.sort_unstable_by_key(|&(i, j)| (j, i));
+        entries.dedup();
+        let mut col_ptr = vec![0; n + 1];
+        let mut row_idx = Vec::with_capacity(entries.len());
+        let mut diag = vec![0; n];
+        for (slot, &(i, j)) in entries.iter().enumerate() {
+            col_ptr[j + 1] += 1;
+            row_idx.push(i);
+            if i == j {
+                diag[i] = slot;
+            }
+        }
+        for j in 0..n {
+            col_ptr[j + 1] += col_ptr[j];
+        }
+        Self { n, col_ptr, row_idx, diag }
+    }
+
+    /// Matrix dimension `n`.
+    pub(crate) fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// Number of stored entries (upper triangle with diagonal).
+    pub(crate) fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// The value slot of entry `(i, j)` (either order), if it is in the pattern.
+    pub(crate) fn slot(&self, i: usize, j: usize) -> Option<usize> {
+        let (i, j) = if i <= j { (i, j) } else { (j, i) };
+        let start = *self.col_ptr.get(j)?;
+        let end = *self.col_ptr.get(j + 1)?;
+        let rows = self.row_idx.get(start..end)?;
+        rows.binary_search(&i).ok().map(|k| start + k)
+    }
+
+    /// The value slot of each diagonal entry.
+    pub(crate) fn diag(&self) -> &[usize] {
+        &self.diag
+    }
+
+    /// Column pointers (length `n + 1`).
+    pub(crate) fn col_ptr(&self) -> &[usize] {
+        &self.col_ptr
+    }
+
+    /// Row index of every slot.
+    pub(crate) fn row_idx(&self) -> &[usize] {
+        &self.row_idx
+    }
+}
+
+/// A factorisation met a non-positive or non-finite pivot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct NotPositiveDefinite;
+
+/// Dense in-place Cholesky `K = LLᵀ`, `L` lower triangular, column-major.
+#[derive(Debug, Clone)]
+pub(crate) struct DenseCholesky {
+    n: usize,
+    a: Vec<f64>,
+}
+
+impl DenseCholesky {
+    fn new(n: usize) -> Self {
+        Self { n, a: vec![0.0; n * n] }
+    }
+
+    /// Scatters the upper-triangle `values` of `pattern` into the lower triangle and
+    /// factorises them in place.
+    fn factorize(&mut self, pattern: &UpperPattern, values: &[f64]) -> Result<(), NotPositiveDefinite> {
+        let n = self.n;
+        self.a.fill(0.0);
+        for j in 0..n {
+            for slot in pattern.col_ptr[j]..pattern.col_ptr[j + 1] {
+                // Upper (i, j) is lower (j, i), stored at j + i·n.
+                self.a[j + pattern.row_idx[slot] * n] = values[slot];
+            }
+        }
+        // Right-looking: L[j][j] = √a_jj, L[j+1.., j] = a[j+1.., j] / L[j][j], then
+        // a[k.., k] −= L[k][j] · L[k.., j] for k > j. Inner loops are contiguous axpys.
+        for j in 0..n {
+            let (left, right) = self.a.split_at_mut((j + 1) * n);
+            let col_j = &mut left[j * n..];
+            let d = col_j[j];
+            if !(d > 0.0 && d.is_finite()) {
+                return Err(NotPositiveDefinite);
+            }
+            let l = d.sqrt();
+            col_j[j] = l;
+            let inv = 1.0 / l;
+            col_j[j + 1..].iter_mut().for_each(|v| *v *= inv);
+            let col_j = &col_j[..];
+            for (offset, col_k) in right.chunks_exact_mut(n).enumerate() {
+                let k = j + 1 + offset;
+                let f = col_j[k];
+                if f != 0.0 {
+                    for (x, y) in col_k[k..].iter_mut().zip(&col_j[k..]) {
+                        *x -= f * y;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Solves `LLᵀ x = rhs` in place.
+    fn solve_in_place(&self, rhs: &mut [f64]) {
+        let n = self.n;
+        // L y = b by columns: y_j = b_j / L[j][j], then b[j+1..] −= y_j L[j+1.., j].
+        for j in 0..n {
+            let col = &self.a[j * n..(j + 1) * n];
+            let yj = rhs[j] / col[j];
+            rhs[j] = yj;
+            for (r, l) in rhs[j + 1..].iter_mut().zip(&col[j + 1..]) {
+                *r -= l * yj;
+            }
+        }
+        // Lᵀ x = y: x_i = (y_i − L[i+1.., i] · x[i+1..]) / L[i][i].
+        for i in (0..n).rev() {
+            let col = &self.a[i * n..(i + 1) * n];
+            let dot: f64 = col[i + 1..].iter().zip(&rhs[i + 1..]).map(|(l, x)| l * x).sum();
+            rhs[i] = (rhs[i] - dot) / col[i];
+        }
+    }
+}
+
+/// faer's sparse `LLᵀ` with the symbolic analysis done once.
+pub(crate) struct SparseCholesky {
+    matrix: SymbolicSparseColMat<usize>,
+    symbolic: SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+    mem: MemBuffer,
+}
+
+impl std::fmt::Debug for SparseCholesky {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SparseCholesky")
+            .field("n", &self.symbolic.nrows())
+            .field("nnz_l", &self.l_values.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl SparseCholesky {
+    fn new(pattern: &UpperPattern) -> Result<Self, NlpError> {
+        let n = pattern.dim();
+        let matrix = SymbolicSparseColMat::new_checked(n, n, pattern.col_ptr.clone(), None, pattern.row_idx.clone());
+        let symbolic = factorize_symbolic_cholesky(
+            matrix.as_ref(),
+            Side::Upper,
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| NlpError::Symbolic(format!("{e:?}")))?;
+        let par = Par::Seq;
+        let req = StackReq::any_of(&[
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, par),
+        ]);
+        let mem = MemBuffer::try_new(req).map_err(|_| NlpError::OutOfMemory)?;
+        let l_values = vec![0.0; symbolic.len_val()];
+        Ok(Self { matrix, symbolic, l_values, mem })
+    }
+
+    fn factorize(&mut self, values: &[f64]) -> Result<(), NotPositiveDefinite> {
+        let a = SparseColMatRef::new(self.matrix.as_ref(), values);
+        self.symbolic
+            .factorize_numeric_llt::<f64>(
+                &mut self.l_values,
+                a,
+                Side::Upper,
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut self.mem),
+                Default::default(),
+            )
+            .map(|_| ())
+            .map_err(|_| NotPositiveDefinite)?;
+        // faer tests only the sign of each pivot: a NaN in K would pass unnoticed.
+        if self.l_values.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(NotPositiveDefinite) }
+    }
+
+    fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        let n = rhs.len();
+        let llt = LltRef::new(&self.symbolic, &self.l_values);
+        llt.solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(rhs, n, 1),
+            Par::Seq,
+            MemStack::new(&mut self.mem),
+        );
+    }
+}
+
+/// The factorisation of the Newton matrix: dense or sparse, chosen when the solver is built.
+#[derive(Debug)]
+pub(crate) enum Cholesky {
+    /// Dense in-place `LLᵀ`.
+    Dense(DenseCholesky),
+    /// Sparse `LLᵀ` with a reused symbolic analysis (boxed: it is much larger).
+    Sparse(Box<SparseCholesky>),
+}
+
+impl Cholesky {
+    /// Allocates the factorisation for `pattern`; the sparse one runs its symbolic analysis.
+    ///
+    /// # Errors
+    /// [`NlpError::Symbolic`] or [`NlpError::OutOfMemory`] from the sparse analysis.
+    pub(crate) fn new(pattern: &UpperPattern, dense: bool) -> Result<Self, NlpError> {
+        Ok(if dense {
+            Self::Dense(DenseCholesky::new(pattern.dim()))
+        } else {
+            Self::Sparse(Box::new(SparseCholesky::new(pattern)?))
+        })
+    }
+
+    /// Whether this is the dense path.
+    pub(crate) fn is_dense(&self) -> bool {
+        matches!(self, Self::Dense(_))
+    }
+
+    /// Factorises the matrix whose upper-triangle values (in `pattern` order) are `values`.
+    pub(crate) fn factorize(&mut self, pattern: &UpperPattern, values: &[f64]) -> Result<(), NotPositiveDefinite> {
+        match self {
+            Self::Dense(d) => d.factorize(pattern, values),
+            Self::Sparse(s) => s.factorize(values),
+        }
+    }
+
+    /// Solves `K x = rhs` in place with the last successful factorisation.
+    pub(crate) fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        match self {
+            Self::Dense(d) => d.solve_in_place(rhs),
+            Self::Sparse(s) => s.solve_in_place(rhs),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A random SPD matrix `AᵀA + I` with a sparse `A`, as triplets of its upper triangle.
+    fn spd(n: usize, seed: u64) -> Vec<((usize, usize), f64)> {
+        let mut state = seed;
+        let mut next = || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut full = vec![0.0; n * n];
+        for _ in 0..2 * n {
+            let cols: Vec<usize> = (0..3).map(|_| (next() * n as f64) as usize % n).collect();
+            let vals: Vec<f64> = (0..3).map(|_| next() - 0.5).collect();
+            for (a, &ca) in cols.iter().enumerate() {
+                for (b, &cb) in cols.iter().enumerate() {
+                    full[ca * n + cb] += vals[a] * vals[b];
+                }
+            }
+        }
+        let mut out = Vec::new();
+        for j in 0..n {
+            for i in 0..=j {
+                let v = full[i * n + j] + if i == j { 1.0 } else { 0.0 };
+                if v != 0.0 {
+                    out.push(((i, j), v));
+                }
+            }
+        }
+        out
+    }
+
+    fn check(n: usize, dense: bool) {
+        let triplets = spd(n, 7 + n as u64);
+        let mut entries: Vec<(usize, usize)> = triplets.iter().map(|t| t.0).collect();
+        let pattern = UpperPattern::new(n, &mut entries);
+        let mut values = vec![0.0; pattern.nnz()];
+        for &((i, j), v) in &triplets {
+            let slot = pattern.slot(j, i).expect("entry in pattern");
+            values[slot] = v;
+        }
+        let x_true: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+        // b = K x_true from the triplets (symmetric).
+        let mut b = vec![0.0; n];
+        for &((i, j), v) in &triplets {
+            b[i] += v * x_true[j];
+            if i != j {
+                b[j] += v * x_true[i];
+            }
+        }
+        let mut chol = Cholesky::new(&pattern, dense).expect("analysis");
+        assert_eq!(chol.is_dense(), dense);
+        chol.factorize(&pattern, &values).expect("SPD");
+        chol.solve_in_place(&mut b);
+        for (x, t) in b.iter().zip(&x_true) {
+            assert!((x - t).abs() < 1e-10, "{x} vs {t}");
+        }
+    }
+
+    #[test]
+    fn dense_and_sparse_solve_spd_systems() {
+        for n in [1, 2, 5, 17, 40] {
+            check(n, true);
+            check(n, false);
+        }
+    }
+
+    #[test]
+    fn indefinite_matrix_is_reported_by_both_paths() {
+        // [[1, 2], [2, 1]] has eigenvalues 3 and −1.
+        let mut entries = vec![(0, 1)];
+        let pattern = UpperPattern::new(2, &mut entries);
+        let mut values = vec![0.0; pattern.nnz()];
+        values[pattern.slot(0, 0).expect("diag")] = 1.0;
+        values[pattern.slot(1, 1).expect("diag")] = 1.0;
+        values[pattern.slot(0, 1).expect("off-diagonal")] = 2.0;
+        for dense in [true, false] {
+            let mut chol = Cholesky::new(&pattern, dense).expect("analysis");
+            assert_eq!(chol.factorize(&pattern, &values), Err(NotPositiveDefinite));
+        }
+        values[pattern.slot(0, 0).expect("diag")] = f64::NAN;
+        for dense in [true, false] {
+            let mut chol = Cholesky::new(&pattern, dense).expect("analysis");
+            assert_eq!(chol.factorize(&pattern, &values), Err(NotPositiveDefinite));
+        }
+    }
+
+    #[test]
+    fn pattern_holds_diagonal_and_normalises_order() {
+        let mut entries = vec![(2, 0), (0, 2), (1, 2)];
+        let p = UpperPattern::new(3, &mut entries);
+        assert_eq!(p.nnz(), 5); // 3 diagonal + (0,2) + (1,2)
+        assert_eq!(p.slot(2, 0), p.slot(0, 2));
+        assert!(p.slot(0, 1).is_none());
+        assert_eq!(p.diag().len(), 3);
+        assert_eq!(p.col_ptr(), &[0, 1, 2, 5]);
+        assert_eq!(p.row_idx(), &[0, 1, 0, 1, 2]);
+    }
+}

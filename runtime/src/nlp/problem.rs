@@ -1,0 +1,144 @@
+//! The interface between a problem and the NLP core.
+//!
+//! A problem is
+//! ```text
+//! minimise    cᵀx + Σ_i r_i(x)²
+//! subject to  h(x) = 0,  g(x) ≤ 0,  lo ≤ x ≤ hi
+//! ```
+//! and talks to the solver through the stacked function vector `f = (r, h, g)` of length
+//! [`Dims::rows`] and its Jacobian `J = ∂f/∂x`, whose sparsity structure is fixed when the
+//! solver is built.
+
+/// Sizes of a problem.
+///
+/// The stacked function vector is `f = (r_0..r_{R−1}, h_0..h_{E−1}, g_0..g_{I−1})`: row `i` of
+/// `f` is residual `i` for `i < R`, equality `i − R` for `R ≤ i < R + E`, and inequality
+/// `i − R − E` after that.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Dims {
+    /// Number of decision variables `n`.
+    pub vars: usize,
+    /// Number of least-squares residuals `R`; the objective holds `Σ r_i²`.
+    pub residuals: usize,
+    /// Number of equality constraints `E` (`h_i(x) = 0`).
+    pub equalities: usize,
+    /// Number of inequality constraints `I` (`g_i(x) ≤ 0`).
+    pub inequalities: usize,
+}
+
+impl Dims {
+    /// Rows of the stacked function vector `f = (r, h, g)`: `R + E + I`.
+    #[must_use]
+    pub fn rows(&self) -> usize {
+        self.residuals + self.equalities + self.inequalities
+    }
+
+    /// Number of constraint rows `E + I` (the number of Lagrange multipliers).
+    #[must_use]
+    pub fn constraints(&self) -> usize {
+        self.equalities + self.inequalities
+    }
+}
+
+/// A numerical fault while evaluating a problem (a NaN, a division by zero, a point outside
+/// the domain). The solver treats it as "this point is not acceptable": a line-search trial is
+/// rejected, and a fault at the start point ends the solve with
+/// [`Status::NumericalFailure`](super::Status::NumericalFailure).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("numerical fault in the problem evaluation: {0}")]
+pub struct EvalError(pub &'static str);
+
+/// A problem the NLP core can solve. See the [module documentation](self) for the form.
+///
+/// # Contract
+/// - [`dims`](Problem::dims), [`jacobian_structure`](Problem::jacobian_structure) and
+///   [`hessian_structure`](Problem::hessian_structure) are read once, when a
+///   [`Solver`](super::Solver) is built, and must not change while that solver is used with
+///   the problem ([`dims`](Problem::dims) is re-checked on every solve).
+/// - [`linear_cost`](Problem::linear_cost) and [`bounds`](Problem::bounds) are read at the
+///   start of every solve, so they may change between solves.
+/// - [`eval`](Problem::eval) and [`add_hessian`](Problem::add_hessian) are called inside the
+///   solve loop; to keep the solve allocation-free they must not allocate, and they must not
+///   panic on any `x` (return [`EvalError`] instead).
+///
+/// # Example
+/// `minimise (x₀ − 1)² + (x₁ − 2)²  s.t.  x₀ + x₁ = 1`:
+/// ```
+/// use secmpc_runtime::nlp::{Dims, EvalError, Problem, Settings, Solver, Status};
+///
+/// struct Quadratic;
+/// impl Problem for Quadratic {
+///     fn dims(&self) -> Dims {
+///         Dims { vars: 2, residuals: 2, equalities: 1, inequalities: 0 }
+///     }
+///     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+///         vec![(0, 0), (1, 1), (2, 0), (2, 1)] // (row, col): r₀, r₁, then h
+///     }
+///     fn eval(&mut self, x: &[f64], f: &mut [f64], jac: &mut [f64]) -> Result<(), EvalError> {
+///         f[0] = x[0] - 1.0;
+///         f[1] = x[1] - 2.0;
+///         f[2] = x[0] + x[1] - 1.0;
+///         jac.copy_from_slice(&[1.0, 1.0, 1.0, 1.0]); // in structure order
+///         Ok(())
+///     }
+/// }
+///
+/// let mut problem = Quadratic;
+/// let mut solver = Solver::new(&problem, Settings::default())?;
+/// let mut x = [0.0, 0.0];
+/// let stats = solver.solve(&mut problem, &mut x)?;
+/// assert_eq!(stats.status, Status::Converged);
+/// assert!((x[0] - 0.0).abs() < 1e-6 && (x[1] - 1.0).abs() < 1e-6);
+/// # Ok::<(), secmpc_runtime::nlp::NlpError>(())
+/// ```
+pub trait Problem {
+    /// The sizes of the problem.
+    fn dims(&self) -> Dims;
+
+    /// The nonzero entries `(row, col)` of the stacked Jacobian `∂(r, h, g)/∂x`, in the order
+    /// in which [`eval`](Problem::eval) writes their values. No duplicates.
+    fn jacobian_structure(&self) -> Vec<(usize, usize)>;
+
+    /// The entries `(a, b)` of the Hessian that [`add_hessian`](Problem::add_hessian) writes,
+    /// in its order. `(a, b)` and `(b, a)` denote the same symmetric entry; give each once
+    /// (a repeated entry is summed). Empty (the default): the solver uses Gauss-Newton only.
+    fn hessian_structure(&self) -> Vec<(usize, usize)> {
+        Vec::new()
+    }
+
+    /// Writes the linear cost vector `c` (length `n`). Default: `c = 0`.
+    fn linear_cost(&self, c: &mut [f64]) {
+        c.fill(0.0);
+    }
+
+    /// Writes the box bounds `lo ≤ x ≤ hi` (length `n` each; `±∞` for none). Default: none.
+    fn bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower.fill(f64::NEG_INFINITY);
+        upper.fill(f64::INFINITY);
+    }
+
+    /// Evaluates `f(x) = (r, h, g)` into `values` (length [`Dims::rows`]) and the Jacobian
+    /// entries, in [`jacobian_structure`](Problem::jacobian_structure) order, into
+    /// `jacobian`.
+    ///
+    /// # Errors
+    /// An [`EvalError`] for a numerical fault. (The solver also rejects non-finite outputs.)
+    fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError>;
+
+    /// Adds exact second-order terms `Σ_k w_k ∇²f_k(x)` over the rows `k` of `f = (r, h, g)`
+    /// to `hessian`, one value per [`hessian_structure`](Problem::hessian_structure) entry.
+    /// The solver zeroes `hessian` before the call and chooses the weights `w_k = ∂m/∂f_k` of
+    /// its merit function `m` (`w = 2r` for residuals; the augmented-Lagrangian multiplier
+    /// estimate for constraints, 0 for an inactive inequality). Rows a problem does not model
+    /// are simply left out (they stay Gauss-Newton). The solver adds `2JᵀJ`-type terms
+    /// itself, and falls back to Gauss-Newton for an iteration in which the result is not
+    /// positive definite (or this returns an error). It must not rely on state left by the
+    /// last [`eval`](Problem::eval): it may be called after evaluations at other points.
+    ///
+    /// # Errors
+    /// An [`EvalError`] for a numerical fault; the iteration then uses Gauss-Newton.
+    fn add_hessian(&mut self, x: &[f64], weights: &[f64], hessian: &mut [f64]) -> Result<(), EvalError> {
+        let _ = (x, weights, hessian);
+        Ok(())
+    }
+}

@@ -1,0 +1,668 @@
+//! The solve loop: projected, Levenberg-damped (Gauss-)Newton on the PHR augmented
+//! Lagrangian, with an Armijo line search, inside multiplier updates.
+//!
+//! With multipliers `λ` and penalty `μ`, the merit of one inner minimisation is
+//! ```text
+//! m(x) = cᵀx + Σ_res r_k² + Σ_eq (λ_k h_k + μ h_k²) + Σ_ineq (max(0, λ_k + 2μ g_k)² − λ_k²) / 4μ
+//!      = cᵀx + Σ_k φ_k(f_k(x))
+//! ```
+//! Each iteration solves, on the free variables `F` (those not held at a bound),
+//! ```text
+//! (Jᵀ diag(φ'') J + Σ_k φ'_k ∇²f_k + βI)_FF Δ_F = −(c + Jᵀφ')_F,   Δ_fixed = 0,
+//! ```
+//! with the second-order sum only when the problem provides it (and it is positive definite;
+//! otherwise that iteration is Gauss-Newton), then backtracks on `α` until
+//! `m(Π(x + αΔ)) ≤ m(x) + σ ∇mᵀ(Π(x + αΔ) − x)` (`Π` projects onto the box) — or, when the
+//! change of `m` is within its rounding noise, until the projected gradient decreases. The
+//! damping `β`
+//! shrinks after full steps and grows after backtracking or failed factorisations. After an
+//! inner minimisation the multipliers are updated, `λ_eq ← λ + 2μh`,
+//! `λ_ineq ← max(0, λ + 2μg)`, and `μ` grows when the violation did not shrink enough.
+
+use std::time::{Duration, Instant};
+
+use super::linalg::Cholesky;
+use super::structure::Structure;
+use super::{Dims, EvalError, NlpError, Problem, Settings};
+
+/// How a solve ended. A status, not an error: the iterate is always returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Status {
+    /// The projected Lagrangian gradient and the constraint violation are within tolerance.
+    Converged,
+    /// The iteration limit (Newton steps or outer iterations) was reached.
+    MaxIterations,
+    /// The time budget was spent; the current iterate is returned.
+    OutOfTime,
+    /// The violation stopped shrinking at the largest penalty: the constraints appear
+    /// inconsistent. The returned `x` is a (locally) least-violating point.
+    Infeasible,
+    /// The start point could not be evaluated, no positive-definite Newton matrix or descent
+    /// direction was found even at the largest damping, or the line search failed there.
+    NumericalFailure,
+}
+
+impl Status {
+    /// A lower-case name: `converged`, `max_iterations`, `out_of_time`, `infeasible`,
+    /// `numerical_failure`.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Converged => "converged",
+            Self::MaxIterations => "max_iterations",
+            Self::OutOfTime => "out_of_time",
+            Self::Infeasible => "infeasible",
+            Self::NumericalFailure => "numerical_failure",
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Statistics of one solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveStats {
+    /// How the solve ended.
+    pub status: Status,
+    /// Newton steps (each one factorisation attempt series and one line search).
+    pub iterations: usize,
+    /// Inner minimisations, each followed by a multiplier update (0 for a problem without
+    /// constraints).
+    pub outer_iterations: usize,
+    /// Calls of [`Problem::eval`].
+    pub evaluations: usize,
+    /// Objective `cᵀx + Σ r_i²` at the returned `x` (NaN if it could not be evaluated).
+    pub cost: f64,
+    /// `max(|h|∞, max(0, g)∞)` at the returned `x` (0 without constraints).
+    pub max_violation: f64,
+    /// `‖x − Π(x − ∇ℓ)‖∞`, the projected gradient of the Lagrangian
+    /// `ℓ = cᵀx + Σr² + λᵀ(h, g)` at the returned `x` and multipliers.
+    pub gradient_norm: f64,
+    /// Wall time of the solve.
+    pub time: Duration,
+}
+
+/// Relative rounding noise of the merit: when `|m(x⁺) − m(x)|` is below
+/// `MERIT_NOISE · max(1, |m|)` the Armijo comparison carries no information, and the line
+/// search accepts `x⁺` only if it lowers the projected gradient instead.
+const MERIT_NOISE: f64 = 16.0 * f64::EPSILON;
+
+/// Counters and adaptive parameters of one solve.
+#[derive(Debug)]
+struct Run {
+    start: Instant,
+    mu: f64,
+    damping: f64,
+    iterations: usize,
+    outer: usize,
+    evaluations: usize,
+}
+
+/// How one inner minimisation ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Inner {
+    Converged,
+    Stalled,
+    MaxIterations,
+    OutOfTime,
+    NumericalFailure,
+}
+
+/// The NLP solver, built once for a problem's dimensions and sparsity structure and then
+/// reused for every solve.
+///
+/// # Memory
+/// Every buffer (iterates, Jacobians, the Newton matrix, the factorisation and its
+/// workspace, the sparse symbolic analysis) is allocated in [`Solver::new`]; [`Solver::solve`]
+/// allocates nothing.
+///
+/// # Real-time
+/// Each solve is bounded by [`Settings::max_iterations`] Newton steps of at most
+/// [`Settings::max_line_search_steps`] evaluations each, and optionally by
+/// [`Settings::time_budget`].
+#[derive(Debug)]
+pub struct Solver {
+    settings: Settings,
+    structure: Structure,
+    cholesky: Cholesky,
+    cost: Vec<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    values: Vec<f64>,
+    jac: Vec<f64>,
+    x_trial: Vec<f64>,
+    values_trial: Vec<f64>,
+    jac_trial: Vec<f64>,
+    weight: Vec<f64>,
+    kappa: Vec<f64>,
+    grad: Vec<f64>,
+    grad_trial: Vec<f64>,
+    step: Vec<f64>,
+    fixed: Vec<bool>,
+    h_gn: Vec<f64>,
+    h_so: Vec<f64>,
+    k_vals: Vec<f64>,
+    multipliers: Vec<f64>,
+    /// The penalty `μ` the next solve starts with: part of the dual warm start.
+    penalty: f64,
+}
+
+impl Solver {
+    /// Builds a solver for `problem`'s dimensions and structure.
+    ///
+    /// # Errors
+    /// Invalid settings, an invalid structure (out of range, duplicate entries, no
+    /// variables), or a failed sparse symbolic analysis.
+    pub fn new<P: Problem + ?Sized>(problem: &P, settings: Settings) -> Result<Self, NlpError> {
+        settings.validate()?;
+        let structure = Structure::new(problem)?;
+        let dims = structure.dims();
+        let cholesky = Cholesky::new(structure.pattern(), settings.uses_dense(dims.vars))?;
+        let (n, rows) = (dims.vars, dims.rows());
+        let (nnz_j, nnz_k) = (structure.jacobian_nnz(), structure.pattern().nnz());
+        let mu_init = settings.mu_init;
+        Ok(Self {
+            settings,
+            cholesky,
+            cost: vec![0.0; n],
+            lower: vec![0.0; n],
+            upper: vec![0.0; n],
+            values: vec![0.0; rows],
+            jac: vec![0.0; nnz_j],
+            x_trial: vec![0.0; n],
+            values_trial: vec![0.0; rows],
+            jac_trial: vec![0.0; nnz_j],
+            weight: vec![0.0; rows],
+            kappa: vec![0.0; rows],
+            grad: vec![0.0; n],
+            grad_trial: vec![0.0; n],
+            step: vec![0.0; n],
+            fixed: vec![false; n],
+            h_gn: vec![0.0; nnz_k],
+            h_so: vec![0.0; structure.hessian_nnz()],
+            k_vals: vec![0.0; nnz_k],
+            multipliers: vec![0.0; dims.constraints()],
+            penalty: mu_init,
+            structure,
+        })
+    }
+
+    /// The dimensions this solver was built for.
+    #[must_use]
+    pub fn dims(&self) -> Dims {
+        self.structure.dims()
+    }
+
+    /// The settings in use.
+    #[must_use]
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// Replaces the settings; rebuilds the factorisation if the dense/sparse choice changes.
+    ///
+    /// # Errors
+    /// Invalid settings (the old ones are kept), or a failed sparse symbolic analysis.
+    pub fn set_settings(&mut self, settings: Settings) -> Result<(), NlpError> {
+        settings.validate()?;
+        let dense = settings.uses_dense(self.dims().vars);
+        if dense != self.cholesky.is_dense() {
+            self.cholesky = Cholesky::new(self.structure.pattern(), dense)?;
+        }
+        self.penalty = self.penalty.max(settings.mu_init).min(settings.mu_max);
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// Whether the Newton system is solved by the dense path.
+    #[must_use]
+    pub fn uses_dense(&self) -> bool {
+        self.cholesky.is_dense()
+    }
+
+    /// The Lagrange multipliers: equalities, then inequalities (each `≥ 0`). They persist
+    /// across solves as the dual warm start.
+    #[must_use]
+    pub fn multipliers(&self) -> &[f64] {
+        &self.multipliers
+    }
+
+    /// Sets the multipliers (equalities, then inequalities).
+    ///
+    /// # Errors
+    /// A wrong length, a non-finite value, or a negative inequality multiplier.
+    pub fn set_multipliers(&mut self, multipliers: &[f64]) -> Result<(), NlpError> {
+        check_len("multipliers", self.multipliers.len(), multipliers.len())?;
+        let eq = self.dims().equalities;
+        for (index, &l) in multipliers.iter().enumerate() {
+            if !l.is_finite() || (index >= eq && l < 0.0) {
+                return Err(NlpError::InvalidMultiplier { index });
+            }
+        }
+        self.multipliers.copy_from_slice(multipliers);
+        Ok(())
+    }
+
+    /// The penalty `μ` the next solve starts with. It persists across solves with the
+    /// multipliers (a warm-started solve needs few multiplier updates only if `μ` is not
+    /// reset), starting at [`Settings::mu_init`].
+    #[must_use]
+    pub fn penalty(&self) -> f64 {
+        self.penalty
+    }
+
+    /// Sets all multipliers to zero and the penalty to [`Settings::mu_init`] (a dual cold
+    /// start).
+    pub fn reset_multipliers(&mut self) {
+        self.multipliers.fill(0.0);
+        self.penalty = self.settings.mu_init;
+    }
+
+    /// Solves `problem` from `x`, overwriting `x` with the result. The multipliers and the
+    /// penalty start from their values after the previous solve (see
+    /// [`Solver::multipliers`], [`Solver::penalty`]); after an [`Status::Infeasible`] or
+    /// [`Status::NumericalFailure`] solve they are reset.
+    ///
+    /// # Errors
+    /// Only misuse: `problem`'s dimensions differ from those the solver was built for, `x`
+    /// has the wrong length or is not finite, the cost is not finite, or a lower bound
+    /// exceeds its upper bound. Non-convergence is a [`Status`], not an error.
+    ///
+    /// # Memory
+    /// Allocation-free.
+    pub fn solve<P: Problem + ?Sized>(&mut self, problem: &mut P, x: &mut [f64]) -> Result<SolveStats, NlpError> {
+        let start = Instant::now();
+        self.prepare(problem, x)?;
+        let mut run = Run {
+            start,
+            mu: self.penalty,
+            damping: self.settings.damping_init,
+            iterations: 0,
+            outer: 0,
+            evaluations: 1,
+        };
+        if evaluate(problem, x, &mut self.values, &mut self.jac).is_err() {
+            self.reset_multipliers();
+            return Ok(SolveStats {
+                status: Status::NumericalFailure,
+                iterations: 0,
+                outer_iterations: 0,
+                evaluations: 1,
+                cost: f64::NAN,
+                max_violation: f64::NAN,
+                gradient_norm: f64::NAN,
+                time: start.elapsed(),
+            });
+        }
+        let status = self.outer_loop(problem, x, &mut run);
+        let stats = self.stats(x, &run, status);
+        self.penalty = run.mu;
+        if matches!(status, Status::Infeasible | Status::NumericalFailure) {
+            self.reset_multipliers();
+        }
+        Ok(stats)
+    }
+
+    /// Checks the call, reads the cost and bounds, and projects `x` onto the box.
+    fn prepare<P: Problem + ?Sized>(&mut self, problem: &P, x: &mut [f64]) -> Result<(), NlpError> {
+        let dims = self.dims();
+        let got = problem.dims();
+        if got != dims {
+            return Err(NlpError::DimsMismatch { expected: dims, got });
+        }
+        check_len("x", dims.vars, x.len())?;
+        if let Some(index) = x.iter().position(|v| !v.is_finite()) {
+            return Err(NlpError::NotFinite { what: "x", index });
+        }
+        problem.linear_cost(&mut self.cost);
+        if let Some(index) = self.cost.iter().position(|v| !v.is_finite()) {
+            return Err(NlpError::NotFinite { what: "linear cost", index });
+        }
+        problem.bounds(&mut self.lower, &mut self.upper);
+        for (index, (&lower, &upper)) in self.lower.iter().zip(&self.upper).enumerate() {
+            // Also rejects NaN and an empty box at ±∞.
+            if !(lower <= upper && lower < f64::INFINITY && upper > f64::NEG_INFINITY) {
+                return Err(NlpError::InvalidBounds { index, lower, upper });
+            }
+        }
+        for ((v, &lo), &hi) in x.iter_mut().zip(&self.lower).zip(&self.upper) {
+            *v = project(*v, lo, hi);
+        }
+        Ok(())
+    }
+
+    /// Alternates inner minimisations and multiplier updates until a final status.
+    fn outer_loop<P: Problem + ?Sized>(&mut self, problem: &mut P, x: &mut [f64], run: &mut Run) -> Status {
+        let constrained = self.dims().constraints() > 0;
+        // The first outer iteration never raises μ: after a warm start the violation at the
+        // start point is already tiny, and comparing against it would ratchet μ up every solve.
+        let mut violation_prev = f64::INFINITY;
+        let mut stalled = 0;
+        loop {
+            let inner = self.minimise(problem, x, run);
+            match inner {
+                Inner::MaxIterations => return Status::MaxIterations,
+                Inner::OutOfTime => return Status::OutOfTime,
+                Inner::NumericalFailure => return Status::NumericalFailure,
+                Inner::Converged | Inner::Stalled => {}
+            }
+            if !constrained {
+                return if inner == Inner::Converged { Status::Converged } else { Status::NumericalFailure };
+            }
+            let violation = self.violation();
+            self.update_multipliers(run.mu);
+            run.outer += 1;
+            if inner == Inner::Converged && violation <= self.settings.constraint_tolerance {
+                return Status::Converged;
+            }
+            if run.outer >= self.settings.max_outer_iterations {
+                return Status::MaxIterations;
+            }
+            if violation > self.settings.violation_decrease * violation_prev {
+                if run.mu >= self.settings.mu_max {
+                    stalled = if violation >= 0.9 * violation_prev { stalled + 1 } else { 0 };
+                    if stalled >= self.settings.infeasible_outer_iterations {
+                        return Status::Infeasible;
+                    }
+                }
+                run.mu = (run.mu * self.settings.mu_increase).min(self.settings.mu_max);
+            } else {
+                stalled = 0;
+            }
+            violation_prev = violation;
+        }
+    }
+
+    /// Minimises the merit for fixed `λ`, `μ` from `x` (already evaluated into `values`).
+    fn minimise<P: Problem + ?Sized>(&mut self, problem: &mut P, x: &mut [f64], run: &mut Run) -> Inner {
+        let use_second_order = self.settings.use_second_order && !self.h_so.is_empty();
+        loop {
+            let merit = self.merit_weights(x, run.mu);
+            self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
+            let pg = projected_norm(x, &self.grad, &self.lower, &self.upper);
+            let scale = self.objective(x, &self.values).abs().max(1.0);
+            if pg <= self.settings.gradient_tolerance * scale {
+                return Inner::Converged;
+            }
+            if run.iterations >= self.settings.max_iterations {
+                return Inner::MaxIterations;
+            }
+            if let Some(budget) = self.settings.time_budget
+                && run.start.elapsed() >= budget
+            {
+                return Inner::OutOfTime;
+            }
+            run.iterations += 1;
+            self.mark_active(x, pg);
+            self.structure.gauss_newton(&self.kappa, &self.jac, &mut self.h_gn);
+            let exact = use_second_order && {
+                self.h_so.fill(0.0);
+                problem.add_hessian(x, &self.weight, &mut self.h_so).is_ok() && self.h_so.iter().all(|v| v.is_finite())
+            };
+            if !self.newton_step(exact, run) {
+                return Inner::NumericalFailure;
+            }
+            let longest = self.step.iter().fold(0.0_f64, |m, s| m.max(s.abs()));
+            if longest > self.settings.max_step {
+                let shrink = self.settings.max_step / longest;
+                self.step.iter_mut().for_each(|s| *s *= shrink);
+            }
+            match self.line_search(problem, x, merit, pg, run) {
+                Some((alpha, first_trial)) => {
+                    run.damping = if first_trial {
+                        (run.damping * self.settings.damping_decrease).max(self.settings.damping_min)
+                    } else {
+                        (run.damping * self.settings.damping_increase).min(self.settings.damping_max)
+                    };
+                    if alpha * longest.min(self.settings.max_step) <= self.settings.step_tolerance {
+                        return Inner::Converged;
+                    }
+                }
+                None => {
+                    run.damping *= self.settings.damping_increase;
+                    if run.damping > self.settings.damping_max {
+                        return Inner::Stalled;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Factorises the damped Newton matrix (exact if requested and positive definite, else
+    /// Gauss-Newton, raising the damping until it factorises) and solves for the step.
+    /// Returns false if no descent step exists up to the largest damping.
+    fn newton_step(&mut self, mut exact: bool, run: &mut Run) -> bool {
+        loop {
+            self.newton_matrix(exact, run.damping);
+            if self.cholesky.factorize(self.structure.pattern(), &self.k_vals).is_ok() {
+                for ((s, &g), &fixed) in self.step.iter_mut().zip(&self.grad).zip(&self.fixed) {
+                    *s = if fixed { 0.0 } else { -g };
+                }
+                self.cholesky.solve_in_place(&mut self.step);
+                let slope: f64 = self.step.iter().zip(&self.grad).map(|(s, g)| s * g).sum();
+                if slope < 0.0 && self.step.iter().all(|s| s.is_finite()) {
+                    return true;
+                }
+            }
+            if exact {
+                exact = false;
+                continue;
+            }
+            run.damping = (run.damping * self.settings.damping_increase).max(self.settings.damping_init);
+            if run.damping > self.settings.damping_max {
+                return false;
+            }
+        }
+    }
+
+    /// `K = H_GN (+ S) + βI`, with the rows and columns of fixed variables set to identity.
+    fn newton_matrix(&mut self, exact: bool, damping: f64) {
+        self.k_vals.copy_from_slice(&self.h_gn);
+        if exact {
+            self.structure.add_second_order(&self.h_so, &mut self.k_vals);
+        }
+        let pattern = self.structure.pattern();
+        for &d in pattern.diag() {
+            self.k_vals[d] += damping;
+        }
+        if self.fixed.iter().any(|&f| f) {
+            let (col_ptr, row_idx) = (pattern.col_ptr(), pattern.row_idx());
+            for (j, &fixed_j) in self.fixed.iter().enumerate() {
+                for slot in col_ptr[j]..col_ptr[j + 1] {
+                    let i = row_idx[slot];
+                    if fixed_j || self.fixed[i] {
+                        self.k_vals[slot] = if i == j { 1.0 } else { 0.0 };
+                    }
+                }
+            }
+        }
+    }
+
+    /// Backtracking Armijo search along the projected path `Π(x + αΔ)` (`pg`: the projected
+    /// gradient norm at `x`). On success `x`, `values` and `jac` hold the accepted point;
+    /// returns `(α, accepted at first trial)`.
+    fn line_search<P: Problem + ?Sized>(
+        &mut self,
+        problem: &mut P,
+        x: &mut [f64],
+        merit: f64,
+        pg: f64,
+        run: &mut Run,
+    ) -> Option<(f64, bool)> {
+        let noise = MERIT_NOISE * merit.abs().max(1.0);
+        let mut alpha = 1.0;
+        for trial in 0..self.settings.max_line_search_steps {
+            for i in 0..x.len() {
+                self.x_trial[i] = project(x[i] + alpha * self.step[i], self.lower[i], self.upper[i]);
+            }
+            run.evaluations += 1;
+            if evaluate(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial).is_ok() {
+                let m = self.merit(&self.x_trial, &self.values_trial, run.mu);
+                let slope: f64 =
+                    self.grad.iter().zip(self.x_trial.iter().zip(x.iter())).map(|(g, (xt, x0))| g * (xt - x0)).sum();
+                let accept = m <= merit + self.settings.armijo * slope
+                    || ((m - merit).abs() <= noise && self.trial_gradient_norm(run.mu) < pg);
+                if accept {
+                    x.copy_from_slice(&self.x_trial);
+                    std::mem::swap(&mut self.values, &mut self.values_trial);
+                    std::mem::swap(&mut self.jac, &mut self.jac_trial);
+                    return Some((alpha, trial == 0));
+                }
+            }
+            alpha *= self.settings.backtrack;
+        }
+        None
+    }
+
+    /// Holds at their bound the variables within the active-set tolerance whose gradient
+    /// points out of the box (`lo = hi` always).
+    fn mark_active(&mut self, x: &[f64], pg: f64) {
+        let eps = self.settings.active_set_tolerance.min(pg);
+        for i in 0..x.len() {
+            let (lo, hi, g) = (self.lower[i], self.upper[i], self.grad[i]);
+            self.fixed[i] = lo == hi || (x[i] - lo <= eps && g > 0.0) || (hi - x[i] <= eps && g < 0.0);
+        }
+    }
+
+    /// The merit at `x` with row values `values`.
+    fn merit(&self, x: &[f64], values: &[f64], mu: f64) -> f64 {
+        let dims = self.dims();
+        let (res, rest) = values.split_at(dims.residuals);
+        let (eq, ineq) = rest.split_at(dims.equalities);
+        let (l_eq, l_in) = self.multipliers.split_at(dims.equalities);
+        let linear: f64 = self.cost.iter().zip(x).map(|(c, x)| c * x).sum();
+        let squares: f64 = res.iter().map(|r| r * r).sum();
+        let equalities: f64 = eq.iter().zip(l_eq).map(|(h, l)| l * h + mu * h * h).sum();
+        let inequalities: f64 = ineq
+            .iter()
+            .zip(l_in)
+            .map(|(g, l)| {
+                let t = (l + 2.0 * mu * g).max(0.0);
+                (t * t - l * l) / (4.0 * mu)
+            })
+            .sum();
+        linear + squares + equalities + inequalities
+    }
+
+    /// Computes the merit at the current point and the row weights `w = φ'`, `κ = φ''`.
+    fn merit_weights(&mut self, x: &[f64], mu: f64) -> f64 {
+        row_weights(self.structure.dims(), &self.values, &self.multipliers, mu, &mut self.weight, &mut self.kappa);
+        self.merit(x, &self.values, mu)
+    }
+
+    /// The projected merit gradient at the line-search trial point (overwrites the row
+    /// weights, which the next iteration recomputes).
+    fn trial_gradient_norm(&mut self, mu: f64) -> f64 {
+        row_weights(
+            self.structure.dims(),
+            &self.values_trial,
+            &self.multipliers,
+            mu,
+            &mut self.weight,
+            &mut self.kappa,
+        );
+        self.structure.gradient(&self.cost, &self.weight, &self.jac_trial, &mut self.grad_trial);
+        projected_norm(&self.x_trial, &self.grad_trial, &self.lower, &self.upper)
+    }
+
+    /// `λ_eq ← λ + 2μh`, `λ_ineq ← max(0, λ + 2μg)` at the current point.
+    fn update_multipliers(&mut self, mu: f64) {
+        let dims = self.dims();
+        let constraints = &self.values[dims.residuals..];
+        for (k, (l, &v)) in self.multipliers.iter_mut().zip(constraints).enumerate() {
+            *l += 2.0 * mu * v;
+            if k >= dims.equalities {
+                *l = l.max(0.0);
+            }
+        }
+    }
+
+    /// `cᵀx + Σ r²`.
+    fn objective(&self, x: &[f64], values: &[f64]) -> f64 {
+        let linear: f64 = self.cost.iter().zip(x).map(|(c, x)| c * x).sum();
+        let squares: f64 = values[..self.dims().residuals].iter().map(|r| r * r).sum();
+        linear + squares
+    }
+
+    /// `max(|h|∞, max(0, g)∞)` at the current point.
+    fn violation(&self) -> f64 {
+        let dims = self.dims();
+        let (eq, ineq) = self.values[dims.residuals..].split_at(dims.equalities);
+        let worst_eq = eq.iter().fold(0.0_f64, |m, h| m.max(h.abs()));
+        ineq.iter().fold(worst_eq, |m, &g| m.max(g))
+    }
+
+    /// Final statistics, with the Lagrangian gradient at the current multipliers.
+    fn stats(&mut self, x: &[f64], run: &Run, status: Status) -> SolveStats {
+        let r = self.dims().residuals;
+        for k in 0..self.values.len() {
+            self.weight[k] = if k < r { 2.0 * self.values[k] } else { self.multipliers[k - r] };
+        }
+        self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
+        SolveStats {
+            status,
+            iterations: run.iterations,
+            outer_iterations: run.outer,
+            evaluations: run.evaluations,
+            cost: self.objective(x, &self.values),
+            max_violation: self.violation(),
+            gradient_norm: projected_norm(x, &self.grad, &self.lower, &self.upper),
+            time: run.start.elapsed(),
+        }
+    }
+}
+
+/// The merit's row derivatives at row values `values`: `w = φ'`, `κ = φ''` (`2r`, 2 for
+/// residuals; `λ + 2μh`, `2μ` for equalities; `max(0, λ + 2μg)` and `2μ` or 0 for
+/// inequalities).
+fn row_weights(dims: Dims, values: &[f64], multipliers: &[f64], mu: f64, weight: &mut [f64], kappa: &mut [f64]) {
+    let r = dims.residuals;
+    let e = r + dims.equalities;
+    for (k, ((&v, w), kk)) in values.iter().zip(weight.iter_mut()).zip(kappa.iter_mut()).enumerate() {
+        (*w, *kk) = if k < r {
+            (2.0 * v, 2.0)
+        } else if k < e {
+            (multipliers[k - r] + 2.0 * mu * v, 2.0 * mu)
+        } else {
+            let t = multipliers[k - r] + 2.0 * mu * v;
+            if t > 0.0 { (t, 2.0 * mu) } else { (0.0, 0.0) }
+        };
+    }
+}
+
+/// Evaluates `problem` and rejects non-finite output.
+fn evaluate<P: Problem + ?Sized>(
+    problem: &mut P,
+    x: &[f64],
+    values: &mut [f64],
+    jac: &mut [f64],
+) -> Result<(), EvalError> {
+    problem.eval(x, values, jac)?;
+    if values.iter().chain(jac.iter()).all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(EvalError("non-finite value or Jacobian entry"))
+    }
+}
+
+/// `v` clamped to `[lo, hi]` (never panics; `lo ≤ hi` is checked per solve).
+fn project(v: f64, lo: f64, hi: f64) -> f64 {
+    v.max(lo).min(hi)
+}
+
+/// `‖x − Π(x − g)‖∞`.
+fn projected_norm(x: &[f64], g: &[f64], lower: &[f64], upper: &[f64]) -> f64 {
+    let mut norm = 0.0_f64;
+    for i in 0..x.len() {
+        norm = norm.max((x[i] - project(x[i] - g[i], lower[i], upper[i])).abs());
+    }
+    norm
+}
+
+fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), NlpError> {
+    if expected == got { Ok(()) } else { Err(NlpError::WrongLength { what, expected, got }) }
+}

@@ -1,0 +1,174 @@
+//! The fixed sparsity structure of a problem and the index maps that assemble, per iteration,
+//! the gradient and the Newton matrix without any searching:
+//! ```text
+//! ∇m = c + Jᵀw,            H = Jᵀ diag(κ) J + S,
+//! ```
+//! where `w_k = φ'_k(f_k)` and `κ_k = φ''_k(f_k)` are the first and second derivatives of the
+//! merit's term for row `k` of `f = (r, h, g)`, and `S` holds the problem's optional exact
+//! second-order terms `Σ_k w_k ∇²f_k`. Row `k` with nonzero columns `c_1 < … < c_m`
+//! contributes `κ_k J_{k c_p} J_{k c_q}` to the upper-triangle entry `(c_p, c_q)`, `p ≤ q`;
+//! the slot of every such pair in the [`UpperPattern`] is computed once, here.
+
+use super::linalg::UpperPattern;
+use super::{Dims, NlpError, Problem};
+
+/// The structure of one problem: Jacobian entries by row, the Newton-matrix pattern and the
+/// slot maps into it.
+#[derive(Debug, Clone)]
+pub(crate) struct Structure {
+    dims: Dims,
+    /// Row of each Jacobian structure entry.
+    jac_row: Vec<usize>,
+    /// Column of each Jacobian structure entry.
+    jac_col: Vec<usize>,
+    /// `row_entries[row_ptr[k]..row_ptr[k+1]]`: the structure entries of row `k`, by column.
+    row_ptr: Vec<usize>,
+    row_entries: Vec<usize>,
+    /// `pair_slot[pair_ptr[k]..pair_ptr[k+1]]`: the Newton-matrix slot of every pair
+    /// `(p, q)`, `p ≤ q`, of row `k`'s entries, in the order `p = 0.., q = p..`.
+    pair_ptr: Vec<usize>,
+    pair_slot: Vec<usize>,
+    /// Newton-matrix slot of every declared Hessian entry.
+    hess_slot: Vec<usize>,
+    pattern: UpperPattern,
+}
+
+impl Structure {
+    /// Reads and checks the structure of `problem`.
+    ///
+    /// # Errors
+    /// An out-of-range or duplicate Jacobian entry, an out-of-range Hessian entry, or a
+    /// problem without variables.
+    pub(crate) fn new<P: Problem + ?Sized>(problem: &P) -> Result<Self, NlpError> {
+        let dims = problem.dims();
+        let (n, rows) = (dims.vars, dims.rows());
+        if n == 0 {
+            return Err(NlpError::NoVariables);
+        }
+        let jac = problem.jacobian_structure();
+        for (index, &(row, col)) in jac.iter().enumerate() {
+            if row >= rows || col >= n {
+                return Err(NlpError::JacobianEntryOutOfRange { index, row, col, rows, cols: n });
+            }
+        }
+        let hess = problem.hessian_structure();
+        for (index, &(row, col)) in hess.iter().enumerate() {
+            if row >= n || col >= n {
+                return Err(NlpError::HessianEntryOutOfRange { index, row, col, n });
+            }
+        }
+        let jac_row: Vec<usize> = jac.iter().map(|e| e.0).collect();
+        let jac_col: Vec<usize> = jac.iter().map(|e| e.1).collect();
+
+        // Group entries by row (counting sort), then sort each row by column.
+        let mut row_ptr = vec![0; rows + 1];
+        for &r in &jac_row {
+            row_ptr[r + 1] += 1;
+        }
+        for k in 0..rows {
+            row_ptr[k + 1] += row_ptr[k];
+        }
+        let mut fill = row_ptr.clone();
+        let mut row_entries = vec![0; jac.len()];
+        for (e, &r) in jac_row.iter().enumerate() {
+            row_entries[fill[r]] = e;
+            fill[r] += 1;
+        }
+        for k in 0..rows {
+            let entries = &mut row_entries[row_ptr[k]..row_ptr[k + 1]];
+            entries.sort_unstable_by_key(|&e| jac_col[e]);
+            if let Some(w) = entries.windows(2).find(|w| jac_col[w[0]] == jac_col[w[1]]) {
+                return Err(NlpError::DuplicateJacobianEntry { row: k, col: jac_col[w[0]] });
+            }
+        }
+
+        // The pattern: all pairs within each row, the declared Hessian entries, the diagonal.
+        let mut entries = Vec::new();
+        for k in 0..rows {
+            let cols = &row_entries[row_ptr[k]..row_ptr[k + 1]];
+            for (p, &ep) in cols.iter().enumerate() {
+                for &eq in &cols[p..] {
+                    entries.push((jac_col[ep], jac_col[eq]));
+                }
+            }
+        }
+        entries.extend_from_slice(&hess);
+        let pattern = UpperPattern::new(n, &mut entries);
+
+        let mut pair_ptr = Vec::with_capacity(rows + 1);
+        let mut pair_slot = Vec::new();
+        pair_ptr.push(0);
+        for k in 0..rows {
+            let cols = &row_entries[row_ptr[k]..row_ptr[k + 1]];
+            for (p, &ep) in cols.iter().enumerate() {
+                for &eq in &cols[p..] {
+                    pair_slot.push(slot_of(&pattern, jac_col[ep], jac_col[eq])?);
+                }
+            }
+            pair_ptr.push(pair_slot.len());
+        }
+        let hess_slot = hess.iter().map(|&(a, b)| slot_of(&pattern, a, b)).collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { dims, jac_row, jac_col, row_ptr, row_entries, pair_ptr, pair_slot, hess_slot, pattern })
+    }
+
+    /// The problem sizes this structure was built for.
+    pub(crate) fn dims(&self) -> Dims {
+        self.dims
+    }
+
+    /// Number of Jacobian structure entries.
+    pub(crate) fn jacobian_nnz(&self) -> usize {
+        self.jac_row.len()
+    }
+
+    /// Number of declared Hessian entries.
+    pub(crate) fn hessian_nnz(&self) -> usize {
+        self.hess_slot.len()
+    }
+
+    /// The Newton-matrix pattern.
+    pub(crate) fn pattern(&self) -> &UpperPattern {
+        &self.pattern
+    }
+
+    /// `grad = c + Jᵀ w`.
+    pub(crate) fn gradient(&self, c: &[f64], w: &[f64], jac: &[f64], grad: &mut [f64]) {
+        grad.copy_from_slice(c);
+        for ((&r, &col), &v) in self.jac_row.iter().zip(&self.jac_col).zip(jac) {
+            grad[col] += w[r] * v;
+        }
+    }
+
+    /// `h = Jᵀ diag(κ) J` in pattern order (rows with `κ_k = 0` are skipped).
+    pub(crate) fn gauss_newton(&self, kappa: &[f64], jac: &[f64], h: &mut [f64]) {
+        h.fill(0.0);
+        for (k, &kk) in kappa.iter().enumerate() {
+            if kk == 0.0 {
+                continue;
+            }
+            let entries = &self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]];
+            let mut slots = self.pair_slot[self.pair_ptr[k]..self.pair_ptr[k + 1]].iter();
+            for (p, &ep) in entries.iter().enumerate() {
+                let a = kk * jac[ep];
+                for &eq in &entries[p..] {
+                    if let Some(&s) = slots.next() {
+                        h[s] += a * jac[eq];
+                    }
+                }
+            }
+        }
+    }
+
+    /// `k += S`: adds the declared Hessian values `so` into the pattern values `k`.
+    pub(crate) fn add_second_order(&self, so: &[f64], k: &mut [f64]) {
+        for (&s, &v) in self.hess_slot.iter().zip(so) {
+            k[s] += v;
+        }
+    }
+}
+
+fn slot_of(pattern: &UpperPattern, i: usize, j: usize) -> Result<usize, NlpError> {
+    // Every pair was inserted into the pattern above, so this cannot fail; it is checked
+    // rather than unwrapped to keep the build path panic-free.
+    pattern.slot(i, j).ok_or(NlpError::Internal("pattern is missing an assembled entry"))
+}

@@ -1,0 +1,840 @@
+//! The compiled program: plain serde data, the contract between compiler and runtime.
+//!
+//! A [`Program`] holds the scene (a frame tree with joints and collision shapes), the
+//! configuration layout (robot joints in order, then manipulation DOFs), the sensed objects,
+//! the phases with their constraints (each a typed [`FeatureGraph`]), and the options. It is
+//! written by `secmpc compile` as JSON and can be loaded by a host that embeds only the
+//! runtime. [`Program::validate`] checks every index and every graph's types, so a hand-edited
+//! or corrupted file gives an error, never a panic later.
+//!
+//! Conventions: lengths in metres, angles in radians, times in seconds; quaternions are
+//! `[w, x, y, z]`; rotation matrices are stored column-major (`[r00, r10, r20, r01, ...]`).
+
+use serde::{Deserialize, Serialize};
+
+/// Version of this format; bumped on every incompatible change.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// A compiled skeleton, ready to be executed by the controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Program {
+    pub format_version: u32,
+    /// The root source file's name and a hash of all sources (FNV-1a, hex).
+    pub source: SourceInfo,
+    pub scene: Scene,
+    /// The robots, whose joints make up the configuration.
+    pub robots: Vec<Robot>,
+    /// The robot joints, in configuration order.
+    pub joints: Vec<Joint>,
+    /// Manipulation DOFs, following the joints in the configuration.
+    pub dofs: Vec<Dof>,
+    pub objects: Vec<Object>,
+    pub phases: Vec<Phase>,
+    /// `Some(k)`: phases `k..` repeat forever (a `repeat { }` skeleton).
+    pub repeat_from: Option<usize>,
+    pub options: Options,
+    /// Scripted perturbations for the built-in plant, by name.
+    #[serde(default)]
+    pub scenarios: Vec<Scenario>,
+}
+
+/// Where a program came from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SourceInfo {
+    pub root: String,
+    pub hash: String,
+}
+
+/// A place in the `.seq` sources, shown as `file:line:col`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SourceLoc {
+    pub file: String,
+    pub line: u32,
+    pub column: u32,
+}
+
+impl std::fmt::Display for SourceLoc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}:{}", self.file, self.line, self.column)
+    }
+}
+
+/// A rigid transform: translation [m] and unit quaternion `[w, x, y, z]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub translation: [f64; 3],
+    pub rotation: [f64; 4],
+}
+
+impl Pose {
+    /// The identity transform.
+    pub const IDENTITY: Pose = Pose { translation: [0.0; 3], rotation: [1.0, 0.0, 0.0, 0.0] };
+
+    /// A pure translation.
+    pub fn from_translation(t: [f64; 3]) -> Pose {
+        Pose { translation: t, rotation: [1.0, 0.0, 0.0, 0.0] }
+    }
+}
+
+/// The frame tree. `frames[0]` is the world; every frame's parent precedes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    pub frames: Vec<Frame>,
+}
+
+/// A robot: a model and the joints and frames it contributes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Robot {
+    pub name: String,
+    pub model: RobotModel,
+    /// The frame the robot is mounted on (its base link).
+    pub base_frame: usize,
+    /// Indices of its joints in `Program::joints`.
+    pub joints: Vec<usize>,
+}
+
+/// Where a robot's kinematics came from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum RobotModel {
+    /// A URDF file (path as written in the source).
+    Urdf { path: String },
+    /// A point on 1 to 3 prismatic joints along x, y, z.
+    Point { dim: u8 },
+    /// A quadrotor modelled as a point mass on three prismatic joints.
+    Quadrotor,
+}
+
+/// One frame of the tree. Its pose is `parent ∘ origin ∘ joint motion`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    /// `world`, `panda.hand`, `stick`, `red`, ...
+    pub name: String,
+    pub parent: Option<usize>,
+    /// Fixed transform from the parent frame (for an object: its initial pose in the world).
+    pub origin: Pose,
+    /// The joint that moves this frame relative to `origin`, as an index into `joints`.
+    pub joint: Option<usize>,
+    /// The object this frame is, as an index into `objects` (its pose is sensed).
+    pub object: Option<usize>,
+    /// Collision shapes, in this frame's coordinates.
+    pub shapes: Vec<Shape>,
+}
+
+/// A robot joint: one coordinate of the configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Joint {
+    /// `panda.joint1`, `bot.x`, ...
+    pub name: String,
+    pub kind: JointKind,
+    /// Unit axis in the joint frame (after `origin`).
+    pub axis: [f64; 3],
+    /// Position limits [rad or m]; infinite for continuous joints (`"inf"` in JSON).
+    #[serde(with = "ext_f64")]
+    pub lower: f64,
+    #[serde(with = "ext_f64")]
+    pub upper: f64,
+    /// Speed limit [rad/s or m/s]; infinite if unknown.
+    #[serde(with = "ext_f64")]
+    pub max_velocity: f64,
+    /// Home position, the target of the home pull in the waypoint problem.
+    pub home: f64,
+    /// The frame this joint moves.
+    pub frame: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointKind {
+    Revolute,
+    Continuous,
+    Prismatic,
+}
+
+/// A collision shape placed in its frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Shape {
+    pub geometry: Geometry,
+    pub origin: Pose,
+}
+
+/// Shape geometry. Capsules and cylinders lie along their local z axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Geometry {
+    Box { half_extents: [f64; 3] },
+    Sphere { radius: f64 },
+    Capsule { radius: f64, half_length: f64 },
+    Cylinder { radius: f64, half_length: f64 },
+}
+
+impl Geometry {
+    /// Full extents of the axis-aligned bounding box in the shape's frame [m].
+    pub fn size(&self) -> [f64; 3] {
+        match *self {
+            Geometry::Box { half_extents: h } => [2.0 * h[0], 2.0 * h[1], 2.0 * h[2]],
+            Geometry::Sphere { radius: r } => [2.0 * r; 3],
+            Geometry::Capsule { radius: r, half_length: h } => [2.0 * r, 2.0 * r, 2.0 * (h + r)],
+            Geometry::Cylinder { radius: r, half_length: h } => [2.0 * r, 2.0 * r, 2.0 * h],
+        }
+    }
+}
+
+/// A manipulation DOF: a decision variable shared by the waypoints, e.g. where a pushed object
+/// will end up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dof {
+    /// `push.place`, ...
+    pub name: String,
+    pub kind: DofKind,
+    /// Bounds per coordinate (infinite if none were declared).
+    #[serde(with = "ext_f64_vec")]
+    pub lower: Vec<f64>,
+    #[serde(with = "ext_f64_vec")]
+    pub upper: Vec<f64>,
+    /// The initial value, evaluated once on the first cycle (objects at their sensed poses,
+    /// robot at home). A pose DOF's coordinates are translation then rotation vector.
+    pub init: Option<FeatureGraph>,
+    pub at: SourceLoc,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DofKind {
+    Scalar,
+    Vec2,
+    Vec3,
+    /// Translation (3) and rotation vector (3).
+    Pose,
+}
+
+impl DofKind {
+    /// Number of coordinates in the configuration.
+    pub fn dim(self) -> usize {
+        match self {
+            DofKind::Scalar => 1,
+            DofKind::Vec2 => 2,
+            DofKind::Vec3 => 3,
+            DofKind::Pose => 6,
+        }
+    }
+
+    /// The value type a graph sees when it reads this DOF.
+    pub fn value_type(self) -> ValueType {
+        match self {
+            DofKind::Scalar => ValueType::Vec(1),
+            DofKind::Vec2 => ValueType::Vec(2),
+            DofKind::Vec3 => ValueType::Vec(3),
+            DofKind::Pose => ValueType::Pose,
+        }
+    }
+}
+
+/// A sensed object: its pose is an input refreshed every cycle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Object {
+    pub name: String,
+    pub frame: usize,
+    /// The pose declared in the source (the plant's initial pose; the controller uses sensing).
+    pub initial_pose: Pose,
+}
+
+/// One phase of the skeleton.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Phase {
+    /// `push.contact`, ...
+    pub name: String,
+    pub at: SourceLoc,
+    /// Constraints on the configuration at the end of the phase.
+    pub waypoint: Vec<Constraint>,
+    /// Constraints that hold throughout the phase.
+    pub running: Vec<Constraint>,
+    /// Soft costs on the waypoint: `weight · |graph|²`.
+    pub costs: Vec<Cost>,
+    /// How objects behave during this phase (from its start waypoint on).
+    pub modes: Vec<ModeChange>,
+    /// Emitted when the phase's waypoint is reached.
+    pub events: Vec<Event>,
+    /// Where backtracking out of this phase goes (default: the previous phase).
+    pub restart: Option<usize>,
+}
+
+/// A constraint `graph == 0` or `graph <= 0`, scaled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Constraint {
+    /// A label from the source, or a generated `phase/waypoint#1`.
+    pub name: String,
+    pub at: SourceLoc,
+    /// The source text of the constraint, for messages.
+    pub text: String,
+    pub kind: ConstraintKind,
+    pub graph: FeatureGraph,
+    /// Multiplies the residual in the solvers.
+    pub scale: f64,
+    /// Overrides the phase-management tolerance for this constraint (unscaled units).
+    pub tolerance: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConstraintKind {
+    /// `graph == 0`
+    Eq,
+    /// `graph <= 0` (element-wise)
+    Ineq,
+}
+
+/// A soft cost `weight · |graph|²` on a waypoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cost {
+    pub name: String,
+    pub at: SourceLoc,
+    pub graph: FeatureGraph,
+    pub weight: f64,
+}
+
+/// An object's mode from the start of a phase on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ModeChange {
+    pub object: usize,
+    pub mode: Mode,
+}
+
+/// How an object enters the waypoint problem (DESIGN §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Mode {
+    /// Rigidly attached to a frame; the relative pose is a decision variable.
+    Attached { frame: usize },
+    /// Sliding on a surface frame (or the world's xy plane): planar pose per waypoint.
+    Sliding { surface: Option<usize> },
+    /// Resting wherever the last waypoint put it.
+    Released,
+}
+
+/// An event the host acts on, e.g. `close(panda.hand)`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Event {
+    pub name: String,
+    pub frames: Vec<usize>,
+}
+
+/// Controller options from the `options { }` block; each has a documented default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Options {
+    /// α: weight of the integrated squared acceleration against total time [s³].
+    pub alpha: f64,
+    /// H: horizon of the short path [s].
+    pub horizon: f64,
+    /// Step of the short path [s].
+    pub step: f64,
+    /// ε: below this time to the next waypoint the timing is frozen [s].
+    pub cutoff: f64,
+    /// θ̂: tolerance of the waypoint check for phase progression (scaled residual units).
+    pub waypoint_tol: f64,
+    /// θ̄: tolerance of the running check for backtracking (scaled residual units).
+    pub running_tol: f64,
+    /// r: the start-state filter radius [joint-space norm].
+    pub filter_radius: f64,
+    /// Weight of the pull towards the home pose in the waypoint problem.
+    pub home_weight: f64,
+    /// Weight of the squared motion between consecutive waypoints.
+    pub motion_weight: f64,
+    /// τ_init: the duration a re-initialised phase is given [s].
+    pub tau_init: f64,
+    /// For a repeating skeleton: how many phases ahead the waypoint problem plans.
+    pub lookahead: usize,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            alpha: 1.0,
+            horizon: 1.0,
+            step: 0.1,
+            cutoff: 0.1,
+            waypoint_tol: 0.02,
+            running_tol: 0.05,
+            filter_radius: 0.02,
+            home_weight: 0.01,
+            motion_weight: 1.0,
+            tau_init: 1.0,
+            lookahead: 4,
+        }
+    }
+}
+
+/// A named list of scripted perturbations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scenario {
+    pub name: String,
+    pub events: Vec<ScenarioEvent>,
+}
+
+/// One scripted perturbation and what triggers it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioEvent {
+    pub trigger: Trigger,
+    pub action: Action,
+    pub at: SourceLoc,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Trigger {
+    /// At a simulated time [s].
+    Time { t: f64 },
+    /// When a phase is entered (the first time), after a delay [s].
+    Enter { phase: usize, delay: f64 },
+}
+
+/// What a scenario event does to the plant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Action {
+    /// Teleport an object to a pose.
+    Move { object: usize, pose: Pose },
+    /// Displace an object by a translation [m] and a yaw [rad].
+    Shift { object: usize, by: [f64; 3], yaw: f64 },
+    /// Take an object out of the scene (it is no longer sensed).
+    Remove { object: usize },
+    /// Put a removed object back at a pose.
+    Restore { object: usize, pose: Pose },
+    /// A joint-velocity impulse on the robot [rad/s or m/s per joint].
+    Shove { velocity: Vec<f64> },
+    /// Hold the robot still for a duration [s].
+    Hold { duration: f64 },
+    /// Random-walk an object's position with this standard deviation per second [m/√s].
+    Wander { object: usize, sigma: f64, duration: f64 },
+}
+
+/// A typed expression DAG: `nodes[i]` may only use nodes before it; `output` is the value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FeatureGraph {
+    pub nodes: Vec<Node>,
+    pub output: usize,
+}
+
+/// One operation of a feature graph with the indices of its arguments.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Node {
+    pub op: Op,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub args: Vec<usize>,
+}
+
+/// The type of a node's value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ValueType {
+    /// A vector of this many entries; `Vec(1)` is a scalar.
+    Vec(u8),
+    /// A rotation (3×3 orthonormal).
+    Rot,
+    /// A rigid transform (position and rotation).
+    Pose,
+}
+
+impl ValueType {
+    /// Number of stored values: n for vectors, 9 for rotations, 12 for poses.
+    pub fn storage(self) -> usize {
+        match self {
+            ValueType::Vec(n) => n as usize,
+            ValueType::Rot => 9,
+            ValueType::Pose => 12,
+        }
+    }
+
+    /// Rows of the Jacobian: n for vectors, 3 (angular) for rotations, 6 for poses.
+    pub fn tangent(self) -> usize {
+        match self {
+            ValueType::Vec(n) => n as usize,
+            ValueType::Rot => 3,
+            ValueType::Pose => 6,
+        }
+    }
+}
+
+/// The operations of a feature graph. The Jacobian of each is exact (see `feature`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "op")]
+pub enum Op {
+    /// A constant of the given type (`value` has `ty.storage()` entries).
+    Const { ty: ValueType, value: Vec<f64> },
+    /// World position of a frame's origin (vec3).
+    FramePos { frame: usize },
+    /// World orientation of a frame (rot).
+    FrameRot { frame: usize },
+    /// World pose of a frame (pose).
+    FramePose { frame: usize },
+    /// World linear velocity of a frame's origin (vec3); robot frames only.
+    FrameVel { frame: usize },
+    /// The current value of a DOF.
+    Dof { dof: usize },
+    /// Signed distance between the shapes of two frames (scalar, negative in penetration).
+    Distance { a: usize, b: usize },
+    /// a + b (same vector type).
+    Add,
+    /// a − b (same vector type).
+    Sub,
+    /// −a.
+    Neg,
+    /// s · a, with s scalar.
+    Scale,
+    /// a / s, with s scalar.
+    Div,
+    /// a · b.
+    Dot,
+    /// a × b (vec3).
+    Cross,
+    /// a.x b.y − a.y b.x (vec2 → scalar).
+    Cross2,
+    /// |a|.
+    Norm,
+    /// a / |a|.
+    Normalize,
+    /// Entry `index` of a vector.
+    Component { index: u8 },
+    /// A vector from scalars, or from a vec2 and a scalar (vec3).
+    Concat,
+    /// sin s.
+    Sin,
+    /// cos s.
+    Cos,
+    /// √s.
+    Sqrt,
+    /// R v.
+    RotApply,
+    /// Rᵀ.
+    RotTranspose,
+    /// R₁ R₂.
+    RotCompose,
+    /// Column `index` of R (the frame's x, y or z axis).
+    Axis { index: u8 },
+    /// Pose from position and rotation.
+    PoseMake,
+    /// Position of a pose.
+    PosePos,
+    /// Rotation of a pose.
+    PoseRot,
+    /// P₁ P₂.
+    PoseCompose,
+    /// P⁻¹.
+    PoseInverse,
+    /// P v = R v + p.
+    PoseApply,
+    /// Chordal difference of rotations, vec(R_a − R_b) (9 entries, column-major).
+    RotDiff,
+    /// Position difference then chordal rotation difference (12 entries).
+    PoseDiff,
+}
+
+/// Serde for an f64 that may be infinite: JSON numbers, or the strings `"inf"` / `"-inf"`.
+mod ext_f64 {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    pub(super) enum Repr {
+        Num(f64),
+        Text(String),
+    }
+
+    pub(super) fn from_repr<E: serde::de::Error>(r: Repr) -> Result<f64, E> {
+        match r {
+            Repr::Num(v) => Ok(v),
+            Repr::Text(t) if t == "inf" => Ok(f64::INFINITY),
+            Repr::Text(t) if t == "-inf" => Ok(f64::NEG_INFINITY),
+            Repr::Text(t) => Err(E::custom(format!("expected a number, \"inf\" or \"-inf\", found \"{t}\""))),
+        }
+    }
+
+    pub(super) fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else if *v > 0.0 {
+            s.serialize_str("inf")
+        } else {
+            s.serialize_str("-inf")
+        }
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        from_repr(Repr::deserialize(d)?)
+    }
+}
+
+/// [`ext_f64`] for vectors.
+mod ext_f64_vec {
+    use serde::ser::SerializeSeq;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    struct Item(f64);
+
+    impl serde::Serialize for Item {
+        fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            super::ext_f64::serialize(&self.0, s)
+        }
+    }
+
+    pub(super) fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        let mut seq = s.serialize_seq(Some(v.len()))?;
+        for x in v {
+            seq.serialize_element(&Item(*x))?;
+        }
+        seq.end()
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Vec::<super::ext_f64::Repr>::deserialize(d)?.into_iter().map(super::ext_f64::from_repr).collect()
+    }
+}
+
+/// A program that does not hang together: an index out of range or an ill-typed graph.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid program: {0}")]
+pub struct InvalidProgram(pub String);
+
+impl Program {
+    /// Reads a program from JSON and validates it.
+    ///
+    /// # Errors
+    /// Malformed JSON, a different format version, or an inconsistent program.
+    pub fn from_json(text: &str) -> Result<Program, InvalidProgram> {
+        let program: Program =
+            serde_json::from_str(text).map_err(|e| InvalidProgram(format!("malformed JSON: {e}")))?;
+        program.validate()?;
+        Ok(program)
+    }
+
+    /// The program as pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Number of configuration coordinates: joints, then DOF coordinates.
+    pub fn config_dim(&self) -> usize {
+        self.joints.len() + self.dofs.iter().map(|d| d.kind.dim()).sum::<usize>()
+    }
+
+    /// Checks every index and every graph, so the runtime can trust the program.
+    ///
+    /// # Errors
+    /// The first inconsistency found.
+    pub fn validate(&self) -> Result<(), InvalidProgram> {
+        let bad = |m: String| Err(InvalidProgram(m));
+        if self.format_version != FORMAT_VERSION {
+            return bad(format!("format version {} (this runtime reads {FORMAT_VERSION})", self.format_version));
+        }
+        let nf = self.scene.frames.len();
+        if nf == 0 || self.scene.frames[0].parent.is_some() {
+            return bad("frame 0 must be the world".into());
+        }
+        for (i, f) in self.scene.frames.iter().enumerate() {
+            if i > 0 && f.parent.is_none_or(|p| p >= i) {
+                return bad(format!("frame `{}` must have a parent that precedes it", f.name));
+            }
+            if f.joint.is_some_and(|j| j >= self.joints.len()) || f.object.is_some_and(|o| o >= self.objects.len()) {
+                return bad(format!("frame `{}` refers to a missing joint or object", f.name));
+            }
+            check_pose(&f.origin, &f.name)?;
+            for s in &f.shapes {
+                check_pose(&s.origin, &f.name)?;
+                check_geometry(&s.geometry, &f.name)?;
+            }
+        }
+        for (i, j) in self.joints.iter().enumerate() {
+            let norm = (j.axis[0].powi(2) + j.axis[1].powi(2) + j.axis[2].powi(2)).sqrt();
+            if j.frame >= nf || self.scene.frames[j.frame].joint != Some(i) {
+                return bad(format!("joint `{}` does not match its frame", j.name));
+            }
+            if (norm - 1.0).abs() > 1e-9 || !(j.lower <= j.upper) || j.home.is_nan() || !(j.max_velocity > 0.0) {
+                return bad(format!("joint `{}` has an invalid axis, limits or home", j.name));
+            }
+        }
+        for r in &self.robots {
+            if r.base_frame >= nf || r.joints.iter().any(|&j| j >= self.joints.len()) {
+                return bad(format!("robot `{}` refers to a missing frame or joint", r.name));
+            }
+        }
+        for (i, o) in self.objects.iter().enumerate() {
+            if o.frame >= nf || self.scene.frames[o.frame].object != Some(i) {
+                return bad(format!("object `{}` does not match its frame", o.name));
+            }
+        }
+        let ctx = GraphContext { frames: nf, dofs: &self.dofs };
+        for d in &self.dofs {
+            if d.lower.len() != d.kind.dim() || d.upper.len() != d.kind.dim() {
+                return bad(format!("dof `{}` has bounds of the wrong length", d.name));
+            }
+            if d.lower.iter().zip(&d.upper).any(|(l, u)| !(l <= u)) {
+                return bad(format!("dof `{}` has empty bounds", d.name));
+            }
+            if let Some(g) = &d.init {
+                let t = g.validate(&ctx).map_err(|e| InvalidProgram(format!("dof `{}` init: {e}", d.name)))?;
+                if t != d.kind.value_type() {
+                    return bad(format!("dof `{}` init has type {t:?}", d.name));
+                }
+            }
+        }
+        for p in &self.phases {
+            for c in p.waypoint.iter().chain(&p.running) {
+                let t = c.graph.validate(&ctx).map_err(|e| InvalidProgram(format!("constraint `{}`: {e}", c.name)))?;
+                if !matches!(t, ValueType::Vec(_)) {
+                    return bad(format!("constraint `{}` is not a vector residual", c.name));
+                }
+                if !(c.scale.is_finite() && c.scale > 0.0) || c.tolerance.is_some_and(|t| !(t > 0.0)) {
+                    return bad(format!("constraint `{}` has an invalid scale or tolerance", c.name));
+                }
+            }
+            for c in &p.costs {
+                let t = c.graph.validate(&ctx).map_err(|e| InvalidProgram(format!("cost `{}`: {e}", c.name)))?;
+                if !matches!(t, ValueType::Vec(_)) || !(c.weight >= 0.0) {
+                    return bad(format!("cost `{}` is not a weighted vector", c.name));
+                }
+            }
+            for m in &p.modes {
+                let frame_ok = match m.mode {
+                    Mode::Attached { frame } => frame < nf,
+                    Mode::Sliding { surface } => surface.is_none_or(|s| s < nf),
+                    Mode::Released => true,
+                };
+                if m.object >= self.objects.len() || !frame_ok {
+                    return bad(format!("phase `{}` has a mode with a missing object or frame", p.name));
+                }
+            }
+            if p.events.iter().any(|e| e.frames.iter().any(|&f| f >= nf)) {
+                return bad(format!("phase `{}` has an event with a missing frame", p.name));
+            }
+            if p.restart.is_some_and(|r| r >= self.phases.len()) {
+                return bad(format!("phase `{}` restarts at a missing phase", p.name));
+            }
+        }
+        if self.repeat_from.is_some_and(|r| r >= self.phases.len()) {
+            return bad("repeat_from is past the last phase".into());
+        }
+        Ok(())
+    }
+}
+
+fn check_pose(p: &Pose, what: &str) -> Result<(), InvalidProgram> {
+    let q = p.rotation;
+    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    if p.translation.iter().chain(&q).any(|v| !v.is_finite()) || (n - 1.0).abs() > 1e-6 {
+        return Err(InvalidProgram(format!("`{what}` has a non-finite pose or a non-unit quaternion")));
+    }
+    Ok(())
+}
+
+fn check_geometry(g: &Geometry, what: &str) -> Result<(), InvalidProgram> {
+    let ok = match *g {
+        Geometry::Box { half_extents: h } => h.iter().all(|v| v.is_finite() && *v > 0.0),
+        Geometry::Sphere { radius } => radius.is_finite() && radius > 0.0,
+        Geometry::Capsule { radius, half_length } | Geometry::Cylinder { radius, half_length } => {
+            radius.is_finite() && radius > 0.0 && half_length.is_finite() && half_length >= 0.0
+        }
+    };
+    if ok { Ok(()) } else { Err(InvalidProgram(format!("`{what}` has an invalid shape"))) }
+}
+
+/// What a graph may refer to.
+struct GraphContext<'a> {
+    frames: usize,
+    dofs: &'a [Dof],
+}
+
+impl FeatureGraph {
+    /// Checks arguments and types of every node; returns the output type.
+    fn validate(&self, ctx: &GraphContext<'_>) -> Result<ValueType, String> {
+        let mut types = Vec::with_capacity(self.nodes.len());
+        for (i, n) in self.nodes.iter().enumerate() {
+            if n.args.iter().any(|&a| a >= i) {
+                return Err(format!("node {i} uses a later node"));
+            }
+            let args: Vec<ValueType> = n.args.iter().map(|&a| types[a]).collect();
+            let t = node_type(&n.op, &args, ctx)
+                .ok_or_else(|| format!("node {i} ({:?}) is ill-typed for {args:?}", n.op))?;
+            types.push(t);
+        }
+        types.get(self.output).copied().ok_or_else(|| "output out of range".to_string())
+    }
+
+    /// The type of every node (the graph must be valid).
+    pub fn node_types(&self, dofs: &[Dof]) -> Vec<ValueType> {
+        let ctx = GraphContext { frames: usize::MAX, dofs };
+        let mut types: Vec<ValueType> = Vec::with_capacity(self.nodes.len());
+        for n in &self.nodes {
+            let args: Vec<ValueType> = n.args.iter().map(|&a| types[a]).collect();
+            types.push(node_type(&n.op, &args, &ctx).unwrap_or(ValueType::Vec(1)));
+        }
+        types
+    }
+}
+
+/// The result type of an operation on arguments of the given types, or `None` if ill-typed.
+/// Index arguments (frames, DOFs) are not checked here; leaves other than `Dof` have fixed
+/// types, and a `Dof` leaf's type depends on the program (see [`DofKind::value_type`]).
+pub fn result_type(op: &Op, args: &[ValueType]) -> Option<ValueType> {
+    use ValueType::{Pose as P, Rot as R, Vec as V};
+    Some(match (op, args) {
+        (Op::Const { ty, value }, []) => {
+            let ok =
+                value.len() == ty.storage() && value.iter().all(|v| v.is_finite()) && matches!(ty, V(1..=12) | R | P);
+            if !ok {
+                return None;
+            }
+            *ty
+        }
+        (Op::FramePos { .. } | Op::FrameVel { .. }, []) => V(3),
+        (Op::FrameRot { .. }, []) => R,
+        (Op::FramePose { .. }, []) => P,
+        (Op::Distance { a, b }, []) if a != b => V(1),
+        (Op::Add | Op::Sub, [V(a), V(b)]) if a == b => V(*a),
+        (Op::Neg, [V(a)]) => V(*a),
+        (Op::Scale, [V(1), V(a)]) => V(*a),
+        (Op::Div, [V(a), V(1)]) => V(*a),
+        (Op::Dot, [V(a), V(b)]) if a == b => V(1),
+        (Op::Cross, [V(3), V(3)]) => V(3),
+        (Op::Cross2, [V(2), V(2)]) => V(1),
+        (Op::Norm, [V(_)]) => V(1),
+        (Op::Normalize, [V(a)]) => V(*a),
+        (Op::Component { index }, [V(a)]) if index < a => V(1),
+        (Op::Concat, parts) if !parts.is_empty() && parts.iter().all(|p| matches!(p, V(_))) => {
+            let n: usize = parts.iter().map(|p| p.storage()).sum();
+            if n > 12 {
+                return None;
+            }
+            V(n as u8)
+        }
+        (Op::Sin | Op::Cos | Op::Sqrt, [V(1)]) => V(1),
+        (Op::RotApply, [R, V(3)]) => V(3),
+        (Op::RotTranspose, [R]) => R,
+        (Op::RotCompose, [R, R]) => R,
+        (Op::Axis { index }, [R]) if *index < 3 => V(3),
+        (Op::PoseMake, [V(3), R]) => P,
+        (Op::PosePos, [P]) => V(3),
+        (Op::PoseRot, [P]) => R,
+        (Op::PoseCompose, [P, P]) => P,
+        (Op::PoseInverse, [P]) => P,
+        (Op::PoseApply, [P, V(3)]) => V(3),
+        (Op::RotDiff, [R, R]) => V(9),
+        (Op::PoseDiff, [P, P]) => V(12),
+        _ => return None,
+    })
+}
+
+/// [`result_type`] with the indices checked against the program.
+fn node_type(op: &Op, args: &[ValueType], ctx: &GraphContext<'_>) -> Option<ValueType> {
+    match *op {
+        Op::FramePos { frame } | Op::FrameVel { frame } | Op::FrameRot { frame } | Op::FramePose { frame }
+            if frame >= ctx.frames =>
+        {
+            None
+        }
+        Op::Distance { a, b } if a >= ctx.frames || b >= ctx.frames => None,
+        Op::Dof { dof } if args.is_empty() => ctx.dofs.get(dof).map(|d| d.kind.value_type()),
+        Op::Dof { .. } => None,
+        _ => result_type(op, args),
+    }
+}

@@ -1,0 +1,334 @@
+//! Public-API tests of the NLP core: the augmented Lagrangian, bounds, the second-order hook,
+//! limits and statuses, dense vs sparse, warm starts, and misuse errors. Known solutions are
+//! derived by hand (Lagrange conditions) or checked through independently computed KKT
+//! conditions.
+
+mod common;
+
+use std::time::Duration;
+
+use common::{Affine, Cubic, Log, assert_close, rng};
+use rand::RngExt;
+use secmpc_runtime::nlp::{Dims, EvalError, LinearSolver, NlpError, Problem, Settings, Solver, Status};
+
+fn solve(problem: &mut Affine, x: &mut [f64], settings: Settings) -> (secmpc_runtime::nlp::SolveStats, Solver) {
+    let mut solver = Solver::new(problem, settings).expect("valid problem");
+    let stats = solver.solve(problem, x).expect("valid call");
+    (stats, solver)
+}
+
+/// `min |x − (1, 2, 3)|²  s.t.  x₀ + x₁ + x₂ = 3`: `x = (0, 1, 2)`, and from
+/// `2(x − p) + λ·1 = 0` the multiplier `λ = 2`.
+#[test]
+fn equality_constrained_quadratic() {
+    let mut p = Affine::new(3);
+    for (i, target) in [1.0, 2.0, 3.0].into_iter().enumerate() {
+        let mut row = vec![0.0; 3];
+        row[i] = 1.0;
+        p.residuals.push((row, target));
+    }
+    p.equalities.push((vec![1.0, 1.0, 1.0], 3.0));
+    let mut x = [5.0, -4.0, 0.0];
+    let (stats, solver) = solve(&mut p, &mut x, Settings::default());
+    assert_eq!(stats.status, Status::Converged);
+    for (xi, e) in x.iter().zip([0.0, 1.0, 2.0]) {
+        assert_close(e, *xi, 0.0, 1e-8, "x");
+    }
+    assert_close(2.0, solver.multipliers()[0], 1e-7, 0.0, "λ");
+    assert!(stats.max_violation <= 1e-8);
+    assert_close(3.0, stats.cost, 1e-7, 0.0, "cost |x − p|² = 3");
+}
+
+/// `min (x₀ − 2)² + (x₁ − 1)²  s.t.  x₀ + x₁ ≤ 1 (active), x₀ − x₁ ≤ 5 (inactive)`: the
+/// projection `x = (1, 0)` with `λ = 2` and `0`.
+#[test]
+fn active_and_inactive_inequalities() {
+    let mut p = Affine::new(2);
+    p.residuals.push((vec![1.0, 0.0], 2.0));
+    p.residuals.push((vec![0.0, 1.0], 1.0));
+    p.inequalities.push((vec![1.0, 1.0], 1.0));
+    p.inequalities.push((vec![1.0, -1.0], 5.0));
+    let mut x = [0.0, 0.0];
+    let (stats, solver) = solve(&mut p, &mut x, Settings::default());
+    assert_eq!(stats.status, Status::Converged);
+    assert_close(1.0, x[0], 0.0, 1e-8, "x₀");
+    assert_close(0.0, x[1], 0.0, 1e-8, "x₁");
+    assert_close(2.0, solver.multipliers()[0], 1e-7, 0.0, "active λ");
+    assert_eq!(solver.multipliers()[1], 0.0, "inactive λ is exactly 0");
+}
+
+/// `min (x₀ − 3)² + x₁ + (x₂ − 0.5)²` on `x₀ ≤ 1`, `x₁ ∈ [−2, 5]`, `x₂ ∈ [0, 1]`:
+/// `x = (1, −2, 0.5)`: one bound active through a residual, one through the linear cost, one
+/// inactive.
+#[test]
+fn active_bounds() {
+    let mut p = Affine::new(3);
+    p.residuals.push((vec![1.0, 0.0, 0.0], 3.0));
+    p.residuals.push((vec![0.0, 0.0, 1.0], 0.5));
+    p.cost = vec![0.0, 1.0, 0.0];
+    p.lower = vec![f64::NEG_INFINITY, -2.0, 0.0];
+    p.upper = vec![1.0, 5.0, 1.0];
+    let mut x = [7.0, 4.0, 0.9]; // outside the box: projected first
+    let (stats, _) = solve(&mut p, &mut x, Settings::default());
+    assert_eq!(stats.status, Status::Converged);
+    assert_eq!(x[0], 1.0);
+    assert_eq!(x[1], -2.0);
+    assert_close(0.5, x[2], 0.0, 1e-9, "free variable");
+    assert_close(4.0 - 2.0, stats.cost, 1e-9, 0.0, "cost");
+    assert!(stats.gradient_norm <= 1e-9);
+}
+
+/// `x ≤ 0` and `x ≥ 1` cannot both hold.
+#[test]
+fn inconsistent_inequalities_are_infeasible() {
+    let mut p = Affine::new(1);
+    p.residuals.push((vec![1.0], 0.3));
+    p.inequalities.push((vec![1.0], 0.0)); // x ≤ 0
+    p.inequalities.push((vec![-1.0], -1.0)); // 1 − x ≤ 0
+    let mut x = [0.0];
+    let (stats, solver) = solve(&mut p, &mut x, Settings::default());
+    assert_eq!(stats.status, Status::Infeasible, "{stats:?}");
+    assert!(stats.max_violation > 0.4, "the violation is at least 1/2 at best");
+    assert_close(0.5, x[0], 0.0, 1e-3, "least-violating point");
+    assert_eq!(solver.multipliers(), &[0.0, 0.0], "reset after an infeasible solve");
+    // Likewise for inconsistent equalities.
+    let mut q = Affine::new(2);
+    q.equalities.push((vec![1.0, 1.0], 1.0));
+    q.equalities.push((vec![1.0, 1.0], 2.0));
+    let mut x = [0.0, 0.0];
+    assert_eq!(solve(&mut q, &mut x, Settings::default()).0.status, Status::Infeasible);
+}
+
+/// A random sparse convex problem with equalities, inequalities and bounds: the dense and
+/// sparse paths agree, and the KKT conditions hold with the returned multipliers (checked
+/// here from the problem data).
+#[test]
+fn dense_and_sparse_paths_agree_and_satisfy_kkt() {
+    let mut r = rng(2024);
+    let n = 30;
+    let mut p = Affine::new(n);
+    // Feasible by construction: the constraints hold at a point inside the box.
+    let feasible: Vec<f64> = (0..n).map(|_| r.random_range(-0.4..=0.4)).collect();
+    let row = |r: &mut rand::rngs::StdRng, nnz: usize, slack: f64| {
+        let mut a = vec![0.0; n];
+        for _ in 0..nnz {
+            a[r.random_range(0..n)] = r.random_range(-1.0..=1.0);
+        }
+        let at: f64 = a.iter().zip(&feasible).map(|(a, x)| a * x).sum();
+        (a, at + slack)
+    };
+    p.residuals = (0..40).map(|_| row(&mut r, 4, 1.0)).collect();
+    p.equalities = (0..5).map(|_| row(&mut r, 4, 0.0)).collect();
+    p.inequalities = (0..10).map(|_| row(&mut r, 4, 0.05)).collect();
+    p.cost = (0..n).map(|_| r.random_range(-0.2..=0.2)).collect();
+    p.lower = vec![-0.5; n];
+    p.upper = vec![0.5; n];
+    let mut results = Vec::new();
+    for linear_solver in [LinearSolver::Dense, LinearSolver::Sparse] {
+        let mut x = vec![0.0; n];
+        let settings = Settings { linear_solver, ..Default::default() };
+        let (stats, solver) = solve(&mut p, &mut x, settings);
+        assert_eq!(stats.status, Status::Converged, "{linear_solver:?}: {stats:?}");
+        assert_eq!(solver.uses_dense(), linear_solver == LinearSolver::Dense);
+        results.push((x, solver.multipliers().to_vec()));
+    }
+    for (a, b) in results[0].0.iter().zip(&results[1].0) {
+        assert_close(*a, *b, 0.0, 1e-9, "x dense vs sparse");
+    }
+    // KKT: ∇f + Eᵀλ + Gᵀν projected on the box is 0, g ≤ 0, ν ≥ 0, ν g = 0, h = 0.
+    let (x, l) = &results[1];
+    let dot = |a: &[f64], x: &[f64]| a.iter().zip(x).map(|(a, x)| a * x).sum::<f64>();
+    let mut grad = p.cost.clone();
+    for (a, b) in &p.residuals {
+        let rv = dot(a, x) - b;
+        grad.iter_mut().zip(a).for_each(|(g, a)| *g += 2.0 * rv * a);
+    }
+    for ((a, e), lam) in p.equalities.iter().zip(l) {
+        assert!((dot(a, x) - e).abs() <= 1e-8, "h = 0");
+        grad.iter_mut().zip(a).for_each(|(g, a)| *g += lam * a);
+    }
+    for ((a, q), nu) in p.inequalities.iter().zip(&l[5..]) {
+        let gv = dot(a, x) - q;
+        assert!(gv <= 1e-8 && *nu >= 0.0 && (nu * gv).abs() <= 1e-8, "complementarity");
+        grad.iter_mut().zip(a).for_each(|(g, a)| *g += nu * a);
+    }
+    for (i, g) in grad.iter().enumerate() {
+        let projected = x[i] - (x[i] - g).clamp(-0.5, 0.5);
+        assert!(projected.abs() <= 1e-8, "stationarity at {i}: {projected}");
+    }
+}
+
+/// The root of `x³ − 2x − 2` by bisection.
+fn cubic_root() -> f64 {
+    let (mut a, mut b) = (1.0_f64, 2.0_f64);
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if m * m * m - 2.0 * m - 2.0 > 0.0 {
+            b = m;
+        } else {
+            a = m;
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// On a nonzero-residual problem exact Newton (through the hook) needs fewer iterations than
+/// Gauss-Newton; from a point where the exact Hessian is indefinite it falls back to
+/// Gauss-Newton and still converges.
+#[test]
+fn second_order_hook_gives_exact_newton_with_fallback() {
+    let root = cubic_root();
+    let run = |exact: bool, x0: f64| {
+        let mut p = Cubic { exact };
+        let mut solver = Solver::new(&p, Settings::default()).expect("valid");
+        let mut x = [x0];
+        let stats = solver.solve(&mut p, &mut x).expect("valid");
+        assert_eq!(stats.status, Status::Converged);
+        assert_close(root, x[0], 1e-10, 0.0, "minimiser");
+        stats.iterations
+    };
+    let (gn, newton) = (run(false, 3.0), run(true, 3.0));
+    assert!(newton < gn, "exact {newton} vs Gauss-Newton {gn}");
+    run(true, 0.1); // f''(0.1) < 0
+    // With the hook disabled by the settings, the exact problem behaves like Gauss-Newton.
+    let mut p = Cubic { exact: true };
+    let settings = Settings { use_second_order: false, ..Default::default() };
+    let mut solver = Solver::new(&p, settings).expect("valid");
+    let mut x = [3.0];
+    assert_eq!(solver.solve(&mut p, &mut x).expect("valid").iterations, gn);
+}
+
+#[test]
+fn evaluation_errors_are_backtracked_or_reported() {
+    // From x = 10 the Gauss-Newton step lands at x < 0, where eval fails: backtrack.
+    let mut p = Log;
+    let mut solver = Solver::new(&p, Settings::default()).expect("valid");
+    let mut x = [10.0];
+    let stats = solver.solve(&mut p, &mut x).expect("valid");
+    assert_eq!(stats.status, Status::Converged);
+    assert_close(std::f64::consts::E, x[0], 1e-10, 0.0, "x = e");
+    // At the start point it is a status, not an error or a panic.
+    let mut x = [-1.0];
+    let stats = solver.solve(&mut p, &mut x).expect("valid");
+    assert_eq!(stats.status, Status::NumericalFailure);
+    assert!(stats.cost.is_nan());
+}
+
+#[test]
+fn warm_started_duals_need_fewer_iterations() {
+    let mut p = Affine::new(3);
+    for (i, t) in [1.0, 2.0, 3.0].into_iter().enumerate() {
+        let mut row = vec![0.0; 3];
+        row[i] = 1.0;
+        p.residuals.push((row, t));
+    }
+    p.equalities.push((vec![1.0, 2.0, 0.5], 1.0));
+    p.inequalities.push((vec![1.0, -1.0, 1.0], -0.5));
+    let mut solver = Solver::new(&p, Settings::default()).expect("valid");
+    let mut x = [0.0; 3];
+    let cold = solver.solve(&mut p, &mut x).expect("valid");
+    assert_eq!(cold.status, Status::Converged);
+    assert!(cold.outer_iterations >= 2);
+    let duals = solver.multipliers().to_vec();
+    // Small change of the data; re-solve from the old primal-dual point.
+    p.residuals[0].1 = 1.01;
+    let mut y = x;
+    let warm = solver.solve(&mut p, &mut y).expect("valid");
+    assert_eq!(warm.status, Status::Converged);
+    solver.reset_multipliers();
+    assert_eq!(solver.penalty(), Settings::default().mu_init);
+    let mut z = x;
+    let recold = solver.solve(&mut p, &mut z).expect("valid");
+    assert!(warm.iterations < recold.iterations, "warm {} vs cold duals {}", warm.iterations, recold.iterations);
+    assert!(warm.outer_iterations < recold.outer_iterations);
+    for (a, b) in y.iter().zip(&z) {
+        assert_close(*a, *b, 0.0, 1e-8, "same solution");
+    }
+    // Multipliers can be written back.
+    solver.set_multipliers(&duals).expect("valid");
+    assert_eq!(solver.multipliers(), &duals[..]);
+    assert!(solver.set_multipliers(&[1.0, -1.0]).is_err(), "negative inequality multiplier");
+    assert!(solver.set_multipliers(&[1.0]).is_err(), "wrong length");
+    assert!(solver.set_multipliers(&[f64::NAN, 0.0]).is_err());
+}
+
+#[test]
+fn iteration_and_time_limits_are_statuses() {
+    let mut p = Log;
+    let settings = Settings { max_iterations: 1, ..Default::default() };
+    let mut solver = Solver::new(&p, settings).expect("valid");
+    let mut x = [10.0];
+    let stats = solver.solve(&mut p, &mut x).expect("valid");
+    assert_eq!(stats.status, Status::MaxIterations);
+    assert_eq!(stats.iterations, 1);
+    assert!(x[0] > 0.0 && x[0] != 10.0, "the iterate moved and is returned");
+    let settings = Settings { time_budget: Some(Duration::from_nanos(1)), ..Default::default() };
+    let mut solver = Solver::new(&p, settings).expect("valid");
+    let mut x = [10.0];
+    let stats = solver.solve(&mut p, &mut x).expect("valid");
+    assert_eq!(stats.status, Status::OutOfTime);
+    assert_eq!(x, [10.0]);
+}
+
+struct Bad {
+    structure: Vec<(usize, usize)>,
+    hessian: Vec<(usize, usize)>,
+    vars: usize,
+}
+
+impl Problem for Bad {
+    fn dims(&self) -> Dims {
+        Dims { vars: self.vars, residuals: 2, equalities: 0, inequalities: 0 }
+    }
+    fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+        self.structure.clone()
+    }
+    fn hessian_structure(&self) -> Vec<(usize, usize)> {
+        self.hessian.clone()
+    }
+    fn eval(&mut self, _: &[f64], _: &mut [f64], _: &mut [f64]) -> Result<(), EvalError> {
+        Ok(())
+    }
+}
+
+#[test]
+fn misuse_is_an_error() {
+    let bad = |structure: Vec<(usize, usize)>, hessian: Vec<(usize, usize)>, vars: usize| {
+        Solver::new(&Bad { structure, hessian, vars }, Settings::default()).err()
+    };
+    assert!(matches!(bad(vec![(2, 0)], vec![], 2), Some(NlpError::JacobianEntryOutOfRange { .. })));
+    assert!(matches!(bad(vec![(0, 2)], vec![], 2), Some(NlpError::JacobianEntryOutOfRange { .. })));
+    assert!(matches!(bad(vec![(0, 1), (0, 1)], vec![], 2), Some(NlpError::DuplicateJacobianEntry { row: 0, col: 1 })));
+    assert!(matches!(bad(vec![(0, 1)], vec![(0, 5)], 2), Some(NlpError::HessianEntryOutOfRange { .. })));
+    assert!(matches!(bad(vec![], vec![], 0), Some(NlpError::NoVariables)));
+    assert!(bad(vec![(0, 1), (1, 0)], vec![(1, 0), (0, 1)], 2).is_none(), "valid structure");
+    let settings = Settings { armijo: 0.7, ..Default::default() };
+    assert!(matches!(Solver::new(&Log, settings), Err(NlpError::InvalidSetting { name: "armijo", .. })));
+
+    let mut p = Affine::new(2);
+    p.residuals.push((vec![1.0, 1.0], 1.0));
+    let mut solver = Solver::new(&p, Settings::default()).expect("valid");
+    assert!(matches!(solver.solve(&mut p, &mut [0.0; 3]), Err(NlpError::WrongLength { .. })));
+    assert!(matches!(solver.solve(&mut p, &mut [0.0, f64::NAN]), Err(NlpError::NotFinite { .. })));
+    let mut wider = Affine::new(3);
+    wider.residuals.push((vec![1.0, 1.0, 1.0], 1.0));
+    assert!(matches!(solver.solve(&mut wider, &mut [0.0; 3]), Err(NlpError::DimsMismatch { .. })));
+    p.lower = vec![1.0, 0.0];
+    p.upper = vec![0.0, 0.0];
+    assert!(matches!(solver.solve(&mut p, &mut [0.0; 2]), Err(NlpError::InvalidBounds { index: 0, .. })));
+    p.lower = vec![0.0, f64::NAN];
+    assert!(matches!(solver.solve(&mut p, &mut [0.0; 2]), Err(NlpError::InvalidBounds { index: 1, .. })));
+    p.lower = vec![0.0, 0.0];
+    p.cost = vec![f64::INFINITY, 0.0];
+    assert!(matches!(solver.solve(&mut p, &mut [0.0; 2]), Err(NlpError::NotFinite { .. })));
+    // Switching the linear-algebra path after building.
+    p.cost = vec![0.0, 0.0];
+    p.lower = vec![f64::NEG_INFINITY; 2];
+    p.upper = vec![f64::INFINITY; 2];
+    assert!(solver.uses_dense());
+    solver.set_settings(Settings { linear_solver: LinearSolver::Sparse, ..Default::default() }).expect("valid");
+    assert!(!solver.uses_dense());
+    let mut x = [0.3, 0.0];
+    assert_eq!(solver.solve(&mut p, &mut x).expect("valid").status, Status::Converged);
+    assert_close(1.0, x[0] + x[1], 0.0, 1e-9, "x₀ + x₁ = 1");
+}

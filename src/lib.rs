@@ -1,0 +1,62 @@
+//! secmpc: Sequence-of-Constraints MPC as a language, a compiler and a runtime.
+//!
+//! This facade ties the crates together: [`loader`] reads `.seq` files with the embedded
+//! standard library, [`compile_file`] turns one into a [`runtime::program::Program`].
+//!
+//! ```no_run
+//! let program = secmpc::compile_file("examples/reach.seq")?;
+//! println!("{} phases", program.phases.len());
+//! # Ok::<(), secmpc::CompileError>(())
+//! ```
+
+pub use secmpc_compiler as compiler;
+pub use secmpc_dsl as dsl;
+pub use secmpc_runtime as runtime;
+pub use secmpc_stdlib as stdlib;
+
+use std::path::Path;
+
+use compiler::{Compilation, Loader};
+use runtime::program::Program;
+
+/// A loader for the file system with the standard library embedded.
+pub fn loader() -> Loader {
+    Loader::new().with_std(stdlib::SEQ_MODULES, stdlib::FILES)
+}
+
+/// Compiles a `.seq` file (with the standard library).
+pub fn compile(path: impl AsRef<Path>) -> Compilation {
+    compiler::compile(path.as_ref(), &loader())
+}
+
+/// A `.seq` file that did not compile; `Display` shows the rendered diagnostics.
+#[derive(Debug, thiserror::Error)]
+#[error("{rendered}")]
+pub struct CompileError {
+    pub rendered: String,
+    pub diagnostics: Vec<dsl::Diagnostic>,
+}
+
+/// Compiles a `.seq` file, or loads a compiled program (`.json`), into a program.
+///
+/// # Errors
+/// The diagnostics of a file that does not compile, or why a JSON program is invalid.
+pub fn compile_file(path: impl AsRef<Path>) -> Result<Program, CompileError> {
+    let path = path.as_ref();
+    if path.extension().is_some_and(|e| e == "json") {
+        let text = std::fs::read_to_string(path).map_err(|e| CompileError {
+            rendered: format!("cannot read `{}`: {e}", path.display()),
+            diagnostics: Vec::new(),
+        })?;
+        return Program::from_json(&text)
+            .map_err(|e| CompileError { rendered: format!("{}: {e}", path.display()), diagnostics: Vec::new() });
+    }
+    let c = compile(path);
+    match c.program {
+        Some(p) if !c.has_errors() => Ok(p),
+        _ => Err(CompileError {
+            rendered: dsl::Renderer::plain().render_all(&c.sources, &c.diagnostics),
+            diagnostics: c.diagnostics,
+        }),
+    }
+}

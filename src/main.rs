@@ -1,0 +1,40 @@
+//! The `secmpc` command-line tool.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cmd;
+
+/// Sequence-of-Constraints MPC: check, compile and run `.seq` skeletons.
+#[derive(Debug, Parser)]
+#[command(name = "secmpc", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Check .seq files and report diagnostics.
+    Check(cmd::check::CheckArgs),
+    /// Rewrite .seq files in the canonical layout.
+    Fmt(cmd::fmt::FmtArgs),
+    /// Compile a .seq file to a program (or dump an intermediate stage).
+    Compile(cmd::compile::CompileArgs),
+    /// Evaluate frames and constraints, with Jacobians, at one configuration.
+    Eval(cmd::eval::EvalArgs),
+    /// Solve a timing-optimal spline problem given as JSON.
+    Timing(cmd::timing::TimingArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check(args) => cmd::check::run(&args),
+        Command::Fmt(args) => cmd::fmt::run(&args),
+        Command::Compile(args) => cmd::compile::run(&args),
+        Command::Eval(args) => cmd::eval::run(&args),
+        Command::Timing(args) => cmd::timing::run(&args),
+    }
+}

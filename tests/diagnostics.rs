@@ -1,0 +1,85 @@
+//! Golden tests of the diagnostics: every `tests/diagnostics/*.seq` whose first line is
+//! `// expect: CODE` must produce a diagnostic with that code, and its rendering must equal the
+//! `.stderr` file beside it. Run with `UPDATE_GOLDEN=1` to rewrite the goldens after a
+//! deliberate change (then review the diff).
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+fn cases() -> Vec<(PathBuf, Option<String>)> {
+    let mut out = Vec::new();
+    let dir = Path::new("tests/diagnostics");
+    let mut entries: Vec<PathBuf> =
+        std::fs::read_dir(dir).expect("tests/diagnostics exists").map(|e| e.expect("entry").path()).collect();
+    entries.sort();
+    for p in entries {
+        if p.extension().is_none_or(|e| e != "seq") {
+            continue;
+        }
+        let text = String::from_utf8_lossy(&std::fs::read(&p).expect("readable")).into_owned();
+        let Some(expect) = text.lines().next().and_then(|l| l.strip_prefix("// expect: ")) else { continue };
+        let code = (expect != "nothing").then(|| expect.trim().to_string());
+        out.push((p, code));
+    }
+    out
+}
+
+#[test]
+fn every_malformed_program_gets_its_diagnostic_and_the_rendering_is_stable() {
+    let update = std::env::var_os("UPDATE_GOLDEN").is_some();
+    let mut failures = Vec::new();
+    let cases = cases();
+    assert!(cases.len() >= 30, "at least 30 golden cases, found {}", cases.len());
+    for (path, code) in &cases {
+        let c = secmpc::compile(path);
+        let codes: Vec<&str> = c.diagnostics.iter().map(|d| d.code).collect();
+        match code {
+            Some(code) if !codes.contains(&code.as_str()) => {
+                failures.push(format!("{}: expected `{code}`, got {codes:?}", path.display()));
+            }
+            None if !c.diagnostics.is_empty() => {
+                failures.push(format!("{}: expected no diagnostics, got {codes:?}", path.display()))
+            }
+            _ => {}
+        }
+        let rendered = secmpc::dsl::Renderer::plain().render_all(&c.sources, &c.diagnostics);
+        let golden = path.with_extension("stderr");
+        if update {
+            std::fs::write(&golden, &rendered).expect("write golden");
+        } else {
+            let want = std::fs::read_to_string(&golden).unwrap_or_default();
+            if want != rendered {
+                failures.push(format!(
+                    "{}: rendering differs from {}:\n--- want\n{want}\n--- got\n{rendered}",
+                    path.display(),
+                    golden.display()
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+/// Every diagnostic code the front end can emit has a golden case.
+#[test]
+fn every_diagnostic_code_is_covered() {
+    let mut emitted = BTreeSet::new();
+    for dir in ["dsl/src", "compiler/src"] {
+        for e in std::fs::read_dir(dir).expect("source dir") {
+            let text = std::fs::read_to_string(e.expect("entry").path()).expect("source");
+            for marker in ["Diagnostic::error(", "Diagnostic::warning("] {
+                for (i, _) in text.match_indices(marker) {
+                    let rest = text[i + marker.len()..].trim_start();
+                    if let Some(code) = rest.strip_prefix('"').and_then(|r| r.split('"').next()) {
+                        emitted.insert(code.to_string());
+                    }
+                }
+            }
+        }
+    }
+    emitted.remove("internal");
+    let covered: BTreeSet<String> = cases().into_iter().filter_map(|(_, c)| c).collect();
+    let missing: Vec<&String> = emitted.difference(&covered).collect();
+    assert!(emitted.len() > 40, "found only {} codes; is the scan broken?", emitted.len());
+    assert!(missing.is_empty(), "diagnostic codes without a golden case: {missing:?}");
+}

@@ -1,0 +1,6 @@
+<robot name="broken">
+  <link name="a"/>
+  <joint name="j" type="revolute">
+    <parent link="a"/><child link="b"/>
+  </joint>
+</robot>

@@ -1,0 +1,3 @@
+<robot name="m">
+  <link name="a"><collision><geometry><mesh filename="a.stl"/></geometry></collision></link>
+</robot>

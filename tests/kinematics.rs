@@ -1,0 +1,274 @@
+//! Forward kinematics, frame velocities and signed distances on the compiled Panda, against
+//! an independent Denavit-Hartenberg implementation and central finite differences.
+//!
+//! Tolerances: poses 1e-12 against the DH table; Jacobians |J − J_fd| ≤ 1e-6·max(1, |J|) with
+//! step 1e-6 (1e-4 for distances: near the edge of a core the distance is only C¹). A distance
+//! sample where the one-sided differences disagree lies on a switch of closest features (the
+//! distance is not differentiable there); such samples are skipped and counted.
+
+use nalgebra::{Matrix3, Matrix4, Vector3};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use secmpc::runtime::distance::Shapes;
+use secmpc::runtime::feature::{EvalContext, Tape};
+use secmpc::runtime::geom::log_so3;
+use secmpc::runtime::kin::{FrameTable, Kinematics};
+use secmpc::runtime::program::{FeatureGraph, Node, Op, Program};
+
+fn panda_program(extra: &str) -> Program {
+    let src = format!("robot panda = urdf(\"std/robots/panda.urdf\")\n{extra}\n");
+    let loader = secmpc::loader().with_file("k.seq", src.into_bytes());
+    let c = secmpc::compiler::compile(std::path::Path::new("k.seq"), &loader);
+    assert!(!c.has_errors(), "{:?}", c.diagnostics);
+    c.program.expect("program")
+}
+
+fn frame(p: &Program, name: &str) -> usize {
+    p.scene.frames.iter().position(|f| f.name == name).unwrap_or_else(|| panic!("no frame {name}"))
+}
+
+fn random_q(p: &Program, rng: &mut StdRng) -> Vec<f64> {
+    p.joints.iter().map(|j| rng.random_range(j.lower..j.upper)).collect()
+}
+
+/// Craig's modified DH: T_i = Rx(α) Tx(a) Rz(θ) Tz(d), Franka's published table.
+fn dh_chain(q: &[f64]) -> Vec<Matrix4<f64>> {
+    let pi2 = std::f64::consts::FRAC_PI_2;
+    let table = [
+        (0.0, 0.333, 0.0),
+        (0.0, 0.0, -pi2),
+        (0.0, 0.316, pi2),
+        (0.0825, 0.0, pi2),
+        (-0.0825, 0.384, -pi2),
+        (0.0, 0.0, pi2),
+        (0.088, 0.0, pi2),
+    ];
+    let rx = |a: f64| {
+        let (s, c) = a.sin_cos();
+        Matrix4::new(1.0, 0.0, 0.0, 0.0, 0.0, c, -s, 0.0, 0.0, s, c, 0.0, 0.0, 0.0, 0.0, 1.0)
+    };
+    let rz = |a: f64| {
+        let (s, c) = a.sin_cos();
+        Matrix4::new(c, -s, 0.0, 0.0, s, c, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+    };
+    let tr =
+        |x: f64, y: f64, z: f64| Matrix4::new(1.0, 0.0, 0.0, x, 0.0, 1.0, 0.0, y, 0.0, 0.0, 1.0, z, 0.0, 0.0, 0.0, 1.0);
+    let mut t = Matrix4::identity();
+    let mut out = Vec::new();
+    for (i, (a, d, alpha)) in table.iter().enumerate() {
+        t = t * rx(*alpha) * tr(*a, 0.0, 0.0) * rz(q[i]) * tr(0.0, 0.0, *d);
+        out.push(t);
+    }
+    let flange = t * tr(0.0, 0.0, 0.107);
+    let hand = flange * rz(-std::f64::consts::FRAC_PI_4);
+    let tcp = hand * tr(0.0, 0.0, 0.1034);
+    out.extend([flange, hand, tcp]);
+    out
+}
+
+#[test]
+fn panda_forward_kinematics_matches_the_dh_table() {
+    let p = panda_program("");
+    let kin = Kinematics::new(&p);
+    let mut table = FrameTable::new(p.scene.frames.len(), p.joints.len());
+    let names = ["link1", "link2", "link3", "link4", "link5", "link6", "link7", "flange", "hand", "tcp"];
+    // The zero pose, by hand: the flange is 0.088 m forward, 0.333 + 0.316 + 0.384 − 0.107 up.
+    kin.update_robot(&[0.0; 7], &mut table);
+    let flange = table.pos(frame(&p, "panda.flange"));
+    assert!((flange - Vector3::new(0.088, 0.0, 0.926)).norm() < 1e-12, "{flange}");
+    let tcp = table.pos(frame(&p, "panda.tcp"));
+    assert!((tcp - Vector3::new(0.088, 0.0, 0.926 - 0.1034)).norm() < 1e-12, "{tcp}");
+    let mut rng = StdRng::seed_from_u64(3);
+    for _ in 0..1000 {
+        let q = random_q(&p, &mut rng);
+        kin.update_robot(&q, &mut table);
+        for (name, t) in names.iter().zip(dh_chain(&q)) {
+            let f = frame(&p, &format!("panda.{name}"));
+            let pos = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+            let rot: Matrix3<f64> = t.fixed_view::<3, 3>(0, 0).into_owned();
+            assert!((table.pos(f) - pos).norm() < 1e-12, "{name} position at {q:?}");
+            assert!((table.rot(f) - rot).norm() < 1e-12, "{name} rotation at {q:?}");
+        }
+    }
+}
+
+#[test]
+fn frame_jacobians_match_finite_differences() {
+    let p = panda_program("frame tool on panda.hand at (0.02, -0.01, 0.3) rpy(0.3, 0.2, 0.1)");
+    let kin = Kinematics::new(&p);
+    let n = p.joints.len();
+    let (mut t0, mut tp, mut tm) = (
+        FrameTable::new(p.scene.frames.len(), n),
+        FrameTable::new(p.scene.frames.len(), n),
+        FrameTable::new(p.scene.frames.len(), n),
+    );
+    let h = 1e-6;
+    let mut rng = StdRng::seed_from_u64(4);
+    for _ in 0..1000 {
+        let q = random_q(&p, &mut rng);
+        kin.update_robot(&q, &mut t0);
+        for j in 0..n {
+            let (mut qp, mut qm) = (q.clone(), q.clone());
+            qp[j] += h;
+            qm[j] -= h;
+            kin.update_robot(&qp, &mut tp);
+            kin.update_robot(&qm, &mut tm);
+            for f in 1..p.scene.frames.len() {
+                let dp = (tp.pos(f) - tm.pos(f)) / (2.0 * h);
+                let dw = log_so3(&(tp.rot(f) * tm.rot(f).transpose())) / (2.0 * h);
+                for k in 0..3 {
+                    let (jp, jw) = (t0.jac_p(f)[k * n + j], t0.jac_w(f)[k * n + j]);
+                    assert!(
+                        (jp - dp[k]).abs() <= 1e-6 * jp.abs().max(1.0),
+                        "J_p {} q{j} row {k}: {jp} vs {}",
+                        p.scene.frames[f].name,
+                        dp[k]
+                    );
+                    assert!(
+                        (jw - dw[k]).abs() <= 1e-6 * jw.abs().max(1.0),
+                        "J_w {} q{j} row {k}: {jw} vs {}",
+                        p.scene.frames[f].name,
+                        dw[k]
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// Evaluates a one-leaf graph with local columns [q | q̇].
+fn eval_leaf(p: &Program, op: Op, q: &[f64], qdot: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let kin = Kinematics::new(p);
+    let shapes = Shapes::new(p);
+    let n = p.joints.len();
+    let mut table = FrameTable::new(p.scene.frames.len(), 2 * n);
+    kin.update_robot(q, &mut table);
+    for (o, obj) in p.objects.iter().enumerate() {
+        kin.set_object_pose(o, &obj.initial_pose, &mut table);
+    }
+    let graph = FeatureGraph { nodes: vec![Node { op, args: vec![] }], output: 0 };
+    let tape = Tape::new(&graph, &p.dofs).expect("tape");
+    let ctx = EvalContext {
+        kin: &kin,
+        frames: &table,
+        dofs: &[],
+        dof_offsets: &[],
+        dof_columns: &[],
+        qdot,
+        qdot_column: Some(n),
+        shapes: &shapes,
+    };
+    let mut w = tape.work(2 * n, n);
+    tape.eval(&ctx, &mut w);
+    (tape.value(&w).to_vec(), tape.jacobian(&w).to_vec())
+}
+
+#[test]
+fn velocity_jacobians_match_finite_differences() {
+    let p = panda_program("");
+    let n = p.joints.len();
+    let h = 1e-6;
+    let mut rng = StdRng::seed_from_u64(5);
+    for name in ["panda.link4", "panda.tcp"] {
+        let f = frame(&p, name);
+        for _ in 0..1000 {
+            let q = random_q(&p, &mut rng);
+            let qdot: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let (v, jac) = eval_leaf(&p, Op::FrameVel { frame: f }, &q, &qdot);
+            // The velocity itself is the position's directional derivative.
+            let step: Vec<f64> = q.iter().zip(&qdot).map(|(a, b)| a + h * b).collect();
+            let back: Vec<f64> = q.iter().zip(&qdot).map(|(a, b)| a - h * b).collect();
+            let (pp, pm) = (
+                eval_leaf(&p, Op::FramePos { frame: f }, &step, &qdot).0,
+                eval_leaf(&p, Op::FramePos { frame: f }, &back, &qdot).0,
+            );
+            for k in 0..3 {
+                let fd = (pp[k] - pm[k]) / (2.0 * h);
+                assert!((v[k] - fd).abs() < 1e-6 * v[k].abs().max(1.0), "{name}: v {} vs {fd}", v[k]);
+            }
+            for c in 0..2 * n {
+                let (mut qp, mut qm, mut dp, mut dm) = (q.clone(), q.clone(), qdot.clone(), qdot.clone());
+                if c < n {
+                    qp[c] += h;
+                    qm[c] -= h;
+                } else {
+                    dp[c - n] += h;
+                    dm[c - n] -= h;
+                }
+                let (vp, vm) = (
+                    eval_leaf(&p, Op::FrameVel { frame: f }, &qp, &dp).0,
+                    eval_leaf(&p, Op::FrameVel { frame: f }, &qm, &dm).0,
+                );
+                for k in 0..3 {
+                    let (j, fd) = (jac[k * 2 * n + c], (vp[k] - vm[k]) / (2.0 * h));
+                    assert!((j - fd).abs() <= 1e-6 * j.abs().max(1.0), "{name} dv/dx{c} row {k}: {j} vs {fd}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn distance_jacobians_match_finite_differences() {
+    let shapes = [
+        "sphere(0.04)",
+        "capsule(radius: 0.03, length: 0.12)",
+        "box(0.08, 0.05, 0.1)",
+        "cylinder(radius: 0.04, length: 0.1)",
+    ];
+    let pairs = [(0, 2), (1, 1), (2, 2), (3, 0), (1, 2), (2, 3)];
+    let h = 1e-6;
+    let mut rng = StdRng::seed_from_u64(6);
+    let (mut total, mut skipped, mut penetrating) = (0, 0, 0);
+    for (a, b) in pairs {
+        let extra = format!(
+            "frame tool on panda.hand at (0, 0, 0.12) rpy(0.4, 0.2, 0) shape {}\nobject obst shape {} at (0.45, 0.05, 0.45) rpy(0.3, -0.2, 0.5)",
+            shapes[a], shapes[b]
+        );
+        let p = panda_program(&extra);
+        let (tool, obst) = (frame(&p, "tool"), frame(&p, "obst"));
+        let n = p.joints.len();
+        let op = Op::Distance { a: tool, b: obst };
+        let tol = 1e-4;
+        let mut done = 0;
+        while done < 1000 {
+            // Configurations around one that brings the tool near the obstacle.
+            let base = [0.0, 0.2, 0.0, -1.9, 0.0, 2.0, 0.785];
+            let q: Vec<f64> = base.iter().map(|v| v + rng.random_range(-0.5..0.5)).collect();
+            let (d, jac) = eval_leaf(&p, op.clone(), &q, &[0.0; 7]);
+            if d[0] > 0.3 {
+                continue;
+            }
+            done += 1;
+            total += 1;
+            penetrating += usize::from(d[0] < 0.0);
+            let mut kink = false;
+            let mut bad = None;
+            for c in 0..n {
+                let (mut qp, mut qm) = (q.clone(), q.clone());
+                qp[c] += h;
+                qm[c] -= h;
+                let (dp, dm) =
+                    (eval_leaf(&p, op.clone(), &qp, &[0.0; 7]).0[0], eval_leaf(&p, op.clone(), &qm, &[0.0; 7]).0[0]);
+                let (fwd, bwd) = ((dp - d[0]) / h, (d[0] - dm) / h);
+                if (fwd - bwd).abs() > 1e-3 {
+                    kink = true;
+                    break;
+                }
+                let fd = (dp - dm) / (2.0 * h);
+                let j = jac[c];
+                if (j - fd).abs() > tol * j.abs().max(1.0) {
+                    bad = Some(format!("{} vs {}: q{c}: {j} vs {fd} (d = {}) at {q:?}", shapes[a], shapes[b], d[0]));
+                }
+            }
+            if kink {
+                skipped += 1;
+            } else if let Some(msg) = bad {
+                panic!("{msg}");
+            }
+        }
+    }
+    eprintln!("distance samples: {total}, penetrating {penetrating}, on feature switches (skipped) {skipped}");
+    assert!(penetrating > 50, "penetrating samples: {penetrating} of {total}");
+    assert!(skipped * 50 < total, "{skipped} of {total} samples were on feature switches");
+}
