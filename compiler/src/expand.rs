@@ -869,10 +869,22 @@ impl Checker<'_> {
         let mut modes: Vec<Option<Mode>> = vec![None; self.out.scene.objects.len()];
         let mut reported: Vec<Span> = Vec::new();
         for k in 0..self.out.phases.len() {
-            for (o, m, _) in &self.out.phases[k].modes {
-                modes[*o] = match m {
+            for &(o, m, span) in &self.out.phases[k].modes.clone() {
+                if matches!(m, Mode::Sliding { .. }) && matches!(modes[o], Some(Mode::Attached { .. })) {
+                    let name = self.out.scene.objects[o].name.clone();
+                    self.diags.push(
+                        Diagnostic::error(
+                            "slide-while-attached",
+                            format!("`{name}` cannot start sliding while it is attached"),
+                            span,
+                            "still attached",
+                        )
+                        .with_help(format!("release it first: `mode {name} released` in an earlier phase")),
+                    );
+                }
+                modes[o] = match m {
                     Mode::Released => None,
-                    m => Some(*m),
+                    m => Some(m),
                 };
             }
             let phase = &self.out.phases[k];

@@ -2,6 +2,7 @@
 //!
 //! See `ARCHITECTURE.md` at the repository root for the pipeline and the role of each module.
 
+pub mod controller;
 pub mod distance;
 pub mod eval;
 pub mod feature;
@@ -10,4 +11,5 @@ pub mod kin;
 pub mod nlp;
 pub mod problems;
 pub mod program;
+pub mod sequence;
 pub mod spline;

@@ -255,6 +255,16 @@ impl Solver {
         self.penalty
     }
 
+    /// Sets the penalty the next solve starts with, clamped to `[mu_init, mu_max]` — with
+    /// [`Solver::set_multipliers`], a dual warm start carried over from another solver (a
+    /// penalty too small for the problem's curvature can make the optimum a saddle of the
+    /// augmented Lagrangian, which the solve would then leave).
+    pub fn set_penalty(&mut self, mu: f64) {
+        if mu.is_finite() {
+            self.penalty = mu.clamp(self.settings.mu_init, self.settings.mu_max);
+        }
+    }
+
     /// Sets all multipliers to zero and the penalty to [`Settings::mu_init`] (a dual cold
     /// start).
     pub fn reset_multipliers(&mut self) {

@@ -1,0 +1,46 @@
+//! Embedding the controller in a host loop: a perfect-tracking plant runs `examples/reach.seq`.
+//!
+//! `cargo run --release --example embed` (another skeleton: `... --example embed -- FILE.seq`)
+//!
+//! The host compiles the skeleton once, builds a `Controller`, and then, every cycle, sends
+//! the measured state and executes the returned short path. Here the "robot" follows the
+//! commanded path exactly and the targets never move, so the plan completes as timed.
+
+use secmpc::runtime::controller::{Controller, Observation, Settings};
+use secmpc::runtime::program::Pose;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let file = std::env::args().nth(1).unwrap_or_else(|| "examples/reach.seq".into());
+    let program = secmpc::compile_file(&file)?;
+    let mut controller = Controller::new(&program, Settings::default())?;
+    let names: Vec<String> = program.objects.iter().map(|o| o.name.clone()).collect();
+    let poses: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
+    let mut q: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
+    let mut qdot = vec![0.0; q.len()];
+    let cycle = 0.03;
+    let mut phase = usize::MAX;
+    for k in 0..2000 {
+        let time = k as f64 * cycle;
+        let objects: Vec<(&str, Option<Pose>)> =
+            names.iter().map(String::as_str).zip(poses.iter().copied().map(Some)).collect();
+        let cmd = controller.cycle(&Observation { time, q: &q, qdot: &qdot, objects: &objects })?;
+        for w in &cmd.warnings {
+            println!("{time:6.2} s  warning: {}", w.describe(&program));
+        }
+        for e in &cmd.events {
+            let ev = &program.phases[e.phase].events[e.event];
+            println!("{time:6.2} s  event {}", ev.name);
+        }
+        if cmd.done {
+            println!("{time:6.2} s  done");
+            return Ok(());
+        }
+        if cmd.phase != phase {
+            phase = cmd.phase;
+            println!("{time:6.2} s  phase {} (time to go {:.2} s)", program.phases[phase].name, cmd.time_to_go);
+        }
+        // The perfect plant: be where the command says at the next cycle.
+        cmd.sample(time + cycle, &mut q, &mut qdot);
+    }
+    Err("not done after 60 s".into())
+}

@@ -1,0 +1,222 @@
+//! What the controller returns every cycle, and the warnings it raises.
+
+use std::fmt;
+
+use crate::nlp::SolveStats;
+use crate::program::Program;
+
+/// The short path to execute: knots at absolute times with positions and velocities.
+#[derive(Debug, Clone, Default)]
+pub struct ShortPath {
+    /// Knot times [s] (absolute, the first is the cycle's time).
+    pub times: Vec<f64>,
+    /// Joint positions, `times.len() × joints`, row-major.
+    pub positions: Vec<f64>,
+    /// Joint velocities, same layout.
+    pub velocities: Vec<f64>,
+}
+
+impl ShortPath {
+    /// Number of knots.
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    /// Whether the path has no knots.
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// Samples the path at absolute time `t` by cubic Hermite interpolation between knots;
+    /// before the first knot it gives the first, after the last it holds the last at rest.
+    /// Writes `q` and `qdot` (length = joints). Never produces NaN for finite knots.
+    pub fn sample(&self, t: f64, q: &mut [f64], qdot: &mut [f64]) {
+        let n = q.len();
+        let k = self.times.len();
+        if k == 0 || n == 0 || self.positions.len() < k * n {
+            return;
+        }
+        if t.is_nan() || t <= self.times[0] {
+            q.copy_from_slice(&self.positions[..n]);
+            qdot.copy_from_slice(&self.velocities[..n]);
+            return;
+        }
+        if t >= self.times[k - 1] {
+            q.copy_from_slice(&self.positions[(k - 1) * n..k * n]);
+            qdot.fill(0.0);
+            return;
+        }
+        let i = self.times.partition_point(|&s| s <= t).saturating_sub(1).min(k - 2);
+        let (t0, t1) = (self.times[i], self.times[i + 1]);
+        let h = (t1 - t0).max(1e-12);
+        let s = (t - t0) / h;
+        let (h00, h10, h01, h11) = (
+            2.0 * s * s * s - 3.0 * s * s + 1.0,
+            s * s * s - 2.0 * s * s + s,
+            -2.0 * s * s * s + 3.0 * s * s,
+            s * s * s - s * s,
+        );
+        let (d00, d10, d01, d11) =
+            (6.0 * s * s - 6.0 * s, 3.0 * s * s - 4.0 * s + 1.0, -6.0 * s * s + 6.0 * s, 3.0 * s * s - 2.0 * s);
+        for j in 0..n {
+            let (p0, p1) = (self.positions[i * n + j], self.positions[(i + 1) * n + j]);
+            let (v0, v1) = (self.velocities[i * n + j], self.velocities[(i + 1) * n + j]);
+            q[j] = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1;
+            qdot[j] = (d00 * p0 + d10 * h * v0 + d01 * p1 + d11 * h * v1) / h;
+        }
+    }
+}
+
+/// An event of the program emitted on a phase transition, e.g. `close(panda.tcp)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EmittedEvent {
+    /// The program phase whose waypoint was reached.
+    pub phase: usize,
+    /// Index of the event in that phase's `events`.
+    pub event: usize,
+}
+
+/// Something the controller did or noticed that the host should know about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Warning {
+    /// The waypoint problem did not find a feasible solution; `worst` is the most violated
+    /// constraint (program phase, index, waypoint or running) or a mode tie (`None`).
+    WaypointInfeasible { worst: Option<(usize, usize, bool)>, violation: f64 },
+    /// The short path violates a running constraint (phase, index) at some step.
+    ShortPathInfeasible { phase: usize, index: usize, violation: f64 },
+    /// A sub-problem failed numerically; the previous solution is kept.
+    SolverFailure { problem: SubProblem },
+    /// A sub-problem ran out of its share of the cycle's time budget.
+    OutOfTime { problem: SubProblem },
+    /// An object was not seen this cycle; its last seen pose is used.
+    ObjectNotSeen { object: usize },
+    /// The waypoint of this phase was missed; it is re-targeted.
+    Retarget { phase: usize },
+    /// Backtracked from one program phase to another (running constraint `index` broke).
+    Backtrack { from: usize, to: usize, index: usize, violation: f64 },
+    /// The time to the waypoint kept growing (it runs away); the timing is frozen so the
+    /// robot commits to arriving, and the waypoint is checked every cycle until then.
+    Stalled { phase: usize },
+    /// No usable plan: executing the rest of the last short path, then holding.
+    Holding,
+}
+
+/// The three sub-problems.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SubProblem {
+    Waypoints,
+    Timing,
+    ShortPath,
+}
+
+impl fmt::Display for SubProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            SubProblem::Waypoints => "waypoint problem",
+            SubProblem::Timing => "timing problem",
+            SubProblem::ShortPath => "short-path problem",
+        })
+    }
+}
+
+impl Warning {
+    /// A message naming phases, constraints and their source locations.
+    pub fn describe(&self, program: &Program) -> String {
+        let phase = |p: usize| program.phases.get(p).map_or("?", |ph| ph.name.as_str()).to_string();
+        let constraint = |p: usize, i: usize, waypoint: bool| {
+            program
+                .phases
+                .get(p)
+                .and_then(|ph| if waypoint { ph.waypoint.get(i) } else { ph.running.get(i) })
+                .map_or_else(|| "?".to_string(), |c| format!("`{}` ({}) at {}", c.name, c.text, c.at))
+        };
+        match *self {
+            Warning::WaypointInfeasible { worst: Some((p, i, w)), violation } => format!(
+                "waypoint problem infeasible: phase {}, {} {}, violation {violation:.3}",
+                phase(p),
+                if w { "waypoint" } else { "running" },
+                constraint(p, i, w)
+            ),
+            Warning::WaypointInfeasible { worst: None, violation } => {
+                format!("waypoint problem infeasible: an object's mode cannot be tied, violation {violation:.3}")
+            }
+            Warning::ShortPathInfeasible { phase: p, index, violation } => format!(
+                "short path violates running constraint {} of phase {}, violation {violation:.3}",
+                constraint(p, index, false),
+                phase(p)
+            ),
+            Warning::SolverFailure { problem } => {
+                format!("{problem} failed numerically; keeping the previous solution")
+            }
+            Warning::OutOfTime { problem } => format!("{problem} ran out of time; using its best iterate"),
+            Warning::ObjectNotSeen { object } => format!(
+                "object `{}` not seen; using its last seen pose",
+                program.objects.get(object).map_or("?", |o| o.name.as_str())
+            ),
+            Warning::Retarget { phase: p } => format!("missed the waypoint of phase {}; re-targeting it", phase(p)),
+            Warning::Backtrack { from, to, index, violation } => format!(
+                "backtracking from phase {} to {}: running constraint {} violated by {violation:.3}",
+                phase(from),
+                phase(to),
+                constraint(from, index, false)
+            ),
+            Warning::Stalled { phase: p } => {
+                format!("the waypoint of phase {} keeps running away; committing to the current timing", phase(p))
+            }
+            Warning::Holding => "no usable plan: finishing the last short path, then holding".to_string(),
+        }
+    }
+}
+
+/// Statistics of one cycle.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CycleStats {
+    pub waypoints: Option<SolveStats>,
+    pub timing: Option<SolveStats>,
+    pub short_path: Option<SolveStats>,
+    /// Wall time of the whole cycle.
+    pub time: std::time::Duration,
+}
+
+/// The controller's output of one cycle.
+#[derive(Debug, Clone, Default)]
+pub struct Command {
+    /// The time of the observation [s].
+    pub time: f64,
+    /// The current virtual phase index (it keeps counting through a repeating skeleton).
+    pub phase_index: usize,
+    /// The current program phase.
+    pub phase: usize,
+    /// All phases done: the final waypoint is held.
+    pub done: bool,
+    /// Expected time until the last planned waypoint is reached [s] (for a repeating
+    /// skeleton: the last of the lookahead).
+    pub time_to_go: f64,
+    /// The path to execute.
+    pub path: ShortPath,
+    /// The planned waypoints of the remaining phases (`durations.len() × joints`).
+    pub waypoints: Vec<f64>,
+    /// Time from one waypoint to the next, starting now [s].
+    pub durations: Vec<f64>,
+    /// Joint velocities at the waypoints (the last is zero).
+    pub waypoint_velocities: Vec<f64>,
+    /// The DOF estimates.
+    pub dofs: Vec<f64>,
+    /// Events of the phases whose waypoints were reached this cycle.
+    pub events: Vec<EmittedEvent>,
+    pub warnings: Vec<Warning>,
+    /// Whether the command is the safe fallback (see [`Warning::Holding`]).
+    pub holding: bool,
+    /// Phases progressed, backtracks and re-targets this cycle.
+    pub progressed: usize,
+    pub backtracks: usize,
+    pub retargets: usize,
+    pub stats: CycleStats,
+}
+
+impl Command {
+    /// Samples the commanded reference at absolute time `t` (see [`ShortPath::sample`]).
+    pub fn sample(&self, t: f64, q: &mut [f64], qdot: &mut [f64]) {
+        self.path.sample(t, q, qdot);
+    }
+}

@@ -1,0 +1,981 @@
+//! The SECMPC controller: Algorithm 1 of the paper over a compiled program.
+//!
+//! Every [`Controller::cycle`]:
+//! 1. *time shift*: `τ_κ −= δ` with δ the time since the last cycle;
+//! 2. *expected transition* (`τ_κ ≤ 0`): progress if every waypoint constraint of phase κ
+//!    holds within θ̂ on the measured state (and emit its events); otherwise re-target the
+//!    waypoint (`τ_κ ← τ_init`, the spline loops back);
+//! 3. *backtracking*: while a running constraint of phase κ is violated beyond θ̄, go to the
+//!    phase's restart target (default κ − 1) and re-initialise the timing; when done, a final
+//!    waypoint that no longer holds re-opens the last phase;
+//! 4. *filter*: the start state is the old reference ξ*(T), pulled to within `r` of the
+//!    measured configuration;
+//! 5. the *waypoint problem* for the remaining phases (warm-started). Its motion cost starts
+//!    from the configuration where the current phase began — the reached waypoint, or the
+//!    state at a backtrack or re-target — rather than from the moving current state: so the
+//!    waypoints of two unperturbed cycles are identical (the paper's Property 1 needs fixed
+//!    waypoints; a redundant arm would otherwise drift in its null space as it moves), while
+//!    the current state enters through the timing and the short path;
+//! 6. the *timing problem* unless `τ_κ ≤ ε` (the cutoff) or the phase stalls: when τ_κ grew
+//!    instead of shrinking for several cycles (the waypoint runs away as fast as it is
+//!    approached), the timing is frozen so the robot commits to an arrival time, and the
+//!    waypoint is checked every cycle from then on — the phase completes as soon as it holds,
+//!    and is re-targeted if it still does not hold when the committed time runs out;
+//! 7. the *short path* tracking ξ* under the running constraints.
+//!
+//! When a sub-problem fails the controller keeps the last usable result; with nothing usable
+//! it finishes the last short path and holds. Bad observations are rejected before any state
+//! changes.
+//!
+//! # Real-time
+//! Every problem of every window (one *template* per window composition) is built in
+//! [`Controller::new`]; after the first cycle, [`Controller::cycle`] allocates nothing
+//! (barring deep shape penetration, see `distance`) and is bounded by the iteration limits and
+//! the optional time budget.
+
+mod command;
+
+use std::time::{Duration, Instant};
+
+pub use command::{Command, CycleStats, EmittedEvent, ShortPath, SubProblem, Warning};
+
+use crate::eval::{Evaluator, Kind, State, initial_dofs};
+use crate::nlp::{self, NlpError, Solver, Status};
+use crate::problems::short_path::{PHASES_AHEAD, ShortPathInputs, ShortPathProblem};
+use crate::problems::timing::{TimingError, TimingSettings, TimingSolver};
+use crate::problems::waypoints::{BuildError, RowId, RowOrigin, VarId, WaypointProblem, WaypointWeights};
+use crate::program::{ConstraintKind, Pose, Program};
+use crate::sequence::Sequence;
+use crate::spline::CubicSpline;
+
+/// Every tunable of the controller (the program's `options` give α, the horizon and step,
+/// ε, θ̂, θ̄, r, the cost weights, τ_init and the lookahead).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// NLP settings of the waypoint problem.
+    pub waypoint_nlp: nlp::Settings,
+    /// NLP settings of the short-path problem.
+    pub short_path_nlp: nlp::Settings,
+    /// Timing-problem settings (α is taken from the program).
+    pub timing: TimingSettings,
+    /// A waypoint solution counts as feasible when its largest constraint violation (scaled
+    /// units) is at most this. Default 1e-3.
+    pub feasibility_tol: f64,
+    /// Cycles in a row with a growing time to the waypoint before the timing is frozen.
+    /// Default 10.
+    pub stall_cycles: usize,
+    /// A cycle "grows" the time to the waypoint when the re-optimised τ_κ exceeds its
+    /// shifted value by more than this fraction of the elapsed time (the reference's 0.8).
+    pub stall_factor: f64,
+    /// Optional wall-time budget of one cycle, shared by the sub-problems (waypoints 50 %,
+    /// timing 15 %, short path 35 %); each returns its best iterate when its share is spent.
+    pub cycle_budget: Option<Duration>,
+    /// Capacity of the warning list (warnings beyond it are dropped). Default 32.
+    pub max_warnings: usize,
+    /// Iteration limit of the waypoint problem in the first cycle, which starts cold (every
+    /// waypoint at the current configuration). Default 500.
+    pub first_cycle_iterations: usize,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            waypoint_nlp: nlp::Settings {
+                max_iterations: 60,
+                gradient_tolerance: 1e-7,
+                constraint_tolerance: 1e-6,
+                // Waypoint constraints are in metres and the costs in rad²: a penalty of this
+                // order keeps the optimum a minimum of the augmented Lagrangian from the start,
+                // and a cold first solve takes 2-3 multiplier updates instead of 5-8.
+                mu_init: 1e4,
+                ..nlp::Settings::default()
+            },
+            short_path_nlp: nlp::Settings {
+                max_iterations: 30,
+                gradient_tolerance: 1e-7,
+                constraint_tolerance: 1e-6,
+                // Tracking and smoothness are quadratic: an undamped first step is exact.
+                damping_init: 1e-9,
+                ..nlp::Settings::default()
+            },
+            timing: TimingSettings::default(),
+            feasibility_tol: 1e-3,
+            stall_cycles: 10,
+            stall_factor: 0.8,
+            cycle_budget: None,
+            max_warnings: 32,
+            first_cycle_iterations: 500,
+        }
+    }
+}
+
+/// The measured state of one cycle.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// Time [s], non-decreasing across cycles.
+    pub time: f64,
+    /// Joint positions, in program order.
+    pub q: &'a [f64],
+    /// Joint velocities.
+    pub qdot: &'a [f64],
+    /// Every object of the program by name, with its pose, or `None` when it is not seen.
+    pub objects: &'a [(&'a str, Option<Pose>)],
+}
+
+/// A controller that cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SetupError {
+    #[error("the program has no phases")]
+    NoPhases,
+    #[error("the program has no robot joints")]
+    NoJoints,
+    #[error(transparent)]
+    Program(#[from] crate::program::InvalidProgram),
+    #[error(transparent)]
+    Build(#[from] BuildError),
+    #[error(transparent)]
+    Nlp(#[from] NlpError),
+    #[error(transparent)]
+    Timing(#[from] TimingError),
+    #[error(transparent)]
+    Eval(#[from] crate::eval::StateError),
+    #[error(transparent)]
+    Graph(#[from] crate::feature::TooManyArgs),
+    #[error("invalid setting: {0}")]
+    Setting(&'static str),
+}
+
+/// A bad observation; the controller is left exactly as it was.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum CycleError {
+    #[error("observation time {time} is before the last one, {last}")]
+    TimeWentBackwards { time: f64, last: f64 },
+    #[error("the observation time is not finite")]
+    TimeNotFinite,
+    #[error("{what}: expected {expected} values, got {got}")]
+    Dimension { what: &'static str, expected: usize, got: usize },
+    #[error("{what} contains a value that is not finite")]
+    NotFinite { what: &'static str },
+    #[error("observed object #{position} is not an object of the program")]
+    UnknownObject { position: usize },
+    #[error("program object #{object} is missing from the observation")]
+    MissingObject { object: usize },
+    #[error("program object #{object} appears twice in the observation")]
+    DuplicateObject { object: usize },
+    #[error("object #{object} has never been seen")]
+    NeverSeen { object: usize },
+}
+
+/// The prebuilt problems of one window composition.
+#[derive(Debug)]
+struct Template {
+    start: usize,
+    wp: WaypointProblem,
+    wp_solver: Solver,
+    wp_x: Vec<f64>,
+    /// Whether `wp_x` holds an accepted (feasible) solution for the current window.
+    wp_ok: bool,
+    /// Function values and Jacobian of the waypoint problem, for reports.
+    wp_values: Vec<f64>,
+    wp_jac: Vec<f64>,
+    sp: ShortPathProblem,
+    sp_solver: Solver,
+    sp_x: Vec<f64>,
+    sp_values: Vec<f64>,
+    sp_jac: Vec<f64>,
+}
+
+/// The SECMPC controller.
+#[derive(Debug)]
+pub struct Controller {
+    program: Program,
+    settings: Settings,
+    seq: Sequence,
+    n: usize,
+    templates: Vec<Template>,
+    timing: TimingSolver,
+    checks: Evaluator,
+    // State.
+    kappa: usize,
+    done: bool,
+    started: bool,
+    last_time: f64,
+    active_template: Option<usize>,
+    /// The virtual index of the last waypoint solve.
+    solved_kappa: usize,
+    dofs: Vec<f64>,
+    objects: Vec<Pose>,
+    seen: Vec<bool>,
+    /// The reference spline and the absolute time of its t = 0.
+    reference_start: f64,
+    hold: CubicSpline,
+    use_hold: bool,
+    stall_count: usize,
+    committed: bool,
+    /// Waypoints per program phase from the last accepted solve (warm starts).
+    phase_q: Vec<Vec<f64>>,
+    /// Where the motion cost of the waypoint problem starts (see the module docs).
+    anchor: Vec<f64>,
+    // Buffers.
+    x_ref: Vec<f64>,
+    v_ref: Vec<f64>,
+    scratch_a: Vec<f64>,
+    scratch_b: Vec<f64>,
+    reference: Vec<f64>,
+    active: Vec<usize>,
+    waypoints_flat: Vec<f64>,
+    tau_scratch: Vec<f64>,
+    vel_scratch: Vec<f64>,
+    dual_scratch: Vec<f64>,
+    prev_path: ShortPath,
+    cmd: Command,
+}
+
+impl Controller {
+    /// Builds every problem for a program.
+    ///
+    /// # Errors
+    /// An invalid program (no phases, no joints, inconsistent data) or settings.
+    pub fn new(program: &Program, settings: Settings) -> Result<Self, SetupError> {
+        program.validate()?;
+        if program.phases.is_empty() {
+            return Err(SetupError::NoPhases);
+        }
+        let n = program.joints.len();
+        if n == 0 {
+            return Err(SetupError::NoJoints);
+        }
+        if !(settings.feasibility_tol > 0.0) || !(settings.stall_factor >= 0.0) || settings.max_warnings == 0 {
+            return Err(SetupError::Setting("feasibility_tol > 0, stall_factor ≥ 0, max_warnings ≥ 1"));
+        }
+        let seq = Sequence::new(program);
+        let o = program.options;
+        let weights = WaypointWeights { motion: o.motion_weight, home: o.home_weight };
+        let mut templates = Vec::with_capacity(seq.templates());
+        let mut max_window = 1;
+        for t in 0..seq.templates() {
+            let start = seq.template_start(t);
+            let wp = WaypointProblem::new(program, &seq, start, weights)?;
+            let wp_solver = Solver::new(&wp, settings.waypoint_nlp.clone())?;
+            let sp = ShortPathProblem::new(program, &seq, start, o.alpha)?;
+            let sp_solver = Solver::new(&sp, settings.short_path_nlp.clone())?;
+            max_window = max_window.max(wp.waypoints());
+            let (wv, sv) = (wp.var_ids().len(), sp.steps() * n);
+            let (rows, nnz) = (nlp::Problem::dims(&wp).rows(), nlp::Problem::jacobian_structure(&wp).len());
+            templates.push(Template {
+                start,
+                wp,
+                wp_solver,
+                wp_x: vec![0.0; wv],
+                wp_ok: false,
+                wp_values: vec![0.0; rows],
+                wp_jac: vec![0.0; nnz],
+                sp_values: vec![0.0; nlp::Problem::dims(&sp).rows()],
+                sp_jac: vec![0.0; nlp::Problem::jacobian_structure(&sp).len()],
+                sp,
+                sp_solver,
+                sp_x: vec![0.0; sv],
+            });
+        }
+        let mut timing = TimingSolver::new(n, TimingSettings { alpha: o.alpha, ..settings.timing.clone() })?;
+        timing.prepare(max_window)?;
+        let steps = templates.iter().map(|t| t.sp.steps()).max().unwrap_or(1);
+        let max_rows = templates.iter().map(|t| t.wp.row_ids().len()).max().unwrap_or(0);
+        let dof_len: usize = program.dofs.iter().map(|d| d.kind.dim()).sum();
+        let mut cmd = Command {
+            path: ShortPath {
+                times: Vec::with_capacity(steps + 1),
+                positions: Vec::with_capacity((steps + 1) * n),
+                velocities: Vec::with_capacity((steps + 1) * n),
+            },
+            waypoints: Vec::with_capacity(max_window * n),
+            durations: Vec::with_capacity(max_window),
+            waypoint_velocities: Vec::with_capacity(max_window * n),
+            dofs: vec![0.0; dof_len],
+            events: Vec::with_capacity(program.phases.iter().map(|p| p.events.len()).sum::<usize>() * 2 + 4),
+            warnings: Vec::with_capacity(settings.max_warnings),
+            ..Command::default()
+        };
+        cmd.path.times.clear();
+        let prev_path = cmd.path.clone();
+        Ok(Self {
+            checks: Evaluator::new(program)?,
+            seq,
+            n,
+            templates,
+            timing,
+            kappa: 0,
+            done: false,
+            started: false,
+            last_time: f64::NEG_INFINITY,
+            active_template: None,
+            solved_kappa: 0,
+            dofs: vec![0.0; dof_len],
+            objects: program.objects.iter().map(|o| o.initial_pose).collect(),
+            seen: vec![false; program.objects.len()],
+            reference_start: 0.0,
+            hold: CubicSpline::with_capacity(n, 1),
+            use_hold: false,
+            stall_count: 0,
+            committed: false,
+            phase_q: vec![Vec::new(); program.phases.len()],
+            anchor: vec![0.0; n],
+            x_ref: vec![0.0; n],
+            v_ref: vec![0.0; n],
+            scratch_a: vec![0.0; n],
+            scratch_b: vec![0.0; n],
+            reference: vec![0.0; steps * n],
+            active: vec![0; steps],
+            waypoints_flat: Vec::with_capacity(max_window * n),
+            tau_scratch: Vec::with_capacity(max_window + 1),
+            vel_scratch: Vec::with_capacity((max_window + 1) * n),
+            dual_scratch: Vec::with_capacity(max_rows),
+            prev_path,
+            cmd,
+            program: program.clone(),
+            settings,
+        })
+    }
+
+    /// The program being executed.
+    pub fn program(&self) -> &Program {
+        &self.program
+    }
+
+    /// The current program phase.
+    pub fn phase(&self) -> usize {
+        self.seq.phase(self.kappa)
+    }
+
+    /// Whether all phases are done.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// The last command.
+    pub fn command(&self) -> &Command {
+        &self.cmd
+    }
+
+    /// Runs one control cycle on a measured state.
+    ///
+    /// # Errors
+    /// A bad observation (see [`CycleError`]); the controller's state is then unchanged.
+    ///
+    /// # Real-time
+    /// After the first call, no allocation; bounded by iteration limits and the budget.
+    pub fn cycle(&mut self, obs: &Observation<'_>) -> Result<&Command, CycleError> {
+        self.validate(obs)?;
+        let start = Instant::now();
+        let t = obs.time;
+        let delta = if self.started { t - self.last_time } else { 0.0 };
+        self.cmd.warnings.clear();
+        self.cmd.events.clear();
+        self.cmd.progressed = 0;
+        self.cmd.backtracks = 0;
+        self.cmd.retargets = 0;
+        self.cmd.holding = false;
+        self.cmd.stats = CycleStats::default();
+        self.update_objects(obs);
+        if !self.started {
+            self.first_cycle(obs);
+        }
+        self.manage_phases(obs, delta);
+        self.filter(obs, t);
+        let budget = self.settings.cycle_budget;
+        let share = |f: f64| budget.map(|b| b.mul_f64(f));
+        if self.done {
+            self.hold_final();
+        } else {
+            let wp_ok = self.solve_waypoints(obs, share(0.5));
+            self.solve_timing(t, delta, wp_ok, share(0.15));
+        }
+        self.solve_short_path(obs, t, share(0.35));
+        self.fill_command(t);
+        self.started = true;
+        self.last_time = t;
+        self.cmd.stats.time = start.elapsed();
+        Ok(&self.cmd)
+    }
+
+    /// Rejects a bad observation without touching any state.
+    fn validate(&self, obs: &Observation<'_>) -> Result<(), CycleError> {
+        if !obs.time.is_finite() {
+            return Err(CycleError::TimeNotFinite);
+        }
+        if self.started && obs.time < self.last_time {
+            return Err(CycleError::TimeWentBackwards { time: obs.time, last: self.last_time });
+        }
+        for (what, v) in [("joint positions", obs.q), ("joint velocities", obs.qdot)] {
+            if v.len() != self.n {
+                return Err(CycleError::Dimension { what, expected: self.n, got: v.len() });
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(CycleError::NotFinite { what });
+            }
+        }
+        for (position, (name, pose)) in obs.objects.iter().enumerate() {
+            let Some(o) = self.program.objects.iter().position(|p| p.name == *name) else {
+                return Err(CycleError::UnknownObject { position });
+            };
+            if obs.objects[..position].iter().any(|(n, _)| n == name) {
+                return Err(CycleError::DuplicateObject { object: o });
+            }
+            if let Some(p) = pose {
+                let qn = p.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if p.translation.iter().chain(&p.rotation).any(|v| !v.is_finite()) || !(qn > 1e-9) {
+                    return Err(CycleError::NotFinite { what: "object poses" });
+                }
+            } else if !self.seen[o] && !self.started {
+                return Err(CycleError::NeverSeen { object: o });
+            }
+        }
+        for (o, obj) in self.program.objects.iter().enumerate() {
+            if !obs.objects.iter().any(|(n, _)| *n == obj.name) {
+                return Err(CycleError::MissingObject { object: o });
+            }
+        }
+        Ok(())
+    }
+
+    fn warn(&mut self, w: Warning) {
+        if self.cmd.warnings.len() < self.cmd.warnings.capacity() {
+            self.cmd.warnings.push(w);
+        }
+    }
+
+    fn update_objects(&mut self, obs: &Observation<'_>) {
+        for (name, pose) in obs.objects {
+            let Some(o) = self.program.objects.iter().position(|p| p.name == *name) else { continue };
+            match pose {
+                Some(p) => {
+                    let n = p.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    self.objects[o] = Pose { translation: p.translation, rotation: p.rotation.map(|v| v / n) };
+                    self.seen[o] = true;
+                }
+                None => self.warn(Warning::ObjectNotSeen { object: o }),
+            }
+        }
+    }
+
+    fn first_cycle(&mut self, obs: &Observation<'_>) {
+        self.x_ref.copy_from_slice(obs.q);
+        self.v_ref.copy_from_slice(obs.qdot);
+        if let Ok(d) = initial_dofs(&self.program, &self.objects) {
+            self.dofs.copy_from_slice(&d);
+        }
+        for q in &mut self.phase_q {
+            q.clear();
+            q.extend_from_slice(obs.q);
+        }
+        self.anchor.copy_from_slice(obs.q);
+        self.kappa = 0;
+        self.done = false;
+        self.timing.reset();
+    }
+
+    /// The largest violation of a phase's constraints on the measured state, relative to
+    /// each constraint's tolerance (≤ 1 means within tolerance), with the worst index.
+    fn violation(&mut self, obs: &Observation<'_>, phase: usize, kind: Kind) -> (f64, usize, f64) {
+        let state = State { q: obs.q, qdot: obs.qdot, dofs: &self.dofs, objects: &self.objects };
+        if self.checks.set_state(&state, Some(phase)).is_err() {
+            return (0.0, 0, 0.0);
+        }
+        let default_tol = match kind {
+            Kind::Waypoint => self.program.options.waypoint_tol,
+            Kind::Running => self.program.options.running_tol,
+        };
+        let (mut worst, mut index, mut raw) = (0.0, 0, 0.0);
+        for i in 0..self.checks.count(phase, kind) {
+            let c = match kind {
+                Kind::Waypoint => &self.program.phases[phase].waypoint[i],
+                Kind::Running => &self.program.phases[phase].running[i],
+            };
+            let (tol, eq) = (c.tolerance.unwrap_or(default_tol), c.kind == ConstraintKind::Eq);
+            let Some((value, _)) = self.checks.constraint(phase, kind, i) else { continue };
+            let v = value.iter().map(|r| if eq { r.abs() } else { r.max(0.0) }).fold(0.0, f64::max);
+            if v / tol > worst {
+                worst = v / tol;
+                index = i;
+                raw = v;
+            }
+        }
+        (worst, index, raw)
+    }
+
+    /// Steps 1–3: time shift, expected transition, backtracking.
+    fn manage_phases(&mut self, obs: &Observation<'_>, delta: f64) {
+        let tau_init = self.program.options.tau_init;
+        if !self.done && delta > 0.0 {
+            let remaining = self.timing.shift_time(delta);
+            let due = remaining.is_some_and(|r| r <= 0.0);
+            // A stalled phase (the waypoint recedes as fast as it is approached) is checked
+            // every cycle, so it completes as soon as the robot is within tolerance.
+            if due || self.committed {
+                let rem = remaining.unwrap_or(0.0).min(0.0);
+                let p = self.seq.phase(self.kappa);
+                let (v, _, _) = self.violation(obs, p, Kind::Waypoint);
+                if v <= 1.0 {
+                    for e in 0..self.program.phases[p].events.len() {
+                        if self.cmd.events.len() < self.cmd.events.capacity() {
+                            self.cmd.events.push(EmittedEvent { phase: p, event: e });
+                        }
+                    }
+                    self.anchor.copy_from_slice(&self.phase_q[p]);
+                    self.kappa += 1;
+                    self.cmd.progressed += 1;
+                    self.committed = false;
+                    self.stall_count = 0;
+                    if self.seq.is_done(self.kappa) {
+                        self.done = true;
+                    } else if self.timing.drop_first_segment().is_ok() {
+                        // The time past the reached waypoint counts against the next one.
+                        let _ = self.timing.shift_time(-rem);
+                        self.extend_timing_window();
+                    }
+                } else if due {
+                    self.retarget(p, tau_init);
+                }
+            }
+        }
+        if self.done {
+            let last = self.program.phases.len() - 1;
+            let (_, _, raw) = self.violation(obs, last, Kind::Waypoint);
+            // A final waypoint that no longer holds (beyond the running tolerance) re-opens it.
+            if raw > self.program.options.running_tol {
+                self.done = false;
+                self.kappa = last;
+                self.anchor.copy_from_slice(obs.q);
+                self.timing.reset();
+            }
+        }
+        while !self.done {
+            let p = self.seq.phase(self.kappa);
+            let (v, index, raw) = self.violation(obs, p, Kind::Running);
+            if v <= 1.0 {
+                break;
+            }
+            let Some(target) = self.seq.backtrack_target(self.kappa) else { break };
+            self.warn(Warning::Backtrack { from: p, to: self.seq.phase(target), index, violation: raw });
+            self.kappa = target;
+            self.anchor.copy_from_slice(obs.q);
+            self.cmd.backtracks += 1;
+            self.committed = false;
+            self.stall_count = 0;
+            self.timing.reset();
+        }
+    }
+
+    /// Re-target the waypoint of phase p: `τ_κ ← τ_init` (the spline loops back).
+    fn retarget(&mut self, p: usize, tau_init: f64) {
+        self.warn(Warning::Retarget { phase: p });
+        self.anchor.copy_from_slice(&self.x_ref);
+        self.cmd.retargets += 1;
+        self.committed = false;
+        self.stall_count = 0;
+        self.tau_scratch.clear();
+        self.tau_scratch.extend_from_slice(self.timing.tau());
+        if let Some(first) = self.tau_scratch.first_mut() {
+            *first = tau_init;
+        }
+        self.vel_scratch.clear();
+        self.vel_scratch.extend_from_slice(self.timing.velocities());
+        if self.tau_scratch.is_empty() || self.timing.set_warm_start(&self.tau_scratch, &self.vel_scratch).is_err() {
+            self.timing.reset();
+        }
+    }
+
+    /// For a repeating skeleton the window keeps its length: after dropping the reached
+    /// segment, a new last one starts at τ_init.
+    fn extend_timing_window(&mut self) {
+        if !self.seq.repeats() {
+            return;
+        }
+        self.tau_scratch.clear();
+        self.tau_scratch.extend_from_slice(self.timing.tau());
+        self.tau_scratch.push(self.program.options.tau_init);
+        self.vel_scratch.clear();
+        self.vel_scratch.extend_from_slice(self.timing.velocities());
+        self.vel_scratch.extend(std::iter::repeat_n(0.0, self.n));
+        if self.timing.set_warm_start(&self.tau_scratch, &self.vel_scratch).is_err() {
+            self.timing.reset();
+        }
+    }
+
+    /// Step 4: the reference start, between the old reference and the measured state, at most
+    /// `r` from the measured state; the velocity is the old reference's.
+    fn filter(&mut self, obs: &Observation<'_>, t: f64) {
+        if !self.started {
+            return;
+        }
+        let spline = if self.use_hold { &self.hold } else { self.timing.spline() };
+        if spline.dim() != self.n
+            || spline.eval(t - self.reference_start, &mut self.scratch_a, &mut self.v_ref, &mut self.scratch_b).is_err()
+        {
+            self.x_ref.copy_from_slice(obs.q);
+            self.v_ref.copy_from_slice(obs.qdot);
+            return;
+        }
+        let r = self.program.options.filter_radius;
+        let dist = self.scratch_a.iter().zip(obs.q).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        let k = if dist > r && dist > 0.0 { r / dist } else { 1.0 };
+        for j in 0..self.n {
+            self.x_ref[j] = obs.q[j] + k * (self.scratch_a[j] - obs.q[j]);
+        }
+    }
+
+    /// Step 5. Returns whether usable waypoints are available.
+    fn solve_waypoints(&mut self, obs: &Observation<'_>, budget: Option<Duration>) -> bool {
+        let t = self.seq.template(self.kappa);
+        let offset = self.kappa - self.templates[t].start;
+        if self.active_template != Some(t) {
+            self.warm_start_template(t, offset, obs);
+            self.active_template = Some(t);
+        }
+        let n = self.n;
+        self.solved_kappa = self.kappa;
+        let tpl = &mut self.templates[t];
+        tpl.wp.set_inputs(&self.anchor, obs.q, &self.objects);
+        let iterations =
+            if self.started { self.settings.waypoint_nlp.max_iterations } else { self.settings.first_cycle_iterations };
+        if budget != tpl.wp_solver.settings().time_budget || iterations != tpl.wp_solver.settings().max_iterations {
+            let s =
+                nlp::Settings { time_budget: budget, max_iterations: iterations, ..tpl.wp_solver.settings().clone() };
+            let _ = tpl.wp_solver.set_settings(s);
+        }
+        let stats = match tpl.wp_solver.solve(&mut tpl.wp, &mut tpl.wp_x) {
+            Ok(s) => s,
+            Err(_) => {
+                self.warn(Warning::SolverFailure { problem: SubProblem::Waypoints });
+                return self.templates[t].wp_ok;
+            }
+        };
+        self.cmd.stats.waypoints = Some(stats);
+        if stats.status == Status::OutOfTime {
+            self.warn(Warning::OutOfTime { problem: SubProblem::Waypoints });
+        }
+        let feasible = stats.max_violation <= self.settings.feasibility_tol && stats.status != Status::NumericalFailure;
+        let tpl = &mut self.templates[t];
+        if feasible {
+            tpl.wp_ok = true;
+            let dofs_at = tpl.wp.dofs_offset();
+            let len = self.dofs.len();
+            self.dofs.copy_from_slice(&tpl.wp_x[dofs_at..dofs_at + len]);
+            for (i, &p) in tpl.wp.phases().iter().enumerate() {
+                self.phase_q[p].copy_from_slice(&tpl.wp_x[i * n..(i + 1) * n]);
+            }
+        } else {
+            let worst = self.worst_waypoint_row(t);
+            self.warn(Warning::WaypointInfeasible { worst, violation: stats.max_violation });
+        }
+        self.templates[t].wp_ok
+    }
+
+    /// The program constraint with the largest violation at the last waypoint solution.
+    fn worst_waypoint_row(&mut self, t: usize) -> Option<(usize, usize, bool)> {
+        let tpl = &mut self.templates[t];
+        if nlp::Problem::eval(&mut tpl.wp, &tpl.wp_x, &mut tpl.wp_values, &mut tpl.wp_jac).is_err() {
+            return None;
+        }
+        let eq_start = nlp::Problem::dims(&tpl.wp).residuals;
+        let eq_end = eq_start + nlp::Problem::dims(&tpl.wp).equalities;
+        let mut worst: (f64, Option<(usize, usize, bool)>) = (0.0, None);
+        for (k, origin) in tpl.wp.origins().iter().enumerate() {
+            let rows = tpl.wp.rows_of(k);
+            if rows.start < eq_start {
+                continue;
+            }
+            let v = tpl.wp_values[rows.clone()]
+                .iter()
+                .map(|r| if rows.start < eq_end { r.abs() } else { r.max(0.0) })
+                .fold(0.0, f64::max);
+            if v > worst.0 {
+                worst = (
+                    v,
+                    match *origin {
+                        RowOrigin::Constraint { phase, index, waypoint } => Some((phase, index, waypoint)),
+                        RowOrigin::Tie { .. } => None,
+                    },
+                );
+            }
+        }
+        worst.1
+    }
+
+    /// Carries the warm start into a template: robot waypoints from the last accepted solve
+    /// of their phase, DOFs from the estimate, mode variables by identity from the previous
+    /// template (else where the objects are now).
+    fn warm_start_template(&mut self, t: usize, offset: usize, obs: &Observation<'_>) {
+        let prev = self.active_template.filter(|&p| p != t);
+        // The previous template was last solved at virtual index `solved_kappa`.
+        let prev_offset = prev.map_or(0, |p| self.solved_kappa.saturating_sub(self.templates[p].start));
+        let Self { templates, seq, phase_q, dofs, program, anchor, objects, dual_scratch, .. } = self;
+        let (cur, old) = match prev {
+            Some(p) if p < t => {
+                let (a, b) = templates.split_at_mut(t);
+                (&mut b[0], Some(&a[p]))
+            }
+            Some(p) => {
+                let (a, b) = templates.split_at_mut(p);
+                (&mut a[t], Some(&b[0]))
+            }
+            None => (&mut templates[t], None),
+        };
+        cur.wp.set_inputs(anchor, obs.q, objects);
+        cur.wp.init_mode_vars(&mut cur.wp_x);
+        for (k, id) in cur.wp.var_ids().iter().enumerate() {
+            match *id {
+                VarId::Joint { v, j } => {
+                    let p = seq.phase(v + offset);
+                    cur.wp_x[k] = phase_q[p].get(j).copied().unwrap_or(obs.q[j]);
+                }
+                VarId::Dof { d, k: c } => {
+                    let off: usize = program.dofs[..d].iter().map(|x| x.kind.dim()).sum();
+                    cur.wp_x[k] = dofs[off + c];
+                }
+                VarId::Mode { o, kind, v, k: c } => {
+                    let Some(old) = old else { continue };
+                    // The same mode variable (object, kind, virtual phase, coordinate) there.
+                    let want = VarId::Mode { o, kind, v: v + offset - prev_offset, k: c };
+                    if let Some(i) = old.wp.var_ids().iter().position(|p| *p == want) {
+                        cur.wp_x[k] = old.wp_x[i];
+                    }
+                }
+            }
+        }
+        // Multipliers of the rows both windows have (same waypoint, same constraint).
+        if let Some(old) = old {
+            // Rows the old window does not have keep this template's own last multipliers.
+            dual_scratch.clear();
+            dual_scratch.extend_from_slice(cur.wp_solver.multipliers());
+            let eq = nlp::Problem::dims(&cur.wp).equalities;
+            for (k, id) in cur.wp.row_ids().iter().enumerate() {
+                let want = RowId { v: id.v + offset - prev_offset, ..*id };
+                if let Some(i) = old.wp.row_ids().iter().position(|r| *r == want) {
+                    let l = old.wp_solver.multipliers()[i];
+                    dual_scratch[k] = if k >= eq { l.max(0.0) } else { l };
+                }
+            }
+            let _ = cur.wp_solver.set_multipliers(dual_scratch);
+            cur.wp_solver.set_penalty(old.wp_solver.penalty());
+        }
+        cur.wp_ok = false;
+    }
+
+    /// Step 6.
+    fn solve_timing(&mut self, t: f64, delta: f64, wp_ok: bool, budget: Option<Duration>) {
+        let Some(tpl_index) = self.active_template else { return };
+        if !wp_ok {
+            return;
+        }
+        let n = self.n;
+        let tpl = &self.templates[tpl_index];
+        let w = tpl.wp.waypoints();
+        self.waypoints_flat.clear();
+        self.waypoints_flat.extend_from_slice(&tpl.wp_x[..w * n]);
+        let tau0 = self.timing.tau().first().copied();
+        let fresh = self.timing.segments() != w;
+        let cutoff = self.program.options.cutoff;
+        if !fresh && (self.committed || tau0.is_some_and(|t0| t0 <= cutoff)) {
+            return;
+        }
+        // The timing problem takes a few microseconds; it is not given a budget share.
+        let _ = budget;
+        match self.timing.solve(&self.x_ref, &self.v_ref, &self.waypoints_flat) {
+            Ok(stats) => {
+                self.cmd.stats.timing = Some(stats);
+                self.reference_start = t;
+                self.use_hold = false;
+                if matches!(stats.status, Status::NumericalFailure) {
+                    self.warn(Warning::SolverFailure { problem: SubProblem::Timing });
+                }
+                // The stall detector: τ_κ growing while it should shrink by δ.
+                if let (Some(expected), Some(&new)) = (tau0, self.timing.tau().first()) {
+                    if !fresh && delta > 0.0 && new > expected + self.settings.stall_factor * delta {
+                        self.stall_count += 1;
+                        if self.stall_count >= self.settings.stall_cycles {
+                            self.committed = true;
+                            let p = self.seq.phase(self.kappa);
+                            self.warn(Warning::Stalled { phase: p });
+                        }
+                    } else {
+                        self.stall_count = 0;
+                    }
+                }
+            }
+            Err(_) => self.warn(Warning::SolverFailure { problem: SubProblem::Timing }),
+        }
+    }
+
+    /// The done state: the reference holds the final waypoint.
+    fn hold_final(&mut self) {
+        let last = self.program.phases.len() - 1;
+        let q = &self.phase_q[last];
+        if q.len() == self.n && !self.use_hold {
+            let _ = self.hold.set_to_rest(&self.x_ref, &self.v_ref, &[self.program.options.tau_init], q, &[]);
+            self.use_hold = true;
+        }
+    }
+
+    /// Step 7.
+    fn solve_short_path(&mut self, obs: &Observation<'_>, t: f64, budget: Option<Duration>) {
+        let n = self.n;
+        let tpl_index = self.active_template.unwrap_or(0);
+        let steps = self.templates[tpl_index].sp.steps();
+        let dt = self.templates[tpl_index].sp.dt();
+        let spline = if self.use_hold { &self.hold } else { self.timing.spline() };
+        let have_reference = spline.dim() == n && spline.pieces() > 0;
+        // The reference at the step times and the phase active at each step.
+        let tau = self.timing.tau();
+        for s in 0..steps {
+            let time = (s + 1) as f64 * dt;
+            let row = &mut self.reference[s * n..(s + 1) * n];
+            if !have_reference
+                || spline.eval(t + time - self.reference_start, row, &mut self.scratch_a, &mut self.scratch_b).is_err()
+            {
+                row.copy_from_slice(&self.x_ref);
+            }
+            let mut acc = 0.0;
+            let mut k = 0;
+            for (i, d) in tau.iter().enumerate() {
+                acc += d;
+                if time <= acc || i + 1 == tau.len() {
+                    k = i;
+                    break;
+                }
+            }
+            self.active[s] = if self.done { usize::MAX } else { k.min(PHASES_AHEAD - 1) };
+        }
+        // Warm start: the last path shifted to this cycle, else the reference.
+        let tpl = &mut self.templates[tpl_index];
+        for s in 0..steps {
+            let time = t + (s + 1) as f64 * dt;
+            let row = &mut tpl.sp_x[s * n..(s + 1) * n];
+            if self.prev_path.len() > 1 && time <= *self.prev_path.times.last().unwrap_or(&f64::NEG_INFINITY) {
+                self.prev_path.sample(time, row, &mut self.scratch_a);
+            } else {
+                row.copy_from_slice(&self.reference[s * n..(s + 1) * n]);
+            }
+        }
+        tpl.sp.set_inputs(&ShortPathInputs {
+            q0: &self.x_ref,
+            v0: &self.v_ref,
+            reference: &self.reference,
+            dofs: &self.dofs,
+            q_measured: obs.q,
+            objects: &self.objects,
+            active_phase: &self.active,
+        });
+        if budget != tpl.sp_solver.settings().time_budget {
+            let s = nlp::Settings { time_budget: budget, ..tpl.sp_solver.settings().clone() };
+            let _ = tpl.sp_solver.set_settings(s);
+        }
+        match tpl.sp_solver.solve(&mut tpl.sp, &mut tpl.sp_x) {
+            Ok(stats) if stats.status != Status::NumericalFailure => {
+                self.cmd.stats.short_path = Some(stats);
+                if stats.status == Status::OutOfTime {
+                    self.warn(Warning::OutOfTime { problem: SubProblem::ShortPath });
+                }
+                if stats.max_violation > self.settings.feasibility_tol
+                    && let Some((phase, index)) = self.worst_short_path_row(tpl_index)
+                {
+                    self.warn(Warning::ShortPathInfeasible { phase, index, violation: stats.max_violation });
+                }
+                self.write_path(t, steps, dt);
+            }
+            _ => {
+                self.warn(Warning::SolverFailure { problem: SubProblem::ShortPath });
+                self.keep_previous_path(t);
+            }
+        }
+    }
+
+    /// The running constraint (program phase, index) most violated by the short path.
+    fn worst_short_path_row(&mut self, t: usize) -> Option<(usize, usize)> {
+        let tpl = &mut self.templates[t];
+        if nlp::Problem::eval(&mut tpl.sp, &tpl.sp_x, &mut tpl.sp_values, &mut tpl.sp_jac).is_err() {
+            return None;
+        }
+        let dims = nlp::Problem::dims(&tpl.sp);
+        let eq_end = dims.residuals + dims.equalities;
+        let mut worst = (0.0, None);
+        for i in 0..tpl.sp.instances() {
+            let rows = tpl.sp.rows_of(i);
+            let v = tpl.sp_values[rows.clone()]
+                .iter()
+                .map(|r| if rows.start < eq_end { r.abs() } else { r.max(0.0) })
+                .fold(0.0, f64::max);
+            if tpl.sp.is_active(i) && v > worst.0 {
+                let (_, phase, index) = tpl.sp.instance_origin(i);
+                worst = (v, Some((phase, index)));
+            }
+        }
+        worst.1
+    }
+
+    /// The new short path into the command: the start, then the solved steps; velocities
+    /// by central differences (the start's is the reference's, the end's one-sided).
+    fn write_path(&mut self, t: f64, steps: usize, dt: f64) {
+        let n = self.n;
+        let x = &self.templates[self.active_template.unwrap_or(0)].sp_x;
+        let path = &mut self.cmd.path;
+        path.times.clear();
+        path.positions.clear();
+        path.velocities.clear();
+        path.times.push(t);
+        path.positions.extend_from_slice(&self.x_ref);
+        path.times.extend((1..=steps).map(|s| t + s as f64 * dt));
+        path.positions.extend_from_slice(&x[..steps * n]);
+        path.velocities.extend_from_slice(&self.v_ref);
+        for s in 1..=steps {
+            for j in 0..n {
+                let next = if s < steps { path.positions[(s + 1) * n + j] } else { path.positions[s * n + j] };
+                let prev = path.positions[(s - 1) * n + j];
+                let span = if s < steps { 2.0 * dt } else { dt };
+                let v = if s < steps { (next - prev) / span } else { (path.positions[s * n + j] - prev) / dt };
+                path.velocities.push(v);
+            }
+        }
+        self.prev_path.times.clone_from(&path.times);
+        self.prev_path.positions.clone_from(&path.positions);
+        self.prev_path.velocities.clone_from(&path.velocities);
+    }
+
+    /// The safe fallback: the rest of the previous path, then holding its end.
+    fn keep_previous_path(&mut self, t: f64) {
+        self.cmd.holding = true;
+        self.warn(Warning::Holding);
+        let path = &mut self.cmd.path;
+        if self.prev_path.is_empty() {
+            path.times.clear();
+            path.positions.clear();
+            path.velocities.clear();
+            path.times.push(t);
+            path.positions.extend_from_slice(&self.x_ref);
+            path.velocities.extend(std::iter::repeat_n(0.0, self.n));
+            return;
+        }
+        path.times.clone_from(&self.prev_path.times);
+        path.positions.clone_from(&self.prev_path.positions);
+        path.velocities.clone_from(&self.prev_path.velocities);
+    }
+
+    fn fill_command(&mut self, t: f64) {
+        let n = self.n;
+        self.cmd.time = t;
+        self.cmd.phase_index = self.kappa;
+        self.cmd.phase = self.seq.phase(self.kappa);
+        self.cmd.done = self.done;
+        self.cmd.dofs.copy_from_slice(&self.dofs);
+        self.cmd.durations.clear();
+        self.cmd.waypoints.clear();
+        self.cmd.waypoint_velocities.clear();
+        if !self.done {
+            self.cmd.durations.extend_from_slice(self.timing.tau());
+            self.cmd.waypoints.extend_from_slice(&self.waypoints_flat);
+            self.cmd.waypoint_velocities.extend_from_slice(self.timing.velocities());
+            self.cmd.waypoint_velocities.extend(std::iter::repeat_n(0.0, n));
+        }
+        self.cmd.time_to_go = if self.done { 0.0 } else { self.timing.tau().iter().sum() };
+    }
+}

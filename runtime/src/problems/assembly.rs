@@ -1,0 +1,278 @@
+//! Assembling a sub-problem from feature graphs: instances of constraint and cost graphs in
+//! evaluation *contexts* (a waypoint, a time step), each with a map from its local Jacobian
+//! columns to the problem's variables, plus linear residual rows.
+//!
+//! A row of the stacked function `f = (r, h, g)` is
+//!
+//! ```text
+//! linear residual   r = w (Σ_k a_k x_k − b)          (b may change every cycle)
+//! graph residual    r = √weight · φ(x)               (a `minimize` cost)
+//! equality          h = scale · φ(x)
+//! inequality        g = scale · φ(x)  (≤ 0)
+//! ```
+//!
+//! and its Jacobian entries are `factor · Σ (local column contributions)` over the
+//! structurally nonzero global columns, found once by a dependency analysis of the graph.
+
+use crate::feature::{EvalContext, Tape, TapeWork};
+use crate::nlp::Dims;
+use crate::program::{Dof, FeatureGraph, Op};
+
+/// Which part of `f` a row belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowKind {
+    Residual,
+    Equality,
+    Inequality,
+}
+
+/// A global column of a graph instance: `Σ factor · J_local[local]`.
+#[derive(Debug, Clone)]
+pub struct GlobalColumn {
+    pub col: usize,
+    pub terms: Vec<(usize, f64)>,
+}
+
+/// A feature graph evaluated in one context.
+#[derive(Debug, Clone)]
+pub struct Instance {
+    tape: Tape,
+    work: TapeWork,
+    pub context: usize,
+    pub kind: RowKind,
+    /// Multiplies value and Jacobian (scale, or √weight).
+    pub factor: f64,
+    /// First row within its kind's block.
+    first_row: usize,
+    columns: Vec<GlobalColumn>,
+    jac_start: usize,
+    /// An inactive instance contributes zeros (its rows stay in the structure).
+    pub active: bool,
+    /// Which program constraint this is (phase, index in its list), for reports.
+    pub origin: (usize, usize, bool),
+}
+
+/// A linear residual row `w (Σ a_k x_k − b)`.
+#[derive(Debug, Clone)]
+pub struct LinearRow {
+    pub terms: Vec<(usize, f64)>,
+    pub weight: f64,
+    pub target: f64,
+}
+
+/// The rows and structure of a problem.
+#[derive(Debug, Clone, Default)]
+pub struct Assembly {
+    pub vars: usize,
+    pub linear: Vec<LinearRow>,
+    pub instances: Vec<Instance>,
+    rows: [usize; 3],
+    structure: Vec<(usize, usize)>,
+    linear_nnz: usize,
+}
+
+/// What an instance needs to be built.
+#[allow(missing_debug_implementations)]
+pub struct InstanceSpec<'a> {
+    pub graph: &'a FeatureGraph,
+    pub context: usize,
+    pub kind: RowKind,
+    pub factor: f64,
+    /// For every local column, the global columns it maps to with their factors.
+    pub local_to_global: &'a [Vec<(usize, f64)>],
+    /// Local columns each leaf can depend on (see [`Dependencies`]).
+    pub deps: &'a dyn Dependencies,
+    pub origin: (usize, usize, bool),
+}
+
+/// The local columns a graph leaf can depend on in a context.
+pub trait Dependencies {
+    /// Local columns of a frame's pose.
+    fn frame(&self, frame: usize, out: &mut Vec<usize>);
+    /// Local columns of a frame's velocity.
+    fn velocity(&self, frame: usize, out: &mut Vec<usize>);
+    /// Local columns of a DOF.
+    fn dof(&self, dof: usize, out: &mut Vec<usize>);
+}
+
+/// The local columns a graph's output can depend on.
+pub fn graph_columns(graph: &FeatureGraph, deps: &dyn Dependencies) -> Vec<usize> {
+    let mut sets: Vec<Vec<usize>> = Vec::with_capacity(graph.nodes.len());
+    for n in &graph.nodes {
+        let mut s = Vec::new();
+        match n.op {
+            Op::FramePos { frame } | Op::FrameRot { frame } | Op::FramePose { frame } => deps.frame(frame, &mut s),
+            Op::FrameVel { frame } => deps.velocity(frame, &mut s),
+            Op::Dof { dof } => deps.dof(dof, &mut s),
+            Op::Distance { a, b } => {
+                deps.frame(a, &mut s);
+                deps.frame(b, &mut s);
+            }
+            _ => {
+                for &a in &n.args {
+                    s.extend_from_slice(&sets[a]);
+                }
+            }
+        }
+        s.sort_unstable();
+        s.dedup();
+        sets.push(s);
+    }
+    sets.get(graph.output).cloned().unwrap_or_default()
+}
+
+impl Assembly {
+    /// An empty assembly over `vars` variables.
+    pub fn new(vars: usize) -> Self {
+        Self { vars, ..Self::default() }
+    }
+
+    /// Adds a linear residual row.
+    pub fn add_linear(&mut self, row: LinearRow) -> usize {
+        self.linear.push(row);
+        self.linear.len() - 1
+    }
+
+    /// Adds a graph instance; `m` is the local column count, `n_joints` the robot joints.
+    ///
+    /// # Errors
+    /// A graph the evaluator cannot run.
+    pub fn add_instance(
+        &mut self,
+        spec: &InstanceSpec<'_>,
+        dofs: &[Dof],
+        m: usize,
+        n_joints: usize,
+    ) -> Result<usize, crate::feature::TooManyArgs> {
+        let tape = Tape::new(spec.graph, dofs)?;
+        let work = tape.work(m, n_joints);
+        let locals = graph_columns(spec.graph, spec.deps);
+        let mut columns: Vec<GlobalColumn> = Vec::new();
+        for l in locals {
+            for &(g, f) in spec.local_to_global.get(l).map_or(&[][..], Vec::as_slice) {
+                match columns.iter_mut().find(|c| c.col == g) {
+                    Some(c) => c.terms.push((l, f)),
+                    None => columns.push(GlobalColumn { col: g, terms: vec![(l, f)] }),
+                }
+            }
+        }
+        columns.sort_by_key(|c| c.col);
+        self.instances.push(Instance {
+            tape,
+            work,
+            context: spec.context,
+            kind: spec.kind,
+            factor: spec.factor,
+            first_row: 0,
+            columns,
+            jac_start: 0,
+            active: true,
+            origin: spec.origin,
+        });
+        Ok(self.instances.len() - 1)
+    }
+
+    /// Fixes the row numbering and the Jacobian structure; call after adding everything.
+    pub fn finish(&mut self) {
+        let mut rows = [self.linear.len(), 0, 0];
+        let mut structure = Vec::new();
+        for (r, l) in self.linear.iter().enumerate() {
+            structure.extend(l.terms.iter().map(|&(c, _)| (r, c)));
+        }
+        self.linear_nnz = structure.len();
+        for inst in &mut self.instances {
+            let k = match inst.kind {
+                RowKind::Residual => 0,
+                RowKind::Equality => 1,
+                RowKind::Inequality => 2,
+            };
+            inst.first_row = rows[k];
+            rows[k] += inst.tape.dim();
+        }
+        self.rows = rows;
+        let (r0, e0) = (rows[0], rows[0] + rows[1]);
+        for inst in &mut self.instances {
+            let base = match inst.kind {
+                RowKind::Residual => 0,
+                RowKind::Equality => r0,
+                RowKind::Inequality => e0,
+            };
+            inst.jac_start = structure.len();
+            for r in 0..inst.tape.dim() {
+                structure.extend(inst.columns.iter().map(|c| (base + inst.first_row + r, c.col)));
+            }
+        }
+        self.structure = structure;
+    }
+
+    /// The problem's dimensions.
+    pub fn dims(&self) -> Dims {
+        Dims { vars: self.vars, residuals: self.rows[0], equalities: self.rows[1], inequalities: self.rows[2] }
+    }
+
+    /// The Jacobian structure (see [`crate::nlp::Problem::jacobian_structure`]).
+    pub fn structure(&self) -> Vec<(usize, usize)> {
+        self.structure.clone()
+    }
+
+    /// Evaluates the linear rows into `values` and `jac`.
+    pub fn eval_linear(&self, x: &[f64], values: &mut [f64], jac: &mut [f64]) {
+        let mut k = 0;
+        for (r, l) in self.linear.iter().enumerate() {
+            let mut v = -l.target;
+            for &(c, a) in &l.terms {
+                v += a * x[c];
+                jac[k] = l.weight * a;
+                k += 1;
+            }
+            values[r] = l.weight * v;
+        }
+    }
+
+    /// Evaluates the instances of one context (whose frames are set in `ctx`).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn eval_context(&mut self, context: usize, ctx: &EvalContext<'_>, values: &mut [f64], jac: &mut [f64]) {
+        let (r0, e0) = (self.rows[0], self.rows[0] + self.rows[1]);
+        for inst in self.instances.iter_mut().filter(|i| i.context == context) {
+            let base = match inst.kind {
+                RowKind::Residual => 0,
+                RowKind::Equality => r0,
+                RowKind::Inequality => e0,
+            } + inst.first_row;
+            let dim = inst.tape.dim();
+            let nc = inst.columns.len();
+            if !inst.active {
+                values[base..base + dim].fill(0.0);
+                jac[inst.jac_start..inst.jac_start + dim * nc].fill(0.0);
+                continue;
+            }
+            inst.tape.eval(ctx, &mut inst.work);
+            let v = inst.tape.value(&inst.work);
+            let j = inst.tape.jacobian(&inst.work);
+            let m = inst.work.columns();
+            for r in 0..dim {
+                values[base + r] = inst.factor * v[r];
+                for (k, c) in inst.columns.iter().enumerate() {
+                    let mut s = 0.0;
+                    for &(l, f) in &c.terms {
+                        s += f * j[r * m + l];
+                    }
+                    jac[inst.jac_start + r * nc + k] = inst.factor * s;
+                }
+            }
+        }
+    }
+
+    /// The rows of an instance in the stacked `f`.
+    pub fn rows_of(&self, instance: usize) -> std::ops::Range<usize> {
+        let inst = &self.instances[instance];
+        let base = match inst.kind {
+            RowKind::Residual => 0,
+            RowKind::Equality => self.rows[0],
+            RowKind::Inequality => self.rows[0] + self.rows[1],
+        } + inst.first_row;
+        base..base + inst.tape.dim()
+    }
+}

@@ -1,0 +1,348 @@
+//! The short-path problem (paper eq. 18–20): a finely discretised path over a short horizon
+//! that tracks the timing-optimal spline ξ* while satisfying the running constraints of the
+//! phase active at each step.
+//!
+//! ```text
+//! minimise  Σ_{t=1..T} dt |q_t − ξ*(t·dt)|²  +  α dt Σ_{t=0..T−1} |(q_{t+1} − 2q_t + q_{t−1}) / dt²|²
+//! subject to the running constraints of phase k(t) at q_t (velocities (q_t − q_{t−1})/dt),
+//!            joint limits,
+//! ```
+//! with `q_0` the start configuration and `q_{−1} = q_0 − dt·v_0` (so the start velocity is
+//! the reference's). Variables are `[q_1 | … | q_T]`. The running constraints of the next few
+//! phases are present at every step and switched on or off by the phase timing, so the
+//! sparsity pattern is fixed. Objects attached at the current phase move with their frame;
+//! all others stay at their sensed poses; DOFs are held at the waypoint solution.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind};
+use crate::distance::Shapes;
+use crate::feature::{EvalContext, TooManyArgs};
+use crate::geom::{log_so3, pose_parts};
+use crate::kin::{FrameTable, Kinematics, ObjectSource};
+use crate::nlp::{Dims, EvalError, Problem};
+use crate::program::{ConstraintKind, Mode, Op, Pose, Program};
+use crate::sequence::Sequence;
+
+/// How many phases ahead of the current one the short path carries running constraints for.
+pub const PHASES_AHEAD: usize = 3;
+
+/// The data of one short-path solve.
+#[derive(Debug, Clone, Copy)]
+pub struct ShortPathInputs<'a> {
+    /// Start configuration q₀ (the filtered current state).
+    pub q0: &'a [f64],
+    /// Start velocity v₀.
+    pub v0: &'a [f64],
+    /// The reference at the step times: `reference[t·n..]` is ξ*((t+1)·dt).
+    pub reference: &'a [f64],
+    /// DOF values (held fixed).
+    pub dofs: &'a [f64],
+    /// The measured configuration, for the relative poses of attached objects.
+    pub q_measured: &'a [f64],
+    /// Sensed object poses.
+    pub objects: &'a [Pose],
+    /// Window offset of the phase active at each step (`usize::MAX`: none).
+    pub active_phase: &'a [usize],
+}
+
+/// The short-path problem of one window template.
+#[derive(Debug, Clone)]
+pub struct ShortPathProblem {
+    kin: Kinematics,
+    shapes: Shapes,
+    n: usize,
+    steps: usize,
+    dt: f64,
+    /// Window offset (0 = current phase) of each instance's phase.
+    instance_phase: Vec<usize>,
+    attached: Vec<Option<usize>>,
+    tables: Vec<FrameTable>,
+    assembly: Assembly,
+    /// First tracking row and first acceleration row.
+    tracking_rows: usize,
+    accel_rows: usize,
+    q0: Vec<f64>,
+    q_prev: Vec<f64>,
+    qdot: Vec<f64>,
+    dofs: Vec<f64>,
+    dof_offsets: Vec<usize>,
+    no_dof_columns: Vec<Option<usize>>,
+    qdot_column: Option<usize>,
+    sensed: Vec<(Vector3<f64>, Matrix3<f64>)>,
+    rel: Vec<[f64; 6]>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    scratch: FrameTable,
+}
+
+struct Deps<'a> {
+    kin: &'a Kinematics,
+    n: usize,
+    attached: &'a [Option<usize>],
+}
+
+impl Dependencies for Deps<'_> {
+    fn frame(&self, frame: usize, out: &mut Vec<usize>) {
+        out.extend(self.kin.ancestor_joints(frame).iter().copied().filter(|&j| j < self.n));
+        if let Some(f) = self.kin.object_of(frame).and_then(|o| self.attached[o]) {
+            self.frame(f, out);
+        }
+    }
+
+    fn velocity(&self, frame: usize, out: &mut Vec<usize>) {
+        let joints = self.kin.ancestor_joints(frame);
+        out.extend(joints.iter().copied().filter(|&j| j < self.n));
+        out.extend(joints.iter().copied().filter(|&j| j < self.n).map(|j| self.n + j));
+    }
+
+    fn dof(&self, _dof: usize, _out: &mut Vec<usize>) {}
+}
+
+impl ShortPathProblem {
+    /// Builds the problem for the window template starting at virtual index `v0`.
+    ///
+    /// # Errors
+    /// A graph the evaluator cannot run.
+    pub fn new(program: &Program, seq: &Sequence, v0: usize, alpha: f64) -> Result<Self, TooManyArgs> {
+        let n = program.joints.len();
+        let dt = program.options.step;
+        let steps = ((program.options.horizon / dt).round() as usize).max(1);
+        let kin = Kinematics::new(program);
+        let attached: Vec<Option<usize>> = seq
+            .modes(v0)
+            .iter()
+            .map(|m| match m.mode {
+                Some(Mode::Attached { frame }) if m.since.is_some_and(|s| s <= v0) => Some(frame),
+                _ => None,
+            })
+            .collect();
+        let candidates: Vec<usize> =
+            (v0..v0 + seq.window_len(v0).clamp(1, PHASES_AHEAD)).map(|v| seq.phase(v)).collect();
+        let uses_velocity = candidates
+            .iter()
+            .flat_map(|&p| &program.phases[p].running)
+            .any(|c| c.graph.nodes.iter().any(|nd| matches!(nd.op, Op::FrameVel { .. })));
+        let m = if uses_velocity { 2 * n } else { n };
+        let vars = steps * n;
+        let mut assembly = Assembly::new(vars);
+        let (w_track, w_acc) = (dt.sqrt(), (alpha / (dt * dt * dt)).sqrt());
+        let tracking_rows = 0;
+        for t in 1..=steps {
+            for j in 0..n {
+                assembly.add_linear(LinearRow { terms: vec![((t - 1) * n + j, 1.0)], weight: w_track, target: 0.0 });
+            }
+        }
+        let accel_rows = steps * n;
+        for t in 0..steps {
+            for j in 0..n {
+                // q_{t+1} − 2 q_t + q_{t−1}; q_0 and q_{−1} are constants (in the target).
+                let mut terms = vec![(t * n + j, 1.0)];
+                if t >= 1 {
+                    terms.push(((t - 1) * n + j, -2.0));
+                }
+                if t >= 2 {
+                    terms.push(((t - 2) * n + j, 1.0));
+                }
+                assembly.add_linear(LinearRow { terms, weight: w_acc, target: 0.0 });
+            }
+        }
+        let deps = Deps { kin: &kin, n, attached: &attached };
+        let mut instance_phase = Vec::new();
+        for t in 1..=steps {
+            // Local columns: q_t, then q̇_t = (q_t − q_{t−1}) / dt.
+            let mut map: Vec<Vec<(usize, f64)>> = (0..n).map(|j| vec![((t - 1) * n + j, 1.0)]).collect();
+            if uses_velocity {
+                for j in 0..n {
+                    let mut v = vec![((t - 1) * n + j, 1.0 / dt)];
+                    if t >= 2 {
+                        v.push(((t - 2) * n + j, -1.0 / dt));
+                    }
+                    map.push(v);
+                }
+            }
+            for (offset, &p) in candidates.iter().enumerate() {
+                for (k, c) in program.phases[p].running.iter().enumerate() {
+                    let kind = if c.kind == ConstraintKind::Eq { RowKind::Equality } else { RowKind::Inequality };
+                    let spec = InstanceSpec {
+                        graph: &c.graph,
+                        context: t - 1,
+                        kind,
+                        factor: c.scale,
+                        local_to_global: &map,
+                        deps: &deps,
+                        origin: (p, k, false),
+                    };
+                    assembly.add_instance(&spec, &program.dofs, m, n)?;
+                    instance_phase.push(offset);
+                }
+            }
+        }
+        assembly.finish();
+        let mut dof_offsets = Vec::new();
+        let mut off = 0;
+        for d in &program.dofs {
+            dof_offsets.push(off);
+            off += d.kind.dim();
+        }
+        let frames = program.scene.frames.len();
+        let lower = (0..vars).map(|i| program.joints[i % n].lower).collect();
+        let upper = (0..vars).map(|i| program.joints[i % n].upper).collect();
+        Ok(Self {
+            shapes: Shapes::new(program),
+            n,
+            steps,
+            dt,
+            instance_phase,
+            attached,
+            tables: (0..steps).map(|_| FrameTable::new(frames, m)).collect(),
+            assembly,
+            tracking_rows,
+            accel_rows,
+            q0: vec![0.0; n],
+            q_prev: vec![0.0; n],
+            qdot: vec![0.0; n],
+            dofs: vec![0.0; off],
+            dof_offsets,
+            no_dof_columns: vec![None; program.dofs.len()],
+            qdot_column: uses_velocity.then_some(n),
+            sensed: vec![(Vector3::zeros(), Matrix3::identity()); program.objects.len()],
+            rel: vec![[0.0; 6]; program.objects.len()],
+            lower,
+            upper,
+            scratch: FrameTable::new(frames, 0),
+            kin,
+        })
+    }
+
+    /// Number of steps T.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Step length [s].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Sets the data of a solve (see [`ShortPathInputs`]).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn set_inputs(&mut self, inputs: &ShortPathInputs<'_>) {
+        let ShortPathInputs { q0, v0, reference, dofs, q_measured, objects, active_phase } = *inputs;
+        let (n, dt) = (self.n, self.dt);
+        self.q0.copy_from_slice(q0);
+        for j in 0..n {
+            self.q_prev[j] = q0[j] - dt * v0[j];
+        }
+        for t in 0..self.steps {
+            for j in 0..n {
+                self.assembly.linear[self.tracking_rows + t * n + j].target = reference[t * n + j];
+            }
+        }
+        for j in 0..n {
+            // Row t = 0: q_1 − 2q_0 + q_{−1}; row t = 1: q_2 − 2q_1 + q_0.
+            self.assembly.linear[self.accel_rows + j].target = 2.0 * q0[j] - self.q_prev[j];
+            if self.steps > 1 {
+                self.assembly.linear[self.accel_rows + n + j].target = -q0[j];
+            }
+        }
+        self.dofs.copy_from_slice(dofs);
+        for (o, p) in objects.iter().enumerate() {
+            self.sensed[o] = pose_parts(p);
+        }
+        self.kin.update_robot(q_measured, &mut self.scratch);
+        for o in 0..self.rel.len() {
+            if let Some(frame) = self.attached[o] {
+                let (pf, rf) = (self.scratch.pos(frame), self.scratch.rot(frame));
+                let (t, r) = &self.sensed[o];
+                let tr = rf.transpose() * (t - pf);
+                let phi = log_so3(&(rf.transpose() * r));
+                self.rel[o] = [tr.x, tr.y, tr.z, phi.x, phi.y, phi.z];
+            }
+        }
+        let per_step = self.instance_phase.len() / self.steps.max(1);
+        for (i, inst) in self.assembly.instances.iter_mut().enumerate() {
+            let t = i / per_step.max(1);
+            inst.active = active_phase.get(t).copied() == Some(self.instance_phase[i]);
+        }
+    }
+
+    /// Which program constraint each instance is and at which step, for reports.
+    pub fn instance_origin(&self, i: usize) -> (usize, usize, usize) {
+        let inst = &self.assembly.instances[i];
+        (inst.context, inst.origin.0, inst.origin.1)
+    }
+
+    /// The rows of instance `i` in the stacked function.
+    pub fn rows_of(&self, i: usize) -> std::ops::Range<usize> {
+        self.assembly.rows_of(i)
+    }
+
+    /// Number of constraint instances.
+    pub fn instances(&self) -> usize {
+        self.assembly.instances.len()
+    }
+
+    /// Whether instance `i` is switched on for this solve.
+    pub fn is_active(&self, i: usize) -> bool {
+        self.assembly.instances[i].active
+    }
+}
+
+impl Problem for ShortPathProblem {
+    fn dims(&self) -> Dims {
+        self.assembly.dims()
+    }
+
+    fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+        self.assembly.structure()
+    }
+
+    fn bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower.copy_from_slice(&self.lower);
+        upper.copy_from_slice(&self.upper);
+    }
+
+    fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
+        self.assembly.eval_linear(x, values, jacobian);
+        if self.assembly.instances.is_empty() {
+            // No running constraints: the problem is the tracking and smoothness costs alone.
+            return Ok(());
+        }
+        let n = self.n;
+        for t in 0..self.steps {
+            let q = &x[t * n..(t + 1) * n];
+            let prev = if t == 0 { &self.q0[..] } else { &x[(t - 1) * n..t * n] };
+            for j in 0..n {
+                self.qdot[j] = (q[j] - prev[j]) / self.dt;
+            }
+            self.kin.update_robot(q, &mut self.tables[t]);
+            for o in 0..self.sensed.len() {
+                let (tr, r) = self.sensed[o];
+                let source = match self.attached[o] {
+                    Some(frame) => ObjectSource::Attached { frame, rel: self.rel[o], col: None },
+                    None => ObjectSource::Fixed { t: tr, r },
+                };
+                self.kin.place_object(o, &source, &mut self.tables[t]);
+            }
+            let ctx = EvalContext {
+                kin: &self.kin,
+                frames: &self.tables[t],
+                dofs: &self.dofs,
+                dof_offsets: &self.dof_offsets,
+                dof_columns: &self.no_dof_columns,
+                qdot: &self.qdot,
+                qdot_column: self.qdot_column,
+                shapes: &self.shapes,
+            };
+            self.assembly.eval_context(t, &ctx, values, jacobian);
+        }
+        if values.iter().chain(jacobian.iter()).all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(EvalError("a running constraint is not finite"))
+        }
+    }
+}

@@ -1,0 +1,664 @@
+//! The waypoint problem (paper eq. 2–3): one robot configuration per remaining phase, plus
+//! the manipulation DOFs and the mode variables, solved jointly.
+//!
+//! ```text
+//! minimise   Σ_i  w_m |q_i − q_{i−1}|²  +  w_h |q_i − q_home|²  +  Σ costs of phase i at q_i
+//! subject to waypoint constraints of phase i at q_i,
+//!            running constraints of phase i at q_{i−1} (if a variable) and q_i,
+//!            mode ties, joint limits and DOF bounds,
+//! ```
+//! with `q_{−1}` the (filtered) current configuration. Variables are laid out
+//! `[q_0 | q_1 | … | q_{W−1} | DOFs | mode variables]`.
+//!
+//! Modes (DESIGN §3): an object attached during phase k moves as `F(q_i) ∘ rel` for the
+//! waypoints of the mode; `rel` is a pose variable tied at the switch waypoint k−1 by
+//! `F(q_{k−1})⁻¹ ∘ P_{k−1} = rel` (no jump), or — when the switch lies at or before the
+//! current state — computed from the measured state. A sliding object has a planar
+//! displacement `(dx, dy, ψ)` per waypoint of the mode, from where it was at the switch. A
+//! released object rests at a pose variable tied to where the previous mode put it. Mode
+//! variables are appended to the DOFs as synthetic DOFs, so graphs read them with `Dof`.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind};
+use crate::distance::Shapes;
+use crate::feature::{EvalContext, TooManyArgs};
+use crate::geom::{log_so3, pose_parts};
+use crate::kin::{FrameTable, Kinematics, ObjectSource};
+use crate::nlp::{Dims, EvalError, Problem};
+use crate::program::{ConstraintKind, Dof, DofKind, FeatureGraph, Mode, Node, Op, Pose, Program, SourceLoc};
+use crate::sequence::{ModeState, Sequence};
+
+/// How an object is placed at one waypoint of a window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Placement {
+    /// At its sensed pose.
+    Sensed,
+    /// Attached to a frame with the relative pose measured now.
+    AttachedMeasured { frame: usize },
+    /// Attached to a frame with a relative-pose DOF.
+    AttachedVar { frame: usize, dof: usize },
+    /// Sliding from its sensed pose by a displacement DOF.
+    SlidingFromSensed { surface: Option<usize>, dof: usize },
+    /// Sliding from a released-pose DOF by a displacement DOF.
+    SlidingFromVar { surface: Option<usize>, start: usize, dof: usize },
+    /// At a released-pose DOF.
+    Released { dof: usize },
+}
+
+/// What a variable of the layout is, for carrying warm starts between windows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VarId {
+    /// Joint `j` at the waypoint of virtual phase `v`.
+    Joint { v: usize, j: usize },
+    /// Coordinate `k` of program DOF `d`.
+    Dof { d: usize, k: usize },
+    /// Coordinate `k` of a mode variable of object `o` (kind: 0 rel, 1 slide, 2 released)
+    /// belonging to virtual phase `v`.
+    Mode { o: usize, kind: u8, v: usize, k: usize },
+}
+
+/// Weights of the costs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WaypointWeights {
+    /// w_m on the squared motion between consecutive waypoints.
+    pub motion: f64,
+    /// w_h on the squared distance to the home pose.
+    pub home: f64,
+}
+
+/// Which program constraint a row block is, for reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowOrigin {
+    /// A waypoint (`true`) or running (`false`) constraint `index` of program phase `phase`.
+    Constraint { phase: usize, index: usize, waypoint: bool },
+    /// The no-jump tie of an object's mode.
+    Tie { object: usize },
+}
+
+/// What a constraint row (a Lagrange multiplier) is, for carrying dual warm starts between
+/// windows: the virtual phase of its waypoint, its origin, and the row within its block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RowId {
+    pub v: usize,
+    pub origin: RowOrigin,
+    pub row: usize,
+}
+
+/// The waypoint problem of one window template.
+#[derive(Debug, Clone)]
+pub struct WaypointProblem {
+    kin: Kinematics,
+    shapes: Shapes,
+    n: usize,
+    /// Program phase of each waypoint.
+    phases: Vec<usize>,
+    dof_offsets: Vec<usize>,
+    dof_columns: Vec<Option<usize>>,
+    extras: usize,
+    placements: Vec<Vec<Placement>>,
+    tables: Vec<FrameTable>,
+    assembly: Assembly,
+    origins: Vec<RowOrigin>,
+    /// Identity of every constraint row, in multiplier order (equalities, then inequalities).
+    row_ids: Vec<RowId>,
+    /// Rows of the motion cost of the first waypoint (their target is the start state).
+    start_rows: std::ops::Range<usize>,
+    vars: Vec<VarId>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    sensed: Vec<(Vector3<f64>, Matrix3<f64>)>,
+    measured_rel: Vec<[f64; 6]>,
+    scratch: FrameTable,
+}
+
+/// An error building a waypoint problem.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Graph(#[from] TooManyArgs),
+    #[error("the window is empty")]
+    EmptyWindow,
+}
+
+struct Deps<'a> {
+    kin: &'a Kinematics,
+    n: usize,
+    placement: &'a [Placement],
+    dof_columns: &'a [Option<usize>],
+    dofs: &'a [Dof],
+}
+
+impl Deps<'_> {
+    fn dof_cols(&self, d: usize, out: &mut Vec<usize>) {
+        if let Some(c) = self.dof_columns.get(d).copied().flatten() {
+            out.extend(c..c + self.dofs[d].kind.dim());
+        }
+    }
+}
+
+impl Dependencies for Deps<'_> {
+    fn frame(&self, frame: usize, out: &mut Vec<usize>) {
+        out.extend(self.kin.ancestor_joints(frame).iter().copied().filter(|&j| j < self.n));
+        if let Some(o) = self.kin.object_of(frame) {
+            match self.placement[o] {
+                Placement::Sensed => {}
+                Placement::AttachedMeasured { frame: f } => self.frame(f, out),
+                Placement::AttachedVar { frame: f, dof } => {
+                    self.frame(f, out);
+                    self.dof_cols(dof, out);
+                }
+                Placement::SlidingFromSensed { dof, .. } | Placement::Released { dof } => self.dof_cols(dof, out),
+                Placement::SlidingFromVar { start, dof, .. } => {
+                    self.dof_cols(start, out);
+                    self.dof_cols(dof, out);
+                }
+            }
+        }
+    }
+
+    fn velocity(&self, _frame: usize, _out: &mut Vec<usize>) {}
+
+    fn dof(&self, dof: usize, out: &mut Vec<usize>) {
+        self.dof_cols(dof, out);
+    }
+}
+
+/// A synthetic DOF for a mode variable.
+fn mode_dof(name: String, kind: DofKind) -> Dof {
+    let n = kind.dim();
+    Dof {
+        name,
+        kind,
+        lower: vec![f64::NEG_INFINITY; n],
+        upper: vec![f64::INFINITY; n],
+        init: None,
+        at: SourceLoc { file: String::new(), line: 0, column: 0 },
+    }
+}
+
+impl WaypointProblem {
+    /// Builds the problem for the window starting at virtual index `v0` (a template start).
+    ///
+    /// # Errors
+    /// An empty window or a graph the evaluator cannot run.
+    pub fn new(program: &Program, seq: &Sequence, v0: usize, weights: WaypointWeights) -> Result<Self, BuildError> {
+        let w = seq.window_len(v0);
+        if w == 0 {
+            return Err(BuildError::EmptyWindow);
+        }
+        let n = program.joints.len();
+        let kin = Kinematics::new(program);
+        let phases: Vec<usize> = (v0..v0 + w).map(|v| seq.phase(v)).collect();
+        let n_obj = program.objects.len();
+        // Mode variables: synthetic DOFs after the program's.
+        let mut dofs = program.dofs.clone();
+        let mut var_ids: Vec<VarId> = Vec::new();
+        for (d, dof) in program.dofs.iter().enumerate() {
+            var_ids.extend((0..dof.kind.dim()).map(|k| VarId::Dof { d, k }));
+        }
+        let mut placements: Vec<Vec<Placement>> = vec![vec![Placement::Sensed; n_obj]; w];
+        // Ties to add: (object, waypoint index of the switch, previous placement, new placement).
+        let mut ties: Vec<(usize, usize, Placement, Placement)> = Vec::new();
+        let new_dof =
+            |dofs: &mut Vec<Dof>, ids: &mut Vec<VarId>, name: String, kind: DofKind, o: usize, k: u8, v: usize| {
+                dofs.push(mode_dof(name, kind));
+                ids.extend((0..kind.dim()).map(|c| VarId::Mode { o, kind: k, v, k: c }));
+                dofs.len() - 1
+            };
+        for o in 0..n_obj {
+            let oname = &program.objects[o].name;
+            // The variable of the mode segment in progress: (its `since`, its placement).
+            let mut segment_var: Option<(usize, Placement)> = None;
+            for i in 0..w {
+                let v = v0 + i;
+                let ModeState { mode, since } = seq.modes(v)[o];
+                // A mode whose switch waypoint (since − 1) is at or before the current state
+                // started in the past.
+                let switch = since.map(|s| s as isize - 1 - v0 as isize);
+                let started_before = switch.is_none_or(|s| s < 0);
+                let segment = since.unwrap_or(usize::MAX);
+                let placement = match mode {
+                    None => Placement::Sensed,
+                    Some(Mode::Released) if started_before => Placement::Sensed,
+                    Some(Mode::Attached { frame }) if started_before => Placement::AttachedMeasured { frame },
+                    Some(Mode::Sliding { surface }) => {
+                        let start = match segment_var {
+                            Some((s, p)) if s == segment => p,
+                            _ => {
+                                let p = if started_before {
+                                    Placement::Sensed
+                                } else {
+                                    placements[(switch.unwrap_or(0)) as usize][o]
+                                };
+                                segment_var = Some((segment, p));
+                                p
+                            }
+                        };
+                        let dof =
+                            new_dof(&mut dofs, &mut var_ids, format!("{oname}.slide@{i}"), DofKind::Vec3, o, 1, v);
+                        match start {
+                            Placement::Released { dof: s } => Placement::SlidingFromVar { surface, start: s, dof },
+                            _ => Placement::SlidingFromSensed { surface, dof },
+                        }
+                    }
+                    Some(m) => {
+                        // Attached or released with the switch inside the window: one variable
+                        // for the whole segment, tied at the switch waypoint.
+                        match segment_var {
+                            Some((s, p)) if s == segment => p,
+                            _ => {
+                                let sw = switch.unwrap_or(0) as usize;
+                                let before = placements[sw][o];
+                                let p = match m {
+                                    Mode::Attached { frame } => Placement::AttachedVar {
+                                        frame,
+                                        dof: new_dof(
+                                            &mut dofs,
+                                            &mut var_ids,
+                                            format!("{oname}.grasp@{i}"),
+                                            DofKind::Pose,
+                                            o,
+                                            0,
+                                            v,
+                                        ),
+                                    },
+                                    _ => Placement::Released {
+                                        dof: new_dof(
+                                            &mut dofs,
+                                            &mut var_ids,
+                                            format!("{oname}.rest@{i}"),
+                                            DofKind::Pose,
+                                            o,
+                                            2,
+                                            v,
+                                        ),
+                                    },
+                                };
+                                ties.push((o, sw, before, p));
+                                segment_var = Some((segment, p));
+                                p
+                            }
+                        }
+                    }
+                };
+                placements[i][o] = placement;
+            }
+        }
+        let extras: usize = dofs.iter().map(|d| d.kind.dim()).sum();
+        let m = n + extras;
+        let mut dof_offsets = Vec::with_capacity(dofs.len());
+        let mut off = 0;
+        for d in &dofs {
+            dof_offsets.push(off);
+            off += d.kind.dim();
+        }
+        let dof_columns: Vec<Option<usize>> = dof_offsets.iter().map(|o| Some(n + o)).collect();
+        let vars = w * n + extras;
+        let mut ids: Vec<VarId> = (0..w).flat_map(|i| (0..n).map(move |j| VarId::Joint { v: v0 + i, j })).collect();
+        ids.extend(var_ids);
+
+        let mut assembly = Assembly::new(vars);
+        let mut origins = Vec::new();
+        // Linear costs: motion from the previous waypoint (the start for i = 0), home pull.
+        let (wm, wh) = (weights.motion.sqrt(), weights.home.sqrt());
+        for i in 0..w {
+            for j in 0..n {
+                let mut terms = vec![(i * n + j, 1.0)];
+                if i > 0 {
+                    terms.push(((i - 1) * n + j, -1.0));
+                }
+                assembly.add_linear(LinearRow { terms, weight: wm, target: 0.0 });
+            }
+        }
+        let start_rows = 0..n;
+        for i in 0..w {
+            for j in 0..n {
+                assembly.add_linear(LinearRow {
+                    terms: vec![(i * n + j, 1.0)],
+                    weight: wh,
+                    target: program.joints[j].home,
+                });
+            }
+        }
+        // Local column → global: q columns to the waypoint's block, extras to themselves.
+        let maps: Vec<Vec<Vec<(usize, f64)>>> = (0..w)
+            .map(|i| (0..m).map(|l| if l < n { vec![(i * n + l, 1.0)] } else { vec![(w * n + l - n, 1.0)] }).collect())
+            .collect();
+        let no_velocity = |g: &FeatureGraph| !g.nodes.iter().any(|nd| matches!(nd.op, Op::FrameVel { .. }));
+        for i in 0..w {
+            let p = phases[i];
+            let phase = &program.phases[p];
+            let deps = Deps { kin: &kin, n, placement: &placements[i], dof_columns: &dof_columns, dofs: &dofs };
+            for (k, c) in phase.waypoint.iter().enumerate().filter(|(_, c)| no_velocity(&c.graph)) {
+                let kind = if c.kind == ConstraintKind::Eq { RowKind::Equality } else { RowKind::Inequality };
+                let spec = InstanceSpec {
+                    graph: &c.graph,
+                    context: i,
+                    kind,
+                    factor: c.scale,
+                    local_to_global: &maps[i],
+                    deps: &deps,
+                    origin: (p, k, true),
+                };
+                assembly.add_instance(&spec, &dofs, m, n)?;
+                origins.push(RowOrigin::Constraint { phase: p, index: k, waypoint: true });
+            }
+            for cost in &phase.costs {
+                let spec = InstanceSpec {
+                    graph: &cost.graph,
+                    context: i,
+                    kind: RowKind::Residual,
+                    factor: cost.weight.sqrt(),
+                    local_to_global: &maps[i],
+                    deps: &deps,
+                    origin: (p, usize::MAX, true),
+                };
+                assembly.add_instance(&spec, &dofs, m, n)?;
+                origins.push(RowOrigin::Constraint { phase: p, index: usize::MAX, waypoint: true });
+            }
+            // Running constraints at the end waypoint, and at the start waypoint when it is a
+            // variable and the previous phase does not already hold the same constraint there.
+            for (k, c) in phase.running.iter().enumerate().filter(|(_, c)| no_velocity(&c.graph)) {
+                let kind = if c.kind == ConstraintKind::Eq { RowKind::Equality } else { RowKind::Inequality };
+                let mut at = vec![i];
+                if i > 0 && !program.phases[phases[i - 1]].running.iter().any(|r| r.name == c.name && r.at == c.at) {
+                    at.push(i - 1);
+                }
+                for ctx in at {
+                    let deps_c =
+                        Deps { kin: &kin, n, placement: &placements[ctx], dof_columns: &dof_columns, dofs: &dofs };
+                    let spec = InstanceSpec {
+                        graph: &c.graph,
+                        context: ctx,
+                        kind,
+                        factor: c.scale,
+                        local_to_global: &maps[ctx],
+                        deps: &deps_c,
+                        origin: (p, k, false),
+                    };
+                    assembly.add_instance(&spec, &dofs, m, n)?;
+                    origins.push(RowOrigin::Constraint { phase: p, index: k, waypoint: false });
+                }
+            }
+        }
+        // Ties: the new mode's pose equals the previous mode's at the switch waypoint. The
+        // graph compares the object's pose there (placed by the previous mode) with the
+        // variable: for an attachment, F⁻¹ P = rel; for a release, P = rest.
+        for &(o, sw, before, after) in &ties {
+            let of = program.objects[o].frame;
+            let graph = match after {
+                Placement::AttachedVar { frame, dof } => FeatureGraph {
+                    nodes: vec![
+                        Node { op: Op::FramePose { frame }, args: vec![] },
+                        Node { op: Op::PoseInverse, args: vec![0] },
+                        Node { op: Op::FramePose { frame: of }, args: vec![] },
+                        Node { op: Op::PoseCompose, args: vec![1, 2] },
+                        Node { op: Op::Dof { dof }, args: vec![] },
+                        Node { op: Op::PoseDiff, args: vec![3, 4] },
+                    ],
+                    output: 5,
+                },
+                Placement::Released { dof } => FeatureGraph {
+                    nodes: vec![
+                        Node { op: Op::FramePose { frame: of }, args: vec![] },
+                        Node { op: Op::Dof { dof }, args: vec![] },
+                        Node { op: Op::PoseDiff, args: vec![0, 1] },
+                    ],
+                    output: 2,
+                },
+                _ => continue,
+            };
+            let mut placement = placements[sw].clone();
+            placement[o] = before;
+            let deps = Deps { kin: &kin, n, placement: &placement, dof_columns: &dof_columns, dofs: &dofs };
+            let spec = InstanceSpec {
+                graph: &graph,
+                context: sw,
+                kind: RowKind::Equality,
+                factor: 1.0,
+                local_to_global: &maps[sw],
+                deps: &deps,
+                origin: (usize::MAX, o, false),
+            };
+            assembly.add_instance(&spec, &dofs, m, n)?;
+            origins.push(RowOrigin::Tie { object: o });
+        }
+        assembly.finish();
+        let residuals = assembly.dims().residuals;
+        let mut row_ids =
+            vec![RowId { v: 0, origin: RowOrigin::Tie { object: usize::MAX }, row: 0 }; assembly.dims().constraints()];
+        for (k, origin) in origins.iter().enumerate() {
+            let rows = assembly.rows_of(k);
+            if rows.start < residuals {
+                continue;
+            }
+            let v = v0 + assembly.instances[k].context;
+            for (r, row) in rows.enumerate() {
+                row_ids[row - residuals] = RowId { v, origin: *origin, row: r };
+            }
+        }
+        let mut lower = vec![f64::NEG_INFINITY; vars];
+        let mut upper = vec![f64::INFINITY; vars];
+        for i in 0..w {
+            for j in 0..n {
+                lower[i * n + j] = program.joints[j].lower;
+                upper[i * n + j] = program.joints[j].upper;
+            }
+        }
+        for (d, dof) in program.dofs.iter().enumerate() {
+            for k in 0..dof.kind.dim() {
+                lower[w * n + dof_offsets[d] + k] = dof.lower[k];
+                upper[w * n + dof_offsets[d] + k] = dof.upper[k];
+            }
+        }
+        let frames = program.scene.frames.len();
+        Ok(Self {
+            shapes: Shapes::new(program),
+            n,
+            phases,
+            dof_offsets,
+            dof_columns,
+            extras,
+            placements,
+            tables: (0..w).map(|_| FrameTable::new(frames, m)).collect(),
+            assembly,
+            origins,
+            row_ids,
+            start_rows,
+            vars: ids,
+            lower,
+            upper,
+            sensed: vec![(Vector3::zeros(), Matrix3::identity()); n_obj],
+            measured_rel: vec![[0.0; 6]; n_obj],
+            scratch: FrameTable::new(frames, 0),
+            kin,
+        })
+    }
+
+    /// Number of waypoints.
+    pub fn waypoints(&self) -> usize {
+        self.phases.len()
+    }
+
+    /// What each variable is.
+    pub fn var_ids(&self) -> &[VarId] {
+        &self.vars
+    }
+
+    /// The offset of the DOF coordinates in the variables.
+    pub fn dofs_offset(&self) -> usize {
+        self.phases.len() * self.n
+    }
+
+    /// Sets the data of a solve: the start configuration `q_start` (the filtered current
+    /// state), the measured configuration (for attachments in progress) and the sensed
+    /// object poses.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn set_inputs(&mut self, q_start: &[f64], q_measured: &[f64], objects: &[Pose]) {
+        for (r, j) in self.start_rows.clone().zip(0..self.n) {
+            self.assembly.linear[r].target = q_start[j];
+        }
+        for (o, p) in objects.iter().enumerate() {
+            self.sensed[o] = pose_parts(p);
+        }
+        // Relative poses of attachments in progress (and the initial guess of future ones),
+        // from the measured robot and object.
+        self.kin.update_robot(q_measured, &mut self.scratch);
+        for (o, rel) in self.measured_rel.iter_mut().enumerate() {
+            let Some(frame) = self.placements.iter().flat_map(|ps| ps.get(o)).find_map(|p| match p {
+                Placement::AttachedMeasured { frame } | Placement::AttachedVar { frame, .. } => Some(*frame),
+                _ => None,
+            }) else {
+                continue;
+            };
+            let (pf, rf) = (self.scratch.pos(frame), self.scratch.rot(frame));
+            let (t, r) = &self.sensed[o];
+            let tr = rf.transpose() * (t - pf);
+            let phi = log_so3(&(rf.transpose() * r));
+            *rel = [tr.x, tr.y, tr.z, phi.x, phi.y, phi.z];
+        }
+    }
+
+    /// An initial guess for the mode variables: attachments and rests where the objects are
+    /// now, no sliding. (Robot waypoints and DOFs are the caller's.)
+    pub fn init_mode_vars(&self, x: &mut [f64]) {
+        let base = self.dofs_offset();
+        for ps in &self.placements {
+            for (o, p) in ps.iter().enumerate() {
+                let (t, r) = &self.sensed[o];
+                let phi = log_so3(r);
+                let free = [t.x, t.y, t.z, phi.x, phi.y, phi.z];
+                match *p {
+                    Placement::AttachedVar { dof, .. } => {
+                        let off = base + self.dof_offsets[dof];
+                        x[off..off + 6].copy_from_slice(&self.measured_rel[o]);
+                    }
+                    Placement::Released { dof } => {
+                        let off = base + self.dof_offsets[dof];
+                        x[off..off + 6].copy_from_slice(&free);
+                    }
+                    Placement::SlidingFromSensed { dof, .. } | Placement::SlidingFromVar { dof, .. } => {
+                        let off = base + self.dof_offsets[dof];
+                        x[off..off + 3].fill(0.0);
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// What each constraint row (multiplier) is.
+    pub fn row_ids(&self) -> &[RowId] {
+        &self.row_ids
+    }
+
+    /// What a row block of the stacked function is (by instance, in order), for reports.
+    pub fn origins(&self) -> &[RowOrigin] {
+        &self.origins
+    }
+
+    /// The rows of instance `k` (same order as [`WaypointProblem::origins`]).
+    pub fn rows_of(&self, k: usize) -> std::ops::Range<usize> {
+        self.assembly.rows_of(k)
+    }
+
+    /// The program phase of each waypoint.
+    pub fn phases(&self) -> &[usize] {
+        &self.phases
+    }
+
+    /// Robot joints per waypoint.
+    pub fn joints(&self) -> usize {
+        self.n
+    }
+
+    fn place(&mut self, i: usize, x: &[f64]) {
+        let dofs = &x[self.phases.len() * self.n..];
+        for o in 0..self.placements[i].len() {
+            let (t, r) = self.sensed[o];
+            let read6 = |d: usize| -> [f64; 6] {
+                let off = self.dof_offsets[d];
+                let mut a = [0.0; 6];
+                a.copy_from_slice(&dofs[off..off + 6]);
+                a
+            };
+            let read3 = |d: usize| -> [f64; 3] {
+                let off = self.dof_offsets[d];
+                [dofs[off], dofs[off + 1], dofs[off + 2]]
+            };
+            let surface = |s: Option<usize>, table: &FrameTable| s.map_or_else(Matrix3::identity, |f| *table.rot(f));
+            let sensed6 = || {
+                let phi = log_so3(&r);
+                [t.x, t.y, t.z, phi.x, phi.y, phi.z]
+            };
+            let source = match self.placements[i][o] {
+                Placement::Sensed => ObjectSource::Fixed { t, r },
+                Placement::AttachedMeasured { frame } => {
+                    ObjectSource::Attached { frame, rel: self.measured_rel[o], col: None }
+                }
+                Placement::AttachedVar { frame, dof } => {
+                    ObjectSource::Attached { frame, rel: read6(dof), col: self.dof_columns[dof] }
+                }
+                Placement::SlidingFromSensed { surface: s, dof } => ObjectSource::Sliding {
+                    start: sensed6(),
+                    start_col: None,
+                    surface: surface(s, &self.tables[i]),
+                    d: read3(dof),
+                    col: self.dof_columns[dof],
+                },
+                Placement::SlidingFromVar { surface: s, start, dof } => ObjectSource::Sliding {
+                    start: read6(start),
+                    start_col: self.dof_columns[start],
+                    surface: surface(s, &self.tables[i]),
+                    d: read3(dof),
+                    col: self.dof_columns[dof],
+                },
+                Placement::Released { dof } => ObjectSource::Free { pose: read6(dof), col: self.dof_columns[dof] },
+            };
+            self.kin.place_object(o, &source, &mut self.tables[i]);
+        }
+    }
+}
+
+impl Problem for WaypointProblem {
+    fn dims(&self) -> Dims {
+        self.assembly.dims()
+    }
+
+    fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+        self.assembly.structure()
+    }
+
+    fn bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower.copy_from_slice(&self.lower);
+        upper.copy_from_slice(&self.upper);
+    }
+
+    fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
+        self.assembly.eval_linear(x, values, jacobian);
+        let (n, w) = (self.n, self.phases.len());
+        for i in 0..w {
+            self.kin.update_robot(&x[i * n..(i + 1) * n], &mut self.tables[i]);
+            self.place(i, x);
+            let ctx = EvalContext {
+                kin: &self.kin,
+                frames: &self.tables[i],
+                dofs: &x[w * n..w * n + self.extras],
+                dof_offsets: &self.dof_offsets,
+                dof_columns: &self.dof_columns,
+                qdot: &[],
+                qdot_column: None,
+                shapes: &self.shapes,
+            };
+            self.assembly.eval_context(i, &ctx, values, jacobian);
+        }
+        if values.iter().chain(jacobian.iter()).all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(EvalError("a constraint is not finite"))
+        }
+    }
+}

@@ -1,0 +1,148 @@
+//! The phase sequence as the controller walks it: *virtual* phase indices that keep counting
+//! through a repeating skeleton, their program phases, planning windows, backtracking targets
+//! and the objects' modes.
+//!
+//! Without repetition, virtual index v is program phase v and the window is `v..len`. With
+//! `repeat_from = r` and a loop of c phases, index v ≥ r is program phase `r + (v − r) mod c`
+//! and the window is the next `lookahead` phases. Windows that see the same program phases in
+//! the same modes share one prebuilt problem, its *template*.
+
+use crate::program::{Mode, Program};
+
+/// The mode of an object at a waypoint and where that mode began.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ModeState {
+    /// `None`: at its sensed pose (never moved by a mode).
+    pub mode: Option<Mode>,
+    /// The virtual phase whose `mode` statement set it; its start waypoint is the switch.
+    pub since: Option<usize>,
+}
+
+/// The phase sequence of a program.
+#[derive(Debug, Clone)]
+pub struct Sequence {
+    len: usize,
+    repeat_from: Option<usize>,
+    lookahead: usize,
+    /// `modes[v][o]` for virtual indices up to `modes.len()`.
+    modes: Vec<Vec<ModeState>>,
+    restart: Vec<Option<usize>>,
+}
+
+impl Sequence {
+    /// The sequence of a (valid) program with at least one phase.
+    pub fn new(program: &Program) -> Self {
+        let len = program.phases.len();
+        let lookahead = program.options.lookahead.max(1);
+        let mut seq = Sequence {
+            len,
+            repeat_from: program.repeat_from,
+            lookahead,
+            modes: Vec::new(),
+            restart: program.phases.iter().map(|p| p.restart).collect(),
+        };
+        // Enough virtual indices for every template's window.
+        let horizon = seq.templates() + seq.window_len_max() + 1;
+        let mut state = vec![ModeState { mode: None, since: None }; program.objects.len()];
+        for v in 0..horizon {
+            for m in &program.phases[seq.phase(v)].modes {
+                state[m.object] = ModeState { mode: Some(m.mode), since: Some(v) };
+            }
+            seq.modes.push(state.clone());
+        }
+        seq
+    }
+
+    /// Number of program phases.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether the program has no phases.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Whether the skeleton repeats forever.
+    pub fn repeats(&self) -> bool {
+        self.repeat_from.is_some()
+    }
+
+    /// The program phase of virtual index v.
+    pub fn phase(&self, v: usize) -> usize {
+        match self.repeat_from {
+            Some(r) if v >= r && self.len > r => r + (v - r) % (self.len - r),
+            _ => v.min(self.len.saturating_sub(1)),
+        }
+    }
+
+    /// Whether every phase is done at virtual index v.
+    pub fn is_done(&self, v: usize) -> bool {
+        self.repeat_from.is_none() && v >= self.len
+    }
+
+    /// The virtual indices planned from v: `v..v + window_len(v)`.
+    pub fn window_len(&self, v: usize) -> usize {
+        match self.repeat_from {
+            Some(_) => self.lookahead,
+            None => self.len.saturating_sub(v),
+        }
+    }
+
+    fn window_len_max(&self) -> usize {
+        if self.repeats() { self.lookahead } else { self.len }
+    }
+
+    /// Number of distinct templates (prebuilt problems).
+    pub fn templates(&self) -> usize {
+        match self.repeat_from {
+            Some(r) => r + (self.len - r),
+            None => self.len,
+        }
+    }
+
+    /// The template of virtual index v (which must not be done).
+    pub fn template(&self, v: usize) -> usize {
+        match self.repeat_from {
+            Some(r) if v >= r => r + (v - r) % (self.len - r),
+            _ => v,
+        }
+    }
+
+    /// A representative virtual index of template t (the first one).
+    pub fn template_start(&self, t: usize) -> usize {
+        t
+    }
+
+    /// The mode of every object at virtual index v (repeating passes are assumed to see the
+    /// modes of the first pass).
+    pub fn modes(&self, v: usize) -> &[ModeState] {
+        let last = self.modes.len() - 1;
+        let mut i = v;
+        if i > last {
+            // Shift back by whole loop passes into the precomputed range.
+            let p = self.period();
+            i -= (i - last).div_ceil(p) * p;
+        }
+        &self.modes[i.min(last)]
+    }
+
+    fn period(&self) -> usize {
+        match self.repeat_from {
+            Some(r) => self.len - r,
+            None => 1,
+        }
+    }
+
+    /// Where backtracking out of virtual index v goes: the latest earlier index of the
+    /// declared restart phase, or v − 1. `None` at the first phase.
+    pub fn backtrack_target(&self, v: usize) -> Option<usize> {
+        if v == 0 {
+            return None;
+        }
+        match self.restart.get(self.phase(v)).copied().flatten() {
+            Some(r) => (0..=v).rev().find(|&u| self.phase(u) == r).filter(|&u| u < v).or(Some(v - 1)),
+            None => Some(v - 1),
+        }
+    }
+}

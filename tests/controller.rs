@@ -1,0 +1,433 @@
+//! The SECMPC controller against a perfect-tracking plant: completion, temporal consistency,
+//! backtracking, re-targeting, re-planning, DOFs, bad observations and time budgets.
+
+use std::path::Path;
+
+use secmpc::runtime::controller::{Command, Controller, CycleError, Observation, Settings, Warning};
+use secmpc::runtime::kin::{FrameTable, Kinematics};
+use secmpc::runtime::program::{Pose, Program};
+
+fn compile_text(name: &str, text: &str) -> Program {
+    let loader = secmpc::loader().with_file(name, text.as_bytes().to_vec());
+    let c = secmpc::compiler::compile(Path::new(name), &loader);
+    assert!(!c.has_errors(), "{}", secmpc::dsl::Renderer::plain().render_all(&c.sources, &c.diagnostics));
+    c.program.expect("program")
+}
+
+fn compile(path: &str) -> Program {
+    secmpc::compile_file(path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A host loop with a perfect plant: the robot is where the command says one cycle later.
+struct Sim {
+    program: Program,
+    controller: Controller,
+    q: Vec<f64>,
+    qdot: Vec<f64>,
+    objects: Vec<Pose>,
+    time: f64,
+    cycle: f64,
+}
+
+impl Sim {
+    fn new(program: Program, cycle: f64) -> Self {
+        let controller = Controller::new(&program, Settings::default()).expect("controller");
+        let q = program.joints.iter().map(|j| j.home).collect();
+        let qdot = vec![0.0; program.joints.len()];
+        let objects = program.objects.iter().map(|o| o.initial_pose).collect();
+        Sim { program, controller, q, qdot, objects, time: 0.0, cycle }
+    }
+
+    fn step(&mut self) -> Command {
+        let names: Vec<&str> = self.program.objects.iter().map(|o| o.name.as_str()).collect();
+        let objects: Vec<(&str, Option<Pose>)> =
+            names.iter().copied().zip(self.objects.iter().copied().map(Some)).collect();
+        let obs = Observation { time: self.time, q: &self.q, qdot: &self.qdot, objects: &objects };
+        let cmd = self.controller.cycle(&obs).expect("a good observation").clone();
+        assert_finite(&cmd);
+        self.time += self.cycle;
+        cmd.sample(self.time, &mut self.q, &mut self.qdot);
+        cmd
+    }
+
+    /// Steps until done (or the limit); returns the commands.
+    fn run(&mut self, limit: f64) -> Vec<Command> {
+        let mut out = Vec::new();
+        while self.time < limit {
+            let c = self.step();
+            let done = c.done;
+            out.push(c);
+            if done {
+                break;
+            }
+        }
+        out
+    }
+
+    fn object(&self, name: &str) -> usize {
+        self.program.objects.iter().position(|o| o.name == name).expect("object")
+    }
+}
+
+fn assert_finite(cmd: &Command) {
+    let all = cmd
+        .path
+        .positions
+        .iter()
+        .chain(&cmd.path.velocities)
+        .chain(&cmd.path.times)
+        .chain(&cmd.waypoints)
+        .chain(&cmd.durations)
+        .chain(&cmd.dofs);
+    for v in all {
+        assert!(v.is_finite(), "the command holds a non-finite value: {cmd:?}");
+    }
+}
+
+fn frame_position(program: &Program, q: &[f64], frame: &str) -> nalgebra::Vector3<f64> {
+    let kin = Kinematics::new(program);
+    let mut table = FrameTable::new(program.scene.frames.len(), 0);
+    kin.update_robot(q, &mut table);
+    let f = program.scene.frames.iter().position(|fr| fr.name == frame).expect("frame");
+    *table.pos(f)
+}
+
+#[test]
+fn reach_completes_all_phases_under_perfect_tracking() {
+    let mut sim = Sim::new(compile("examples/reach.seq"), 0.03);
+    let cmds = sim.run(30.0);
+    let last = cmds.last().expect("commands");
+    assert!(last.done, "not done after {} s", sim.time);
+    let progressed: usize = cmds.iter().map(|c| c.progressed).sum();
+    assert_eq!(progressed, 4);
+    assert_eq!(cmds.iter().map(|c| c.backtracks + c.retargets).sum::<usize>(), 0);
+    // Every target was reached by the tool centre point.
+    let tcp = frame_position(&sim.program, &sim.q, "panda.tcp");
+    let t4 = sim.program.objects[sim.object("t4")].initial_pose.translation;
+    assert!((tcp - nalgebra::Vector3::from(t4)).norm() < 0.02, "tcp {tcp} vs t4 {t4:?}");
+    // It arrived when it said it would: the first plan's time to go, within a cycle or two.
+    let predicted = cmds[1].time_to_go + cmds[1].time;
+    assert!((sim.time - predicted).abs() < 0.1, "done at {}, predicted {predicted}", sim.time);
+}
+
+#[test]
+fn consecutive_cycles_are_temporally_consistent() {
+    // Property 1 of the paper: without perturbation the plan of the next cycle is the same,
+    // shifted by the elapsed time. Tolerance: 1e-4 s on durations, 1e-4 rad/s on velocities.
+    let mut sim = Sim::new(compile("examples/reach.seq"), 0.03);
+    let cmds = sim.run(30.0);
+    let mut compared = 0;
+    for w in cmds.windows(2).skip(2) {
+        let (a, b) = (&w[0], &w[1]);
+        if b.progressed > 0 || b.done || a.durations.len() != b.durations.len() || a.durations[0] < 0.2 {
+            continue;
+        }
+        let delta = b.time - a.time;
+        assert!(
+            (b.durations[0] - (a.durations[0] - delta)).abs() < 1e-4,
+            "τ₁: {} vs {} − {delta}",
+            b.durations[0],
+            a.durations[0]
+        );
+        for (x, y) in a.durations[1..].iter().zip(&b.durations[1..]) {
+            assert!((x - y).abs() < 1e-4, "τ: {x} vs {y}");
+        }
+        for (x, y) in a.waypoint_velocities.iter().zip(&b.waypoint_velocities) {
+            assert!((x - y).abs() < 1e-4, "v: {x} vs {y}");
+        }
+        compared += 1;
+    }
+    assert!(compared > 100, "only {compared} cycle pairs compared");
+}
+
+/// A point robot approaching a marker in three phases; the last two must stay in line with it.
+const CORRIDOR: &str = r#"
+robot bot = point(2) home (0, 0)
+object marker shape sphere(0.05) at (1, 0, 0)
+skeleton {
+  phase approach {
+    waypoint xy(pos(bot.body)) == xy(pos(marker)) - (0.4, 0)
+  }
+  running inline: pos(bot.body).y - pos(marker).y == 0 tol 0.05
+  phase align {
+    waypoint xy(pos(bot.body)) == xy(pos(marker)) - (0.2, 0)
+  }
+  phase touch {
+    waypoint xy(pos(bot.body)) == xy(pos(marker)) - (0.05, 0)
+  }
+}
+"#;
+
+#[test]
+fn a_broken_running_constraint_backtracks_and_the_task_still_completes() {
+    let mut sim = Sim::new(compile_text("corridor.seq", CORRIDOR), 0.03);
+    let marker = sim.object("marker");
+    let mut moved = false;
+    let mut backtracks = 0;
+    let mut cmds = Vec::new();
+    while sim.time < 30.0 {
+        let c = sim.step();
+        backtracks += c.backtracks;
+        // In the last phase, move the marker sideways: the robot is no longer in line.
+        if !moved && c.phase == 2 {
+            sim.objects[marker].translation[1] += 0.3;
+            moved = true;
+        }
+        let done = c.done;
+        cmds.push(c);
+        if done {
+            break;
+        }
+    }
+    assert!(moved && backtracks >= 1, "moved {moved}, backtracks {backtracks}");
+    assert!(cmds.iter().any(|c| c.warnings.iter().any(|w| matches!(w, Warning::Backtrack { .. }))));
+    assert!(cmds.last().is_some_and(|c| c.done), "not done after {} s", sim.time);
+    let end = frame_position(&sim.program, &sim.q, "bot.body");
+    assert!((end.y - 0.3).abs() < 0.02 && (end.x - 0.95).abs() < 0.02, "ended at {end}");
+}
+
+#[test]
+fn a_missed_waypoint_is_retargeted() {
+    let mut sim = Sim::new(compile_text("corridor.seq", CORRIDOR), 0.03);
+    let mut shoved = false;
+    let mut retargets = 0;
+    let mut done = false;
+    while sim.time < 30.0 {
+        let c = sim.step();
+        retargets += c.retargets;
+        // Just before the first waypoint is due, knock the robot off its path.
+        if !shoved && c.phase == 0 && c.durations.first().is_some_and(|t| *t < 0.05) {
+            sim.q[0] -= 0.15;
+            shoved = true;
+        }
+        if c.done {
+            done = true;
+            break;
+        }
+    }
+    assert!(shoved, "the shove never happened");
+    assert!(retargets >= 1, "no re-target");
+    assert!(done, "not done after {} s", sim.time);
+}
+
+#[test]
+fn a_moved_target_changes_the_far_waypoints_at_once() {
+    let mut sim = Sim::new(compile("examples/reach.seq"), 0.03);
+    for _ in 0..5 {
+        sim.step();
+    }
+    let t4 = sim.object("t4");
+    let before = sim.step();
+    assert_eq!(before.phase, 0);
+    sim.objects[t4].translation = [0.45, -0.2, 0.35];
+    let after = sim.step();
+    let n = sim.program.joints.len();
+    let far = &after.waypoints[3 * n..4 * n];
+    let tcp = frame_position(&sim.program, far, "panda.tcp");
+    assert!((tcp - nalgebra::Vector3::new(0.45, -0.2, 0.35)).norm() < 1e-3, "the last waypoint reaches {tcp}");
+    assert!(after.durations[3] != before.durations[3], "the timing of the far phase did not change");
+    let cmds = sim.run(40.0);
+    assert!(cmds.last().is_some_and(|c| c.done));
+}
+
+#[test]
+fn dofs_follow_the_objects_that_constrain_them() {
+    // push.place is where the red box will end up: next to green. Move green; place moves.
+    let mut sim = Sim::new(compile("examples/push.seq"), 0.03);
+    sim.step();
+    let c = sim.step();
+    let place0 = c.dofs.clone();
+    let green = sim.object("green");
+    sim.objects[green].translation[1] += 0.1;
+    let c = sim.step();
+    assert!(
+        (c.dofs[1] - place0[1] - 0.1).abs() < 0.02 && (c.dofs[0] - place0[0]).abs() < 0.05,
+        "place {:?} → {:?}",
+        place0,
+        c.dofs
+    );
+}
+
+#[test]
+fn bad_observations_are_rejected_and_change_nothing() {
+    let program = compile("examples/reach.seq");
+    let mut sim = Sim::new(program.clone(), 0.03);
+    for _ in 0..10 {
+        sim.step();
+    }
+    let snapshot = format!("{:?}", sim.controller);
+    let n = program.joints.len();
+    let good_q = sim.q.clone();
+    let zeros = vec![0.0; n];
+    let names: Vec<&str> = program.objects.iter().map(|o| o.name.as_str()).collect();
+    let all: Vec<(&str, Option<Pose>)> = names.iter().copied().zip(sim.objects.iter().copied().map(Some)).collect();
+    let mut nan_q = good_q.clone();
+    nan_q[2] = f64::NAN;
+    let mut inf_qdot = zeros.clone();
+    inf_qdot[0] = f64::INFINITY;
+    let short = &good_q[..n - 1];
+    let missing = &all[1..];
+    let mut unknown = all.clone();
+    unknown[0].0 = "nobody";
+    let mut nan_pose = all.clone();
+    nan_pose[0].1 = Some(Pose { translation: [f64::NAN, 0.0, 0.0], rotation: [1.0, 0.0, 0.0, 0.0] });
+    let t = sim.time;
+    let cases: Vec<(Observation<'_>, &str)> = vec![
+        (Observation { time: t, q: &nan_q, qdot: &zeros, objects: &all }, "NaN position"),
+        (Observation { time: t, q: &good_q, qdot: &inf_qdot, objects: &all }, "infinite velocity"),
+        (Observation { time: t, q: short, qdot: &zeros, objects: &all }, "wrong length"),
+        (Observation { time: t, q: &good_q, qdot: &zeros, objects: missing }, "missing object"),
+        (Observation { time: t, q: &good_q, qdot: &zeros, objects: &unknown }, "unknown object"),
+        (Observation { time: t, q: &good_q, qdot: &zeros, objects: &nan_pose }, "NaN object pose"),
+        (Observation { time: t - 1.0, q: &good_q, qdot: &zeros, objects: &all }, "time going backwards"),
+        (Observation { time: f64::NAN, q: &good_q, qdot: &zeros, objects: &all }, "NaN time"),
+    ];
+    for (obs, what) in &cases {
+        let r = sim.controller.cycle(obs);
+        assert!(r.is_err(), "{what} was accepted");
+        assert_eq!(format!("{:?}", sim.controller), snapshot, "{what} changed the controller");
+    }
+    assert!(matches!(sim.controller.cycle(&cases[6].0), Err(CycleError::TimeWentBackwards { .. })));
+    // And the controller carries on.
+    let cmds = sim.run(30.0);
+    assert!(cmds.last().is_some_and(|c| c.done));
+}
+
+#[test]
+fn an_unseen_object_uses_its_last_pose() {
+    let program = compile("examples/reach.seq");
+    let mut sim = Sim::new(program.clone(), 0.03);
+    sim.step();
+    let names: Vec<&str> = program.objects.iter().map(|o| o.name.as_str()).collect();
+    let mut objects: Vec<(&str, Option<Pose>)> =
+        names.iter().copied().zip(sim.objects.iter().copied().map(Some)).collect();
+    objects[2].1 = None;
+    let obs = Observation { time: sim.time, q: &sim.q, qdot: &sim.qdot, objects: &objects };
+    let cmd = sim.controller.cycle(&obs).expect("accepted");
+    assert!(cmd.warnings.iter().any(|w| matches!(w, Warning::ObjectNotSeen { object: 2 })));
+}
+
+#[test]
+fn a_time_budget_is_honoured_with_the_best_iterate() {
+    let program = compile("examples/reach.seq");
+    let settings = Settings { cycle_budget: Some(std::time::Duration::from_nanos(1)), ..Settings::default() };
+    let mut controller = Controller::new(&program, settings).expect("controller");
+    let q: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
+    let objects: Vec<(&str, Option<Pose>)> =
+        program.objects.iter().map(|o| (o.name.as_str(), Some(o.initial_pose))).collect();
+    let zeros = vec![0.0; q.len()];
+    for k in 0..3 {
+        let cmd = controller
+            .cycle(&Observation { time: 0.03 * k as f64, q: &q, qdot: &zeros, objects: &objects })
+            .expect("cycle");
+        assert_finite(cmd);
+        let statuses = [cmd.stats.waypoints, cmd.stats.short_path];
+        assert!(
+            statuses.iter().flatten().any(|s| s.status == secmpc::runtime::nlp::Status::OutOfTime),
+            "no sub-problem reported running out of time: {:?}",
+            cmd.stats
+        );
+        assert!(cmd.warnings.iter().any(|w| matches!(w, Warning::OutOfTime { .. })));
+    }
+}
+
+#[test]
+fn a_repeating_skeleton_keeps_going_round() {
+    let mut sim = Sim::new(compile("examples/gates.seq"), 0.1);
+    let mut progressed = 0;
+    while sim.time < 40.0 {
+        let c = sim.step();
+        assert!(!c.done, "a repeating skeleton is never done");
+        progressed += c.progressed;
+    }
+    // Four gates of two phases each: at least two full rounds in 40 s.
+    assert!(progressed >= 16, "only {progressed} phases in 40 s");
+}
+
+#[test]
+fn events_fire_on_reaching_the_waypoint_and_pick_and_place_completes() {
+    // The host closes the gripper on `close` and from then on carries the box with the tool.
+    let mut sim = Sim::new(compile("examples/pick_place.seq"), 0.03);
+    let red = sim.object("red");
+    let tcp = sim.program.scene.frames.iter().position(|f| f.name == "panda.tcp").expect("tcp");
+    let kin = Kinematics::new(&sim.program);
+    let mut table = FrameTable::new(sim.program.scene.frames.len(), 0);
+    let mut held: Option<nalgebra::Vector3<f64>> = None;
+    let mut events = Vec::new();
+    let mut done = false;
+    while sim.time < 40.0 {
+        let c = sim.step();
+        kin.update_robot(&sim.q, &mut table);
+        let p = *table.pos(tcp);
+        for e in &c.events {
+            let name = sim.program.phases[e.phase].events[e.event].name.clone();
+            if name == "close" {
+                held = Some(nalgebra::Vector3::from(sim.objects[red].translation) - p);
+            } else if name == "open" {
+                held = None;
+            }
+            events.push((name, sim.program.phases[e.phase].name.clone()));
+        }
+        if let Some(offset) = held {
+            let at = p + offset;
+            sim.objects[red].translation = [at.x, at.y, at.z];
+        }
+        if c.done {
+            done = true;
+            break;
+        }
+    }
+    let names: Vec<&str> = events.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["close", "open"], "{events:?}");
+    assert_eq!(events[0].1, "grasp.grasp");
+    assert!(done, "not done after {} s", sim.time);
+    // The box rests on the green one.
+    let green = sim.program.objects[sim.object("green")].initial_pose.translation;
+    let box_at = sim.objects[red].translation;
+    assert!((box_at[0] - green[0]).abs() < 0.02 && (box_at[1] - green[1]).abs() < 0.02, "box at {box_at:?}");
+    assert!((box_at[2] - (green[2] + 0.04 + 0.025)).abs() < 0.02, "box at height {}", box_at[2]);
+}
+
+#[test]
+fn the_done_state_holds_the_final_waypoint() {
+    let mut sim = Sim::new(compile("examples/point2d.seq"), 0.05);
+    let cmds = sim.run(20.0);
+    assert!(cmds.last().is_some_and(|c| c.done));
+    for _ in 0..40 {
+        let c = sim.step();
+        assert!(c.done && c.time_to_go == 0.0);
+    }
+    let end = frame_position(&sim.program, &sim.q, "bot.body");
+    assert!((end.x).abs() < 0.01 && (end.y - 1.0).abs() < 0.01, "drifted to {end}");
+}
+
+#[test]
+fn a_receding_waypoint_is_detected_as_a_stall_and_the_timing_commits() {
+    // The target recedes at 15 cm/s, faster than the timing-optimal approach closes in: the
+    // time to the waypoint grows cycle after cycle. Once the stall is detected the timing is
+    // frozen: τ₁ then shrinks by exactly the elapsed time until the waypoint is due.
+    let text = "robot bot = point(1) home (0)\nobject goal shape sphere(0.02) at (1, 0, 0)\nskeleton {\n  phase reach {\n    waypoint pos(bot.body).x == pos(goal).x\n  }\n}\n";
+    let mut sim = Sim::new(compile_text("run.seq", text), 0.03);
+    let goal = sim.object("goal");
+    let mut after_stall: Vec<Command> = Vec::new();
+    while sim.time < 20.0 && after_stall.len() < 6 {
+        sim.objects[goal].translation[0] += 0.15 * 0.03;
+        let c = sim.step();
+        if !after_stall.is_empty() || c.warnings.iter().any(|w| matches!(w, Warning::Stalled { .. })) {
+            after_stall.push(c);
+        }
+    }
+    assert!(!after_stall.is_empty(), "the stall was not detected");
+    for w in after_stall.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        if b.retargets > 0 || a.durations.is_empty() || b.durations.is_empty() || a.durations[0] <= 0.03 {
+            break;
+        }
+        assert!(
+            (b.durations[0] - (a.durations[0] - 0.03)).abs() < 1e-9,
+            "τ₁ {} after {}: not committed",
+            b.durations[0],
+            a.durations[0]
+        );
+    }
+}

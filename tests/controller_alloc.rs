@@ -1,0 +1,109 @@
+//! No heap allocation inside `Controller::cycle` after the first call: a counting global
+//! allocator over hundreds of cycles with moving objects, phase progressions, backtracking
+//! and re-targeting (this file is its own test binary, so the allocator affects only it).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use secmpc::runtime::controller::{Controller, Observation, Settings};
+use secmpc::runtime::program::Pose;
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Runs a program for `cycles` cycles under a perfect plant with scripted disturbances, and
+/// returns (allocations during cycles 2.., phases progressed, backtracks, re-targets).
+fn run(
+    path: &str,
+    cycles: usize,
+    disturb: impl Fn(usize, &mut Vec<f64>, &mut Vec<Pose>),
+) -> (usize, usize, usize, usize) {
+    let program = secmpc::compile_file(path).unwrap_or_else(|e| panic!("{e}"));
+    let mut controller = Controller::new(&program, Settings::default()).expect("controller");
+    let mut q: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
+    let mut qdot = vec![0.0; q.len()];
+    let mut poses: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
+    let names: Vec<&str> = program.objects.iter().map(|o| o.name.as_str()).collect();
+    let mut objects: Vec<(&str, Option<Pose>)> = names.iter().map(|n| (*n, None)).collect();
+    let (mut progressed, mut backtracks, mut retargets) = (0, 0, 0);
+    let mut allocations = 0;
+    for k in 0..cycles {
+        disturb(k, &mut q, &mut poses);
+        for (slot, p) in objects.iter_mut().zip(&poses) {
+            slot.1 = Some(*p);
+        }
+        let time = k as f64 * 0.03;
+        ALLOCATIONS.store(0, Ordering::Relaxed);
+        COUNTING.store(k > 0, Ordering::Relaxed);
+        let cmd = controller.cycle(&Observation { time, q: &q, qdot: &qdot, objects: &objects }).expect("cycle");
+        COUNTING.store(false, Ordering::Relaxed);
+        allocations += ALLOCATIONS.load(Ordering::Relaxed);
+        progressed += cmd.progressed;
+        backtracks += cmd.backtracks;
+        retargets += cmd.retargets;
+        cmd.sample(time + 0.03, &mut q, &mut qdot);
+    }
+    (allocations, progressed, backtracks, retargets)
+}
+
+#[test]
+fn cycles_do_not_allocate() {
+    // The counter counts (else this test could not fail).
+    COUNTING.store(true, Ordering::Relaxed);
+    let v = std::hint::black_box(vec![1u8; 64]);
+    COUNTING.store(false, Ordering::Relaxed);
+    assert!(ALLOCATIONS.load(Ordering::Relaxed) >= 1 && v.len() == 64);
+    // reach: the targets wander and one jumps; the robot is knocked off its path once.
+    let (allocations, progressed, _, retargets) = run("examples/reach.seq", 400, |k, q, poses| {
+        let s = (k as f64 * 0.05).sin() * 0.002;
+        for p in poses.iter_mut() {
+            p.translation[1] += s;
+        }
+        if k == 40 {
+            poses[3].translation[0] -= 0.1;
+        }
+        if k == 70 {
+            q[1] += 0.2;
+        }
+    });
+    assert_eq!(allocations, 0, "allocations during reach cycles");
+    assert!(progressed >= 3, "progressed {progressed}");
+    let _ = retargets;
+    // push: the target moves, which breaks the running constraints: backtracking.
+    let (allocations, progressed, backtracks, _) = run("examples/push.seq", 300, |k, _, poses| {
+        if k == 50 {
+            poses[1].translation[1] -= 0.15;
+        }
+    });
+    assert_eq!(allocations, 0, "allocations during push cycles");
+    assert!(progressed >= 2 && backtracks >= 1, "progressed {progressed}, backtracks {backtracks}");
+}

@@ -1,0 +1,111 @@
+//! The assembled sub-problems' Jacobians against central finite differences, for every
+//! window of every example: this covers the local-to-global column maps, the mode placements
+//! (attached, sliding, released), the ties, and the short path's velocity chain rule.
+//! Step 1e-6; tolerance 1e-4 · max(1, |J|) per entry (distances are only C¹ at edges).
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use secmpc::runtime::nlp::Problem;
+use secmpc::runtime::problems::short_path::{ShortPathInputs, ShortPathProblem};
+use secmpc::runtime::problems::waypoints::{WaypointProblem, WaypointWeights};
+use secmpc::runtime::program::{Pose, Program};
+use secmpc::runtime::sequence::Sequence;
+
+fn check_jacobian<P: Problem>(p: &mut P, x: &[f64], what: &str) {
+    let dims = p.dims();
+    let structure = p.jacobian_structure();
+    let (mut f, mut j) = (vec![0.0; dims.rows()], vec![0.0; structure.len()]);
+    p.eval(x, &mut f, &mut j).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let mut dense = vec![0.0; dims.rows() * dims.vars];
+    for (k, &(r, c)) in structure.iter().enumerate() {
+        dense[r * dims.vars + c] = j[k];
+    }
+    let h = 1e-6;
+    let (mut fp, mut fm, mut jj) = (vec![0.0; dims.rows()], vec![0.0; dims.rows()], vec![0.0; structure.len()]);
+    for c in 0..dims.vars {
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[c] += h;
+        xm[c] -= h;
+        p.eval(&xp, &mut fp, &mut jj).expect("eval");
+        p.eval(&xm, &mut fm, &mut jj).expect("eval");
+        for r in 0..dims.rows() {
+            let fd = (fp[r] - fm[r]) / (2.0 * h);
+            let a = dense[r * dims.vars + c];
+            assert!(
+                (a - fd).abs() <= 1e-4 * a.abs().max(1.0),
+                "{what}: row {r} column {c}: analytic {a}, finite difference {fd}"
+            );
+        }
+    }
+}
+
+fn examples() -> Vec<Program> {
+    ["examples/reach.seq", "examples/push.seq", "examples/pick_place.seq", "examples/gates.seq", "examples/point2d.seq"]
+        .iter()
+        .map(|p| secmpc::compile_file(p).unwrap_or_else(|e| panic!("{e}")))
+        .collect()
+}
+
+#[test]
+fn waypoint_problem_jacobians_match_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(11);
+    for program in examples() {
+        let seq = Sequence::new(&program);
+        let objects: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
+        let home: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
+        for t in 0..seq.templates() {
+            let mut p = WaypointProblem::new(
+                &program,
+                &seq,
+                seq.template_start(t),
+                WaypointWeights { motion: 1.0, home: 0.01 },
+            )
+            .expect("problem");
+            p.set_inputs(&home, &home, &objects);
+            for _ in 0..5 {
+                let mut x = vec![0.0; p.var_ids().len()];
+                p.init_mode_vars(&mut x);
+                for (k, v) in x.iter_mut().enumerate() {
+                    *v += if k < p.dofs_offset() {
+                        home[k % home.len()] + rng.random_range(-0.3..0.3)
+                    } else {
+                        rng.random_range(-0.05..0.05)
+                    };
+                }
+                check_jacobian(&mut p, &x, &format!("{} template {t}", program.source.root));
+            }
+        }
+    }
+}
+
+#[test]
+fn short_path_jacobians_match_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(12);
+    for program in examples() {
+        let seq = Sequence::new(&program);
+        let objects: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
+        let home: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
+        let dofs = secmpc::runtime::eval::initial_dofs(&program, &objects).expect("dofs");
+        for t in 0..seq.templates() {
+            let mut p = ShortPathProblem::new(&program, &seq, seq.template_start(t), 0.5).expect("problem");
+            let n = home.len();
+            let steps = p.steps();
+            let reference: Vec<f64> = (0..steps * n).map(|i| home[i % n] + 0.01 * i as f64 / n as f64).collect();
+            let active: Vec<usize> = (0..steps).map(|s| s * 3 / steps).collect();
+            let v0 = vec![0.1; n];
+            p.set_inputs(&ShortPathInputs {
+                q0: &home,
+                v0: &v0,
+                reference: &reference,
+                dofs: &dofs,
+                q_measured: &home,
+                objects: &objects,
+                active_phase: &active,
+            });
+            for _ in 0..3 {
+                let x: Vec<f64> = (0..steps * n).map(|i| home[i % n] + rng.random_range(-0.2..0.2)).collect();
+                check_jacobian(&mut p, &x, &format!("{} short path {t}", program.source.root));
+            }
+        }
+    }
+}
