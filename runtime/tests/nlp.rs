@@ -332,3 +332,60 @@ fn misuse_is_an_error() {
     assert_eq!(solver.solve(&mut p, &mut x).expect("valid").status, Status::Converged);
     assert_close(1.0, x[0] + x[1], 0.0, 1e-9, "x₀ + x₁ = 1");
 }
+
+/// `min w |x − a|²  s.t.  |x|² = 1` with `|a| = 3` and a small weight `w`: the solution is
+/// `a/|a|` with `λ = w(|a| − 1)`: on the sphere's tangent plane the Lagrangian Hessian is
+/// `2w + 2λ = 2w|a|`, of which Gauss-Newton sees only `2w` (it leaves out `λ∇²h = 2λI`), so it
+/// contracts the error by only `1 − 1/|a|` per step.
+struct Sphere {
+    a: [f64; 3],
+    w: f64,
+}
+
+impl Problem for Sphere {
+    fn dims(&self) -> Dims {
+        Dims { vars: 3, residuals: 3, equalities: 1, inequalities: 0 }
+    }
+    fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+        vec![(0, 0), (1, 1), (2, 2), (3, 0), (3, 1), (3, 2)]
+    }
+    fn eval(&mut self, x: &[f64], values: &mut [f64], jac: &mut [f64]) -> Result<(), EvalError> {
+        let s = self.w.sqrt();
+        for i in 0..3 {
+            values[i] = s * (x[i] - self.a[i]);
+            jac[i] = s;
+            jac[3 + i] = 2.0 * x[i];
+        }
+        values[3] = x.iter().map(|v| v * v).sum::<f64>() - 1.0;
+        Ok(())
+    }
+}
+
+#[test]
+fn the_secant_estimate_restores_newton_speed_on_warm_re_solves() {
+    let run = |secant: bool| {
+        let settings = Settings { secant, max_iterations: 5000, mu_init: 10.0, ..Settings::default() };
+        let mut p = Sphere { a: [3.0, 0.0, 0.0], w: 0.01 };
+        let mut solver = Solver::new(&p, settings).expect("valid problem");
+        let mut x = [1.0, 0.2, 0.0];
+        let mut iterations = 0;
+        // A slowly moving target, as in a controller's cycles.
+        for k in 0..20 {
+            let phi = 0.01 * k as f64;
+            p.a = [3.0 * phi.cos(), 3.0 * phi.sin(), 0.0];
+            let stats = solver.solve(&mut p, &mut x).expect("valid call");
+            assert_eq!(stats.status, Status::Converged);
+            for (xi, ai) in x.iter().zip(p.a) {
+                assert_close(ai / 3.0, *xi, 0.0, 1e-7, "x = a/|a|");
+            }
+            assert_close(0.01 * 2.0, solver.multipliers()[0], 1e-5, 0.0, "λ = w(|a| − 1)");
+            if k >= 5 {
+                iterations += stats.iterations;
+            }
+        }
+        iterations
+    };
+    let (gn, secant) = (run(false), run(true));
+    // Measured: 3 Newton steps per re-solve against 14.
+    assert!(3 * secant <= gn, "secant {secant} Newton steps against Gauss-Newton {gn}");
+}

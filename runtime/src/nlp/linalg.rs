@@ -4,8 +4,8 @@
 //! fixed when the solver is built; assembly writes values through precomputed slot indices.
 //! Two factorisations share that storage:
 //! - **dense**: the values are scattered into the lower triangle of an `n×n` column-major
-//!   array and factorised in place as `K = LLᵀ` (right-looking, so the inner loops are
-//!   vectorisable axpys), then `Ly = b`, `LᵀΔ = y`;
+//!   array and factorised in place as `K = LLᵀ` in the natural order, visiting only the
+//!   entries the elimination tree says can be nonzero, then `Ly = b`, `LᵀΔ = y`;
 //! - **sparse**: faer's `P K Pᵀ = L Lᵀ` with an AMD permutation `P`; the symbolic analysis
 //!   (ordering, elimination tree, pattern of `L`) is done once in [`Cholesky::new`], every
 //!   numeric factorisation reuses it with `Par::Seq` and a preallocated workspace.
@@ -105,50 +105,90 @@ impl UpperPattern {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct NotPositiveDefinite;
 
-/// Dense in-place Cholesky `K = LLᵀ`, `L` lower triangular, column-major.
+/// Cholesky `K = LLᵀ` in a dense column-major `n×n` array (`L` in the lower triangle), that
+/// visits only the entries of `L` that can be nonzero in the natural order: column `j` of
+/// `L` has the rows of `K[j+1.., j]` and those of its children in the elimination tree
+/// (`struct(L_j) = struct(K_{>j, j}) ∪ ⋃_{parent(c) = j} struct(L_c) \ {j}`), found once
+/// in [`DenseCholesky::new`]. A band of width `b` costs `n·b²/2` instead of `n³/6`, and a
+/// band with a few dense trailing columns (DOFs coupled to every waypoint) stays cheap.
 #[derive(Debug, Clone)]
 pub(crate) struct DenseCholesky {
     n: usize,
     a: Vec<f64>,
+    /// `l_rows[l_ptr[j]..l_ptr[j+1]]`: the rows `i > j` where `L[i][j]` may be nonzero, sorted.
+    l_ptr: Vec<usize>,
+    l_rows: Vec<usize>,
 }
 
 impl DenseCholesky {
-    fn new(n: usize) -> Self {
-        Self { n, a: vec![0.0; n * n] }
+    fn new(pattern: &UpperPattern) -> Self {
+        let n = pattern.dim();
+        // nz[i + j·n]: L[i][j] (i > j) may be nonzero. Upper (i, j), i < j, is lower (j, i).
+        let mut nz = vec![false; n * n];
+        for j in 0..n {
+            for slot in pattern.col_ptr[j]..pattern.col_ptr[j + 1] {
+                let i = pattern.row_idx[slot];
+                if i < j {
+                    nz[j + i * n] = true;
+                }
+            }
+        }
+        let mut l_ptr = Vec::with_capacity(n + 1);
+        let mut l_rows = Vec::new();
+        l_ptr.push(0);
+        for j in 0..n {
+            let first = l_rows.len();
+            l_rows.extend((j + 1..n).filter(|&i| nz[i + j * n]));
+            // The parent (the first row) inherits the rest of the column's structure.
+            if let Some((&parent, rest)) = l_rows[first..].split_first() {
+                for &i in rest {
+                    nz[i + parent * n] = true;
+                }
+            }
+            l_ptr.push(l_rows.len());
+        }
+        Self { n, a: vec![0.0; n * n], l_ptr, l_rows }
     }
 
     /// Scatters the upper-triangle `values` of `pattern` into the lower triangle and
-    /// factorises them in place.
+    /// factorises them in place (right-looking: after column `j` is scaled, every later
+    /// column `k` in its structure gets `L[i][k] −= L[k][j] · L[i][j]` for its rows `i ≥ k`).
     fn factorize(&mut self, pattern: &UpperPattern, values: &[f64]) -> Result<(), NotPositiveDefinite> {
         let n = self.n;
-        self.a.fill(0.0);
+        for j in 0..n {
+            self.a[j + j * n] = 0.0;
+            for &i in &self.l_rows[self.l_ptr[j]..self.l_ptr[j + 1]] {
+                self.a[i + j * n] = 0.0;
+            }
+        }
         for j in 0..n {
             for slot in pattern.col_ptr[j]..pattern.col_ptr[j + 1] {
                 // Upper (i, j) is lower (j, i), stored at j + i·n.
                 self.a[j + pattern.row_idx[slot] * n] = values[slot];
             }
         }
-        // Right-looking: L[j][j] = √a_jj, L[j+1.., j] = a[j+1.., j] / L[j][j], then
-        // a[k.., k] −= L[k][j] · L[k.., j] for k > j. Inner loops are contiguous axpys.
         for j in 0..n {
-            let (left, right) = self.a.split_at_mut((j + 1) * n);
-            let col_j = &mut left[j * n..];
-            let d = col_j[j];
+            let rows = &self.l_rows[self.l_ptr[j]..self.l_ptr[j + 1]];
+            let d = self.a[j + j * n];
             if !(d > 0.0 && d.is_finite()) {
                 return Err(NotPositiveDefinite);
             }
             let l = d.sqrt();
-            col_j[j] = l;
+            self.a[j + j * n] = l;
             let inv = 1.0 / l;
-            col_j[j + 1..].iter_mut().for_each(|v| *v *= inv);
-            let col_j = &col_j[..];
-            for (offset, col_k) in right.chunks_exact_mut(n).enumerate() {
-                let k = j + 1 + offset;
+            for &i in rows {
+                self.a[i + j * n] *= inv;
+            }
+            let (left, right) = self.a.split_at_mut((j + 1) * n);
+            let col_j = &left[j * n..];
+            for (p, &k) in rows.iter().enumerate() {
                 let f = col_j[k];
-                if f != 0.0 {
-                    for (x, y) in col_k[k..].iter_mut().zip(&col_j[k..]) {
-                        *x -= f * y;
-                    }
+                if f == 0.0 {
+                    continue;
+                }
+                let col_k = &mut right[(k - j - 1) * n..(k - j) * n];
+                for &i in &rows[p..] {
+                    col_k[i] -= f * col_j[i];
                 }
             }
         }
@@ -158,20 +198,20 @@ impl DenseCholesky {
     /// Solves `LLᵀ x = rhs` in place.
     fn solve_in_place(&self, rhs: &mut [f64]) {
         let n = self.n;
-        // L y = b by columns: y_j = b_j / L[j][j], then b[j+1..] −= y_j L[j+1.., j].
+        // L y = b by columns: y_j = b_j / L[j][j], then b_i −= L[i][j] y_j.
         for j in 0..n {
             let col = &self.a[j * n..(j + 1) * n];
             let yj = rhs[j] / col[j];
             rhs[j] = yj;
-            for (r, l) in rhs[j + 1..].iter_mut().zip(&col[j + 1..]) {
-                *r -= l * yj;
+            for &i in &self.l_rows[self.l_ptr[j]..self.l_ptr[j + 1]] {
+                rhs[i] -= col[i] * yj;
             }
         }
-        // Lᵀ x = y: x_i = (y_i − L[i+1.., i] · x[i+1..]) / L[i][i].
-        for i in (0..n).rev() {
-            let col = &self.a[i * n..(i + 1) * n];
-            let dot: f64 = col[i + 1..].iter().zip(&rhs[i + 1..]).map(|(l, x)| l * x).sum();
-            rhs[i] = (rhs[i] - dot) / col[i];
+        // Lᵀ x = y: x_j = (y_j − Σ_i L[i][j] x_i) / L[j][j].
+        for j in (0..n).rev() {
+            let col = &self.a[j * n..(j + 1) * n];
+            let dot: f64 = self.l_rows[self.l_ptr[j]..self.l_ptr[j + 1]].iter().map(|&i| col[i] * rhs[i]).sum();
+            rhs[j] = (rhs[j] - dot) / col[j];
         }
     }
 }
@@ -260,7 +300,7 @@ impl Cholesky {
     /// [`NlpError::Symbolic`] or [`NlpError::OutOfMemory`] from the sparse analysis.
     pub(crate) fn new(pattern: &UpperPattern, dense: bool) -> Result<Self, NlpError> {
         Ok(if dense {
-            Self::Dense(DenseCholesky::new(pattern.dim()))
+            Self::Dense(DenseCholesky::new(pattern))
         } else {
             Self::Sparse(Box::new(SparseCholesky::new(pattern)?))
         })
@@ -321,19 +361,37 @@ mod tests {
         out
     }
 
+    /// A diagonally dominant matrix with bandwidth `b` whose last `arrow` columns are dense
+    /// (the waypoint problem's shape: a band of waypoints, DOFs coupled to all of them).
+    fn band_arrow(n: usize, b: usize, arrow: usize) -> Vec<((usize, usize), f64)> {
+        let mut out = Vec::new();
+        for j in 0..n {
+            for i in 0..=j {
+                if j - i <= b || j >= n - arrow {
+                    let v = if i == j { 4.0 + n as f64 } else { ((i * 7 + j * 3) % 5) as f64 * 0.1 - 0.2 };
+                    out.push(((i, j), v));
+                }
+            }
+        }
+        out
+    }
+
     fn check(n: usize, dense: bool) {
-        let triplets = spd(n, 7 + n as u64);
+        check_triplets(n, &spd(n, 7 + n as u64), dense);
+    }
+
+    fn check_triplets(n: usize, triplets: &[((usize, usize), f64)], dense: bool) {
         let mut entries: Vec<(usize, usize)> = triplets.iter().map(|t| t.0).collect();
         let pattern = UpperPattern::new(n, &mut entries);
         let mut values = vec![0.0; pattern.nnz()];
-        for &((i, j), v) in &triplets {
+        for &((i, j), v) in triplets {
             let slot = pattern.slot(j, i).expect("entry in pattern");
             values[slot] = v;
         }
         let x_true: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
         // b = K x_true from the triplets (symmetric).
         let mut b = vec![0.0; n];
-        for &((i, j), v) in &triplets {
+        for &((i, j), v) in triplets {
             b[i] += v * x_true[j];
             if i != j {
                 b[j] += v * x_true[i];
@@ -354,6 +412,19 @@ mod tests {
             check(n, true);
             check(n, false);
         }
+    }
+
+    #[test]
+    fn the_dense_path_visits_only_the_structure_of_l() {
+        let (n, b, arrow) = (60, 6, 2);
+        let triplets = band_arrow(n, b, arrow);
+        check_triplets(n, &triplets, true);
+        check_triplets(n, &triplets, false);
+        let mut entries: Vec<(usize, usize)> = triplets.iter().map(|t| t.0).collect();
+        let dense = DenseCholesky::new(&UpperPattern::new(n, &mut entries));
+        // A band does not fill, and the trailing dense columns add at most `arrow` rows to
+        // each column: the structure is that of K's lower triangle.
+        assert_eq!(dense.l_rows.len(), triplets.len() - n);
     }
 
     #[test]

@@ -96,6 +96,15 @@ pub struct Settings {
     /// ([`Problem::add_hessian`](super::Problem::add_hessian)) when it declares any.
     /// Default `true`; `false` gives pure Gauss-Newton.
     pub use_second_order: bool,
+    /// Without exact second-order terms, estimate them: every row `k` keeps a secant (SR1)
+    /// approximation `B_k ≈ ∇²f_k` on its own columns, updated after each accepted step from
+    /// the change of its Jacobian row (partitioned quasi-Newton, Griewank–Toint), and the
+    /// Newton matrix gets `Σ_k w_k B_k` (falling back to Gauss-Newton when that is not
+    /// positive definite). The approximations persist across solves, so warm re-solves of a
+    /// slowly changing problem converge superlinearly where Gauss-Newton is linear — on
+    /// problems whose constraint multipliers are large against the costs' curvature.
+    /// Default `false`.
+    pub secant: bool,
     /// Which factorisation to use. Default [`LinearSolver::Auto`].
     pub linear_solver: LinearSolver,
     /// [`LinearSolver::Auto`] uses the dense path for at most this many variables. Default 96.
@@ -133,6 +142,7 @@ impl Default for Settings {
             infeasible_outer_iterations: 3,
             active_set_tolerance: 1e-9,
             use_second_order: true,
+            secant: false,
             linear_solver: LinearSolver::Auto,
             dense_threshold: 96,
         }

@@ -22,7 +22,7 @@
 use std::time::{Duration, Instant};
 
 use super::linalg::Cholesky;
-use super::structure::Structure;
+use super::structure::{Secant, Structure};
 use super::{Dims, EvalError, NlpError, Problem, Settings};
 
 /// How a solve ended. A status, not an error: the iterate is always returned.
@@ -102,6 +102,17 @@ struct Run {
     evaluations: usize,
 }
 
+/// Which second-order term the Newton matrix of one iteration gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SecondOrder {
+    /// Gauss-Newton only.
+    None,
+    /// The problem's exact `Σ w_k ∇²f_k`.
+    Exact,
+    /// The secant estimate `Σ w_k B_k` ([`Settings::secant`]).
+    Secant,
+}
+
 /// How one inner minimisation ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Inner {
@@ -145,6 +156,8 @@ pub struct Solver {
     fixed: Vec<bool>,
     h_gn: Vec<f64>,
     h_so: Vec<f64>,
+    /// Per-row secant Hessian approximations ([`Settings::secant`]; empty when off).
+    secant: Secant,
     k_vals: Vec<f64>,
     multipliers: Vec<f64>,
     /// The penalty `μ` the next solve starts with: part of the dual warm start.
@@ -165,6 +178,7 @@ impl Solver {
         let (n, rows) = (dims.vars, dims.rows());
         let (nnz_j, nnz_k) = (structure.jacobian_nnz(), structure.pattern().nnz());
         let mu_init = settings.mu_init;
+        let secant = Secant::new(&structure, settings.secant);
         Ok(Self {
             settings,
             cholesky,
@@ -184,6 +198,7 @@ impl Solver {
             fixed: vec![false; n],
             h_gn: vec![0.0; nnz_k],
             h_so: vec![0.0; structure.hessian_nnz()],
+            secant,
             k_vals: vec![0.0; nnz_k],
             multipliers: vec![0.0; dims.constraints()],
             penalty: mu_init,
@@ -214,6 +229,9 @@ impl Solver {
             self.cholesky = Cholesky::new(self.structure.pattern(), dense)?;
         }
         self.penalty = self.penalty.max(settings.mu_init).min(settings.mu_max);
+        if settings.secant != self.settings.secant {
+            self.secant = Secant::new(&self.structure, settings.secant);
+        }
         self.settings = settings;
         Ok(())
     }
@@ -390,6 +408,7 @@ impl Solver {
     /// Minimises the merit for fixed `λ`, `μ` from `x` (already evaluated into `values`).
     fn minimise<P: Problem + ?Sized>(&mut self, problem: &mut P, x: &mut [f64], run: &mut Run) -> Inner {
         let use_second_order = self.settings.use_second_order && !self.h_so.is_empty();
+        let use_secant = !use_second_order && self.secant.is_on();
         loop {
             let merit = self.merit_weights(x, run.mu);
             self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
@@ -409,11 +428,17 @@ impl Solver {
             run.iterations += 1;
             self.mark_active(x, pg);
             self.structure.gauss_newton(&self.kappa, &self.jac, &mut self.h_gn);
-            let exact = use_second_order && {
+            let second = if use_second_order {
                 self.h_so.fill(0.0);
-                problem.add_hessian(x, &self.weight, &mut self.h_so).is_ok() && self.h_so.iter().all(|v| v.is_finite())
+                let ok = problem.add_hessian(x, &self.weight, &mut self.h_so).is_ok()
+                    && self.h_so.iter().all(|v| v.is_finite());
+                if ok { SecondOrder::Exact } else { SecondOrder::None }
+            } else if use_secant {
+                SecondOrder::Secant
+            } else {
+                SecondOrder::None
             };
-            if !self.newton_step(exact, run) {
+            if !self.newton_step(second, run) {
                 return Inner::NumericalFailure;
             }
             let longest = self.step.iter().fold(0.0_f64, |m, s| m.max(s.abs()));
@@ -442,12 +467,12 @@ impl Solver {
         }
     }
 
-    /// Factorises the damped Newton matrix (exact if requested and positive definite, else
-    /// Gauss-Newton, raising the damping until it factorises) and solves for the step.
-    /// Returns false if no descent step exists up to the largest damping.
-    fn newton_step(&mut self, mut exact: bool, run: &mut Run) -> bool {
+    /// Factorises the damped Newton matrix (with the second-order term if requested and
+    /// positive definite, else Gauss-Newton, raising the damping until it factorises) and
+    /// solves for the step. Returns false if no descent step exists up to the largest damping.
+    fn newton_step(&mut self, mut second: SecondOrder, run: &mut Run) -> bool {
         loop {
-            self.newton_matrix(exact, run.damping);
+            self.newton_matrix(second, run.damping);
             if self.cholesky.factorize(self.structure.pattern(), &self.k_vals).is_ok() {
                 for ((s, &g), &fixed) in self.step.iter_mut().zip(&self.grad).zip(&self.fixed) {
                     *s = if fixed { 0.0 } else { -g };
@@ -458,8 +483,8 @@ impl Solver {
                     return true;
                 }
             }
-            if exact {
-                exact = false;
+            if second != SecondOrder::None {
+                second = SecondOrder::None;
                 continue;
             }
             run.damping = (run.damping * self.settings.damping_increase).max(self.settings.damping_init);
@@ -470,10 +495,12 @@ impl Solver {
     }
 
     /// `K = H_GN (+ S) + βI`, with the rows and columns of fixed variables set to identity.
-    fn newton_matrix(&mut self, exact: bool, damping: f64) {
+    fn newton_matrix(&mut self, second: SecondOrder, damping: f64) {
         self.k_vals.copy_from_slice(&self.h_gn);
-        if exact {
-            self.structure.add_second_order(&self.h_so, &mut self.k_vals);
+        match second {
+            SecondOrder::Exact => self.structure.add_second_order(&self.h_so, &mut self.k_vals),
+            SecondOrder::Secant => self.secant.add_to(&self.structure, &self.weight, &mut self.k_vals),
+            SecondOrder::None => {}
         }
         let pattern = self.structure.pattern();
         for &d in pattern.diag() {
@@ -517,6 +544,9 @@ impl Solver {
                 let accept = m <= merit + self.settings.armijo * slope
                     || ((m - merit).abs() <= noise && self.trial_gradient_norm(run.mu) < pg);
                 if accept {
+                    if self.secant.is_on() {
+                        self.secant.update(&self.structure, x, &self.x_trial, &self.jac, &self.jac_trial);
+                    }
                     x.copy_from_slice(&self.x_trial);
                     std::mem::swap(&mut self.values, &mut self.values_trial);
                     std::mem::swap(&mut self.jac, &mut self.jac_trial);

@@ -30,6 +30,8 @@ pub(crate) struct Structure {
     pair_slot: Vec<usize>,
     /// Newton-matrix slot of every declared Hessian entry.
     hess_slot: Vec<usize>,
+    /// The largest number of entries in one row.
+    max_row_len: usize,
     pattern: UpperPattern,
 }
 
@@ -108,7 +110,8 @@ impl Structure {
             pair_ptr.push(pair_slot.len());
         }
         let hess_slot = hess.iter().map(|&(a, b)| slot_of(&pattern, a, b)).collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { dims, jac_row, jac_col, row_ptr, row_entries, pair_ptr, pair_slot, hess_slot, pattern })
+        let max_row_len = row_ptr.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+        Ok(Self { dims, jac_row, jac_col, row_ptr, row_entries, pair_ptr, pair_slot, hess_slot, max_row_len, pattern })
     }
 
     /// The problem sizes this structure was built for.
@@ -165,6 +168,90 @@ impl Structure {
             k[s] += v;
         }
     }
+}
+
+/// Per-row secant approximations `B_k ≈ ∇²f_k` ([`Settings::secant`](super::Settings::secant)),
+/// stored by pair like the Gauss-Newton assembly, with their scratch.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Secant {
+    b: Vec<f64>,
+    r: Vec<f64>,
+    s: Vec<f64>,
+}
+
+impl Secant {
+    /// All-zero approximations for `structure`, or an empty (off) one.
+    pub(crate) fn new(structure: &Structure, on: bool) -> Self {
+        if !on {
+            return Self::default();
+        }
+        let m = structure.max_row_len;
+        Self { b: vec![0.0; structure.pair_slot.len()], r: vec![0.0; m], s: vec![0.0; m] }
+    }
+
+    /// Whether the approximations are kept.
+    pub(crate) fn is_on(&self) -> bool {
+        !self.b.is_empty()
+    }
+
+    /// Partitioned SR1 update (Griewank–Toint) after the step `s = x⁺ − x`: for every row,
+    /// with `y = ∇f_k(x⁺) − ∇f_k(x)` on the row's columns and `r = y − B_k s`,
+    /// `B_k ← B_k + r rᵀ / (rᵀ s)`, skipped when `|rᵀ s| ≤ 1e-8 ‖r‖ ‖s‖` (SR1's safeguard)
+    /// or `r = 0` (a linear row stays exactly 0).
+    pub(crate) fn update(&mut self, st: &Structure, x: &[f64], x_new: &[f64], jac: &[f64], jac_new: &[f64]) {
+        for k in 0..st.dims.rows() {
+            let entries = &st.row_entries[st.row_ptr[k]..st.row_ptr[k + 1]];
+            let bk = &mut self.b[st.pair_ptr[k]..st.pair_ptr[k + 1]];
+            let m = entries.len();
+            let (r, s) = (&mut self.r[..m], &mut self.s[..m]);
+            for (p, &e) in entries.iter().enumerate() {
+                let col = st.jac_col[e];
+                s[p] = x_new[col] - x[col];
+                r[p] = jac_new[e] - jac[e];
+            }
+            // r = y − B s over the symmetric B stored as its upper triangle, row by row.
+            let mut slot = 0;
+            for p in 0..m {
+                for q in p..m {
+                    r[p] -= bk[slot] * s[q];
+                    if q != p {
+                        r[q] -= bk[slot] * s[p];
+                    }
+                    slot += 1;
+                }
+            }
+            let rs: f64 = r.iter().zip(s.iter()).map(|(a, b)| a * b).sum();
+            let (rn, sn) = (norm(r), norm(s));
+            if rn == 0.0 || rs.abs() <= 1e-8 * rn * sn {
+                continue;
+            }
+            let mut slot = 0;
+            for p in 0..m {
+                let a = r[p] / rs;
+                for q in p..m {
+                    bk[slot] += a * r[q];
+                    slot += 1;
+                }
+            }
+        }
+    }
+
+    /// `k += Σ_k w_k B_k`: the secant estimate of the second-order term.
+    pub(crate) fn add_to(&self, st: &Structure, w: &[f64], k: &mut [f64]) {
+        for (row, &wk) in w.iter().enumerate() {
+            if wk == 0.0 {
+                continue;
+            }
+            let range = st.pair_ptr[row]..st.pair_ptr[row + 1];
+            for (&slot, &v) in st.pair_slot[range.clone()].iter().zip(&self.b[range]) {
+                k[slot] += wk * v;
+            }
+        }
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|a| a * a).sum::<f64>().sqrt()
 }
 
 fn slot_of(pattern: &UpperPattern, i: usize, j: usize) -> Result<usize, NlpError> {
