@@ -22,6 +22,8 @@ enum Command {
     Fmt(cmd::fmt::FmtArgs),
     /// Compile a .seq file to a program (or dump an intermediate stage).
     Compile(cmd::compile::CompileArgs),
+    /// Run a skeleton against the built-in plant (simulated robot and objects).
+    Run(cmd::run::RunArgs),
     /// Evaluate frames and constraints, with Jacobians, at one configuration.
     Eval(cmd::eval::EvalArgs),
     /// Solve a timing-optimal spline problem given as JSON.
@@ -34,6 +36,7 @@ fn main() -> ExitCode {
         Command::Check(args) => cmd::check::run(&args),
         Command::Fmt(args) => cmd::fmt::run(&args),
         Command::Compile(args) => cmd::compile::run(&args),
+        Command::Run(args) => cmd::run::run_cmd(&args),
         Command::Eval(args) => cmd::eval::run(&args),
         Command::Timing(args) => cmd::timing::run(&args),
     }

@@ -58,7 +58,7 @@ fn waypoint_problem_jacobians_match_finite_differences() {
                 &program,
                 &seq,
                 seq.template_start(t),
-                WaypointWeights { motion: 1.0, home: 0.01 },
+                WaypointWeights { motion: 1.0, home: 0.01, slide: 0.01 },
             )
             .expect("problem");
             p.set_inputs(&home, &home, &objects);

@@ -1024,6 +1024,8 @@ pub const OPTION_NAMES: &[&str] = &[
     "filter_radius",
     "home_weight",
     "motion_weight",
+    "slide_weight",
+    "path_smoothness",
     "tau_init",
     "lookahead",
 ];
@@ -1046,6 +1048,8 @@ fn option_slot<'o>(o: &'o mut Options, key: &str) -> Option<OptionSlot<'o>> {
         "filter_radius" => NonNegative(&mut o.filter_radius),
         "home_weight" => NonNegative(&mut o.home_weight),
         "motion_weight" => NonNegative(&mut o.motion_weight),
+        "slide_weight" => NonNegative(&mut o.slide_weight),
+        "path_smoothness" => NonNegative(&mut o.path_smoothness),
         "tau_init" => Positive(&mut o.tau_init),
         "lookahead" => Count(&mut o.lookahead),
         _ => return None,

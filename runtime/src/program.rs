@@ -341,6 +341,14 @@ pub struct Options {
     pub home_weight: f64,
     /// Weight of the squared motion between consecutive waypoints.
     pub motion_weight: f64,
+    /// Weight of the squared displacement (dx, dy, yaw) of a sliding object: among the
+    /// placements that satisfy the constraints, the smallest, straightest push.
+    pub slide_weight: f64,
+    /// Weight of the short path's integrated squared acceleration against its integrated
+    /// squared tracking error (eq. 18's α) [s⁴]. The paper writes the timing's α there; with
+    /// that the path lags the timing-optimal reference it only has to bend where running
+    /// constraints require. The authors' code weights the equivalent of 0.001.
+    pub path_smoothness: f64,
     /// τ_init: the duration a re-initialised phase is given [s].
     pub tau_init: f64,
     /// For a repeating skeleton: how many phases ahead the waypoint problem plans.
@@ -359,9 +367,43 @@ impl Default for Options {
             filter_radius: 0.02,
             home_weight: 0.01,
             motion_weight: 1.0,
+            slide_weight: 0.01,
+            path_smoothness: 0.001,
             tau_init: 1.0,
             lookahead: 4,
         }
+    }
+}
+
+impl Options {
+    /// The name of the first option outside its domain, if any: α, H, the step, θ̂, θ̄ and
+    /// τ_init must be positive, the rest non-negative, every value finite, and the horizon at
+    /// least one step. (The compiler reports the same rules with source locations.)
+    #[must_use]
+    pub fn invalid(&self) -> Option<&'static str> {
+        let positive = [
+            ("alpha", self.alpha),
+            ("horizon", self.horizon),
+            ("step", self.step),
+            ("waypoint_tol", self.waypoint_tol),
+            ("running_tol", self.running_tol),
+            ("tau_init", self.tau_init),
+        ];
+        let non_negative = [
+            ("cutoff", self.cutoff),
+            ("filter_radius", self.filter_radius),
+            ("home_weight", self.home_weight),
+            ("motion_weight", self.motion_weight),
+            ("slide_weight", self.slide_weight),
+            ("path_smoothness", self.path_smoothness),
+        ];
+        if let Some((name, _)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+            return Some(name);
+        }
+        if let Some((name, _)) = non_negative.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+            return Some(name);
+        }
+        (self.horizon < self.step).then_some("horizon")
     }
 }
 
@@ -626,6 +668,9 @@ impl Program {
         let bad = |m: String| Err(InvalidProgram(m));
         if self.format_version != FORMAT_VERSION {
             return bad(format!("format version {} (this runtime reads {FORMAT_VERSION})", self.format_version));
+        }
+        if let Some(name) = self.options.invalid() {
+            return bad(format!("option `{name}` is out of its range"));
         }
         let nf = self.scene.frames.len();
         if nf == 0 || self.scene.frames[0].parent.is_some() {

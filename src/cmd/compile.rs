@@ -47,7 +47,7 @@ pub fn run(args: &CompileArgs) -> ExitCode {
                 return ExitCode::from(1);
             }
         }
-        None => println!("{text}"),
+        None => super::emit(&(text + "\n")),
     }
     ExitCode::SUCCESS
 }

@@ -39,7 +39,7 @@ pub struct EvalArgs {
 pub fn run(args: &EvalArgs) -> ExitCode {
     match eval(args) {
         Ok(text) => {
-            println!("{text}");
+            super::emit(&(text + "\n"));
             ExitCode::SUCCESS
         }
         Err(e) => {

@@ -48,7 +48,7 @@ struct Input {
 pub fn run(args: &TimingArgs) -> ExitCode {
     match solve(args) {
         Ok(text) => {
-            print!("{text}");
+            super::emit(&text);
             ExitCode::SUCCESS
         }
         Err(message) => {

@@ -14,3 +14,7 @@ pub const SEQ_MODULES: &[(&str, &str)] = &[
 
 /// Resource files under `std/` (robot models), by path.
 pub const FILES: &[(&str, &str)] = &[("robots/panda.urdf", include_str!("../robots/panda.urdf"))];
+
+pub mod log;
+pub mod plant;
+pub mod sim;

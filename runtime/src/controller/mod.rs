@@ -2,9 +2,10 @@
 //!
 //! Every [`Controller::cycle`]:
 //! 1. *time shift*: `τ_κ −= δ` with δ the time since the last cycle;
-//! 2. *expected transition* (`τ_κ ≤ 0`): progress if every waypoint constraint of phase κ
-//!    holds within θ̂ on the measured state (and emit its events); otherwise re-target the
-//!    waypoint (`τ_κ ← τ_init`, the spline loops back);
+//! 2. *expected transition* (`τ_κ ≤ δ/2`, the cycle nearest to the planned arrival): progress
+//!    if every waypoint constraint of phase κ holds within θ̂ on the measured state (and emit
+//!    its events); otherwise, once `τ_κ ≤ 0`, re-target the waypoint (`τ_κ ← τ_init`, the
+//!    spline loops back);
 //! 3. *backtracking*: while a running constraint of phase κ is violated beyond θ̄, go to the
 //!    phase's restart target (default κ − 1) and re-initialise the timing; when done, a final
 //!    waypoint that no longer holds re-opens the last phase;
@@ -82,20 +83,28 @@ impl Default for Settings {
         Self {
             waypoint_nlp: nlp::Settings {
                 max_iterations: 60,
-                gradient_tolerance: 1e-7,
-                constraint_tolerance: 1e-6,
+                gradient_tolerance: 1e-5,
+                constraint_tolerance: 1e-5,
                 // Waypoint constraints are in metres and the costs in rad²: a penalty of this
                 // order keeps the optimum a minimum of the augmented Lagrangian from the start,
                 // and a cold first solve takes 2-3 multiplier updates instead of 5-8.
                 mu_init: 1e4,
+                // The constraints' curvature times their multipliers is large against the
+                // costs' (a redundant arm's null space is held only by small weights), so
+                // Gauss-Newton converges linearly; the secant estimate restores Newton speed.
+                secant: true,
                 ..nlp::Settings::default()
             },
             short_path_nlp: nlp::Settings {
                 max_iterations: 30,
-                gradient_tolerance: 1e-7,
-                constraint_tolerance: 1e-6,
+                gradient_tolerance: 1e-5,
+                constraint_tolerance: 1e-5,
                 // Tracking and smoothness are quadratic: an undamped first step is exact.
                 damping_init: 1e-9,
+                // As for the waypoints: a template switch starts the duals cold, and from
+                // μ = 1 the penalty needs 5-9 multiplier updates to reach the running
+                // constraints' scale.
+                mu_init: 1e3,
                 ..nlp::Settings::default()
             },
             timing: TimingSettings::default(),
@@ -250,14 +259,14 @@ impl Controller {
         }
         let seq = Sequence::new(program);
         let o = program.options;
-        let weights = WaypointWeights { motion: o.motion_weight, home: o.home_weight };
+        let weights = WaypointWeights { motion: o.motion_weight, home: o.home_weight, slide: o.slide_weight };
         let mut templates = Vec::with_capacity(seq.templates());
         let mut max_window = 1;
         for t in 0..seq.templates() {
             let start = seq.template_start(t);
             let wp = WaypointProblem::new(program, &seq, start, weights)?;
             let wp_solver = Solver::new(&wp, settings.waypoint_nlp.clone())?;
-            let sp = ShortPathProblem::new(program, &seq, start, o.alpha)?;
+            let sp = ShortPathProblem::new(program, &seq, start, o.path_smoothness)?;
             let sp_solver = Solver::new(&sp, settings.short_path_nlp.clone())?;
             max_window = max_window.max(wp.waypoints());
             let (wv, sv) = (wp.var_ids().len(), sp.steps() * n);
@@ -508,11 +517,18 @@ impl Controller {
         let tau_init = self.program.options.tau_init;
         if !self.done && delta > 0.0 {
             let remaining = self.timing.shift_time(delta);
+            // The waypoint is checked from the cycle nearest to its planned time on (a waypoint
+            // passed at speed v would otherwise be checked up to one cycle late, v·δ away);
+            // it is re-targeted only once its time has passed.
             let due = remaining.is_some_and(|r| r <= 0.0);
+            let near = remaining.is_some_and(|r| r <= 0.5 * delta);
             // A stalled phase (the waypoint recedes as fast as it is approached) is checked
             // every cycle, so it completes as soon as the robot is within tolerance.
-            if due || self.committed {
-                let rem = remaining.unwrap_or(0.0).min(0.0);
+            if near || self.committed {
+                // How early (> 0) or late (< 0) against the plan the waypoint is reached near
+                // its planned time; the next segment keeps the plan's timeline. (A stalled
+                // phase reached early starts the next segment now.)
+                let rem = remaining.filter(|_| near).unwrap_or(0.0);
                 let p = self.seq.phase(self.kappa);
                 let (v, _, _) = self.violation(obs, p, Kind::Waypoint);
                 if v <= 1.0 {
@@ -529,7 +545,8 @@ impl Controller {
                     if self.seq.is_done(self.kappa) {
                         self.done = true;
                     } else if self.timing.drop_first_segment().is_ok() {
-                        // The time past the reached waypoint counts against the next one.
+                        // Time past the reached waypoint counts against the next one; time
+                        // ahead of it is added.
                         let _ = self.timing.shift_time(-rem);
                         self.extend_timing_window();
                     }
@@ -846,13 +863,22 @@ impl Controller {
             }
             self.active[s] = if self.done { usize::MAX } else { k.min(PHASES_AHEAD - 1) };
         }
-        // Warm start: the last path shifted to this cycle, else the reference.
+        // Warm start: the last path shifted to this cycle; past its end, the reference plus
+        // the last path's final deviation from it (the running constraints may hold the path
+        // away from the reference; jumping back onto it would be a large acceleration).
         let tpl = &mut self.templates[tpl_index];
+        let prev_end = self.prev_path.times.last().copied().filter(|_| self.prev_path.len() > 1);
         for s in 0..steps {
             let time = t + (s + 1) as f64 * dt;
-            let row = &mut tpl.sp_x[s * n..(s + 1) * n];
-            if self.prev_path.len() > 1 && time <= *self.prev_path.times.last().unwrap_or(&f64::NEG_INFINITY) {
+            let (done, rest) = tpl.sp_x.split_at_mut(s * n);
+            let row = &mut rest[..n];
+            if prev_end.is_some_and(|end| time <= end) {
                 self.prev_path.sample(time, row, &mut self.scratch_a);
+            } else if s > 0 && prev_end.is_some() {
+                let (last, last_ref) = (&done[(s - 1) * n..], &self.reference[(s - 1) * n..s * n]);
+                for j in 0..n {
+                    row[j] = self.reference[s * n + j] + last[j] - last_ref[j];
+                }
             } else {
                 row.copy_from_slice(&self.reference[s * n..(s + 1) * n]);
             }

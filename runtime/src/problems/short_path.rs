@@ -3,11 +3,11 @@
 //! phase active at each step.
 //!
 //! ```text
-//! minimise  Σ_{t=1..T} dt |q_t − ξ*(t·dt)|²  +  α dt Σ_{t=0..T−1} |(q_{t+1} − 2q_t + q_{t−1}) / dt²|²
+//! minimise  Σ_{t=1..T} dt |q_t − ξ*(t·dt)|²  +  w dt Σ_{t=0..T−1} |(q_{t+1} − 2q_t + q_{t−1}) / dt²|²
 //! subject to the running constraints of phase k(t) at q_t (velocities (q_t − q_{t−1})/dt),
 //!            joint limits,
 //! ```
-//! with `q_0` the start configuration and `q_{−1} = q_0 − dt·v_0` (so the start velocity is
+//! with `w` the program's `path_smoothness` (eq. 18's α), `q_0` the start configuration and `q_{−1} = q_0 − dt·v_0` (so the start velocity is
 //! the reference's). Variables are `[q_1 | … | q_T]`. The running constraints of the next few
 //! phases are present at every step and switched on or off by the phase timing, so the
 //! sparsity pattern is fixed. Objects attached at the current phase move with their frame;
@@ -104,7 +104,7 @@ impl ShortPathProblem {
     ///
     /// # Errors
     /// A graph the evaluator cannot run.
-    pub fn new(program: &Program, seq: &Sequence, v0: usize, alpha: f64) -> Result<Self, TooManyArgs> {
+    pub fn new(program: &Program, seq: &Sequence, v0: usize, smoothness: f64) -> Result<Self, TooManyArgs> {
         let n = program.joints.len();
         let dt = program.options.step;
         let steps = ((program.options.horizon / dt).round() as usize).max(1);
@@ -126,7 +126,7 @@ impl ShortPathProblem {
         let m = if uses_velocity { 2 * n } else { n };
         let vars = steps * n;
         let mut assembly = Assembly::new(vars);
-        let (w_track, w_acc) = (dt.sqrt(), (alpha / (dt * dt * dt)).sqrt());
+        let (w_track, w_acc) = (dt.sqrt(), (smoothness / (dt * dt * dt)).sqrt());
         let tracking_rows = 0;
         for t in 1..=steps {
             for j in 0..n {

@@ -3,6 +3,7 @@
 //!
 //! ```text
 //! minimise   Σ_i  w_m |q_i − q_{i−1}|²  +  w_h |q_i − q_home|²  +  Σ costs of phase i at q_i
+//!            + w_s Σ |d|² over the displacements d of sliding objects
 //! subject to waypoint constraints of phase i at q_i,
 //!            running constraints of phase i at q_{i−1} (if a variable) and q_i,
 //!            mode ties, joint limits and DOF bounds,
@@ -65,6 +66,8 @@ pub struct WaypointWeights {
     pub motion: f64,
     /// w_h on the squared distance to the home pose.
     pub home: f64,
+    /// w_s on the squared displacement `(dx, dy, ψ)` of a sliding object.
+    pub slide: f64,
 }
 
 /// Which program constraint a row block is, for reports.
@@ -319,6 +322,13 @@ impl WaypointProblem {
                     weight: wh,
                     target: program.joints[j].home,
                 });
+            }
+        }
+        // A sliding object moves as little as the constraints allow (a straight push, no
+        // spin): without this its placement along a target's contour would be free.
+        for (v, id) in ids.iter().enumerate() {
+            if let VarId::Mode { kind: 1, .. } = id {
+                assembly.add_linear(LinearRow { terms: vec![(v, 1.0)], weight: weights.slide.sqrt(), target: 0.0 });
             }
         }
         // Local column → global: q columns to the waypoint's block, extras to themselves.

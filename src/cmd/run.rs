@@ -1,0 +1,185 @@
+//! `secmpc run FILE [--scenario NAME] [--seed N] [--duration S] [--cycle S] [--log OUT.mcap]
+//! [--json] [--quiet] [--plant NAME=VALUE]...`: the controller against the built-in plant.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use secmpc::runtime::program::Program;
+use secmpc::stdlib::log::McapLogger;
+use secmpc::stdlib::plant::PlantConfig;
+use secmpc::stdlib::sim::{RunConfig, Summary, run};
+
+/// Arguments of `secmpc run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// A `.seq` file or a compiled `.json` program.
+    pub file: PathBuf,
+    /// The scenario of scripted perturbations (default: none).
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Seed of the plant's noise and random walks.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Simulated time limit [s].
+    #[arg(long, default_value_t = 60.0)]
+    pub duration: f64,
+    /// Control cycle [s].
+    #[arg(long, default_value_t = 0.03)]
+    pub cycle: f64,
+    /// For a repeating skeleton: laps that make a success.
+    #[arg(long, default_value_t = 2)]
+    pub laps: usize,
+    /// Write an MCAP log (opens in Foxglove).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+    /// A plant setting, e.g. `--plant delay=0.02 --plant sensing_noise=0.005` (see
+    /// `secmpc::stdlib::plant::PlantConfig`).
+    #[arg(long = "plant", value_name = "NAME=VALUE")]
+    pub plant: Vec<String>,
+}
+
+/// The plant settings with the `--plant NAME=VALUE` overrides applied.
+fn plant_config(overrides: &[String]) -> Result<PlantConfig, String> {
+    let mut config = PlantConfig::default();
+    for item in overrides {
+        let (name, value) = item.split_once('=').ok_or_else(|| format!("`--plant {item}`: expected NAME=VALUE"))?;
+        let value: f64 = value.trim().parse().map_err(|_| format!("`--plant {item}`: `{value}` is not a number"))?;
+        config.set(name.trim(), value).map_err(|e| format!("`--plant {item}`: {e}"))?;
+    }
+    Ok(config)
+}
+
+/// Exit 0 on success, 3 if the task was not completed in the duration, 1 on errors.
+pub fn run_cmd(args: &RunArgs) -> ExitCode {
+    let (program, sources) = match load(&args.file) {
+        Ok(p) => p,
+        Err(e) => {
+            eprint!("{e}");
+            return ExitCode::from(1);
+        }
+    };
+    let mut logger = match &args.log {
+        Some(path) => match McapLogger::create(path, &program, &sources) {
+            Ok(l) => Some(l),
+            Err(e) => {
+                eprintln!("error: `{}`: {e}", path.display());
+                return ExitCode::from(1);
+            }
+        },
+        None => None,
+    };
+    let plant = match plant_config(&args.plant) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let mut log_error = None;
+    let config = RunConfig {
+        plant,
+        cycle: args.cycle,
+        duration: args.duration,
+        seed: args.seed,
+        scenario: args.scenario.clone(),
+        laps: args.laps,
+        ..RunConfig::default()
+    };
+    let progress = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
+        let bar = indicatif::ProgressBar::new_spinner();
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+        );
+        bar
+    });
+    let result = run(&program, &config, |r| {
+        if let Some(l) = &mut logger
+            && log_error.is_none()
+            && let Err(e) = l.record(r)
+        {
+            log_error = Some(e);
+        }
+        if let Some(bar) = &progress
+            && r.summary.cycles % 10 == 0
+        {
+            bar.set_message(format!(
+                "t = {:6.2} s  phase {:<24} backtracks {}  re-targets {}",
+                r.summary.time_s, program.phases[r.command.phase].name, r.summary.backtracks, r.summary.retargets
+            ));
+            bar.tick();
+        }
+    });
+    if let Some(bar) = &progress {
+        bar.finish_and_clear();
+    }
+    let summary = match result {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if let Some(l) = logger {
+        let written = l.finish();
+        if let Some(e) = log_error.map(Err).unwrap_or(written.map(|_| ())).err() {
+            eprintln!("error: the log: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    if args.json {
+        super::emit(&(serde_json::to_string(&summary).unwrap_or_default() + "\n"));
+    } else {
+        print_summary(&args.file.display().to_string(), &summary);
+    }
+    if summary.success { ExitCode::SUCCESS } else { ExitCode::from(3) }
+}
+
+fn print_summary(file: &str, s: &Summary) {
+    use std::fmt::Write;
+    let verdict = if s.success { "success" } else { "not completed" };
+    let laps = if s.laps > 0 { format!(" ({} laps)", s.laps) } else { String::new() };
+    let mut t = String::new();
+    let _ = writeln!(t, "{file}: {verdict} after {:.2} s simulated", s.time_s);
+    let _ = writeln!(t, "  phases completed   {}{laps}", s.phases);
+    let _ = writeln!(t, "  backtracks         {}", s.backtracks);
+    let _ = writeln!(t, "  re-targets         {}", s.retargets);
+    let _ = writeln!(t, "  infeasible cycles  {}", s.infeasible_cycles);
+    let _ = writeln!(t, "  perturbations      {}", s.perturbations);
+    if !s.events.is_empty() {
+        let _ = writeln!(t, "  events             {}", s.events.join(", "));
+    }
+    let _ = writeln!(t, "  final violation    {:.3} (of the tolerance)", s.final_violation);
+    let _ = writeln!(t, "  running violation  {:.3} (worst cycle, of the tolerance)", s.running_violation);
+    let _ = writeln!(
+        t,
+        "  cycle time         median {:.0} µs, p99 {:.0} µs, max {:.0} µs ({} cycles)",
+        s.cycle_us.median, s.cycle_us.p99, s.cycle_us.max, s.cycles
+    );
+    super::emit(&t);
+}
+
+/// The program and its sources (name, text) from a `.seq` or compiled `.json` file.
+fn load(path: &std::path::Path) -> Result<(Program, Vec<(String, String)>), String> {
+    if path.extension().is_some_and(|e| e == "json") {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| format!("error: cannot read `{}`: {e}\n", path.display()))?;
+        let program = Program::from_json(&text).map_err(|e| format!("error: {}: {e}\n", path.display()))?;
+        return Ok((program, vec![(path.display().to_string(), text)]));
+    }
+    let c = secmpc::compile(path);
+    match c.program {
+        Some(p) if !c.has_errors() => {
+            let sources = c.sources.files().map(|(_, f)| (f.name.clone(), f.text.to_string())).collect();
+            Ok((p, sources))
+        }
+        _ => Err(secmpc::dsl::Renderer::new(std::io::stderr().is_terminal()).render_all(&c.sources, &c.diagnostics)),
+    }
+}

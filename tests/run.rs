@@ -1,0 +1,172 @@
+//! `secmpc run`: the stdlib examples against the built-in plant, with and without scripted
+//! perturbations; determinism; and the MCAP log.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+use secmpc::stdlib::sim::{RunConfig, Summary, run};
+
+fn run_example(file: &str, scenario: Option<&str>, seed: u64) -> Summary {
+    let program = secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}"));
+    let config = RunConfig { scenario: scenario.map(str::to_string), seed, duration: 60.0, ..RunConfig::default() };
+    run(&program, &config, |_| {}).unwrap_or_else(|e| panic!("{file}: {e}"))
+}
+
+#[test]
+fn every_example_completes_without_perturbation() {
+    for file in [
+        "examples/reach.seq",
+        "examples/push.seq",
+        "examples/pick_place.seq",
+        "examples/gates.seq",
+        "examples/obstacle.seq",
+        "examples/point1d.seq",
+        "examples/point2d.seq",
+    ] {
+        let s = run_example(file, None, 1);
+        assert!(s.success, "{file}: {s:?}");
+        assert!(s.final_violation <= 1.0, "{file}: {s:?}");
+        assert_eq!(s.perturbations, 0);
+    }
+}
+
+#[test]
+fn every_example_completes_under_a_perturbation() {
+    for (file, scenario) in [
+        ("examples/push.seq", "target_moved"),
+        ("examples/push.seq", "box_knocked"),
+        ("examples/pick_place.seq", "stolen"),
+        ("examples/pick_place.seq", "target_moved"),
+        ("examples/gates.seq", "gate_moved"),
+        ("examples/reach.seq", "target_moved"),
+        ("examples/obstacle.seq", "obstacle"),
+        ("examples/point1d.seq", "shoved"),
+        ("examples/point2d.seq", "held"),
+    ] {
+        let s = run_example(file, Some(scenario), 2);
+        assert!(s.success, "{file} / {scenario}: {s:?}");
+        assert!(s.perturbations >= 1, "{file} / {scenario}: no perturbation applied");
+    }
+}
+
+#[test]
+fn a_perturbed_push_re_approaches() {
+    // Moving the target mid-push breaks the alignment: the controller backtracks and
+    // pushes again, and the box still ends up touching the (moved) target.
+    let s = run_example("examples/push.seq", Some("target_moved"), 3);
+    assert!(s.success && s.backtracks >= 1, "{s:?}");
+}
+
+#[test]
+fn an_obstacle_brought_into_the_path_is_avoided() {
+    // The ball appears across the path to the second target. The clearance constraint
+    // (3 cm) is active on the true state — the path had to bend round the ball — but never
+    // violated by more than the running tolerance θ̄.
+    let s = run_example("examples/obstacle.seq", Some("obstacle"), 5);
+    assert!(s.success, "{s:?}");
+    assert!(s.running_violation > 0.0 && s.running_violation < 1.0, "{s:?}");
+    assert_eq!(s.backtracks, 0, "{s:?}");
+}
+
+#[test]
+fn a_waypoint_passed_at_speed_is_recognised() {
+    // point2d passes (0, 0) at about 0.9 m/s on its way to (0, 1): 2.6 cm per 30 ms cycle, more
+    // than θ̂. The waypoint is checked in the cycle nearest its planned time, so the run
+    // takes the planned 3.5 s without a re-target.
+    let s = run_example("examples/point2d.seq", None, 6);
+    assert!(s.success && s.retargets == 0 && s.time_s < 3.6, "{s:?}");
+}
+
+#[test]
+fn the_grasp_events_reach_the_plant() {
+    let s = run_example("examples/pick_place.seq", None, 4);
+    assert_eq!(s.events, ["close", "open"]);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_summary() {
+    let a = run_example("examples/push.seq", Some("box_knocked"), 9).deterministic();
+    let b = run_example("examples/push.seq", Some("box_knocked"), 9).deterministic();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn the_cli_reports_json_and_exit_status() {
+    let bin = env!("CARGO_BIN_EXE_secmpc");
+    let o = Command::new(bin).args(["run", "examples/reach.seq", "--json", "--quiet"]).output().expect("runs");
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    for key in ["success", "time_s", "phases", "backtracks", "retargets"] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    for key in ["median", "p99", "max"] {
+        assert!(v["cycle_us"][key].as_f64().is_some_and(|x| x > 0.0), "cycle_us.{key}");
+    }
+    // Not completed in too short a time: exit 3.
+    let o = Command::new(bin).args(["run", "examples/reach.seq", "--duration", "1", "--quiet"]).output().expect("runs");
+    assert_eq!(o.status.code(), Some(3));
+    // Errors: exit 1.
+    let o = Command::new(bin).args(["run", "examples/reach.seq", "--scenario", "nope"]).output().expect("runs");
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("target_moved"));
+    let o = Command::new(bin).args(["run", "tests/diagnostics/unknown-shape.seq"]).output().expect("runs");
+    assert_eq!(o.status.code(), Some(1));
+    // Plant settings by name; an unknown one is an error that lists the known ones.
+    let o = Command::new(bin)
+        .args(["run", "examples/point1d.seq", "--quiet", "--plant", "delay=0.02", "--plant", "joint_bandwidth=20"])
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(bin).args(["run", "examples/point1d.seq", "--plant", "lag=1"]).output().expect("runs");
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("sensing_noise"));
+}
+
+#[test]
+fn the_log_is_valid_mcap_with_the_expected_channels() {
+    let dir = std::env::temp_dir().join(format!("secmpc-log-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("pick.mcap");
+    let bin = env!("CARGO_BIN_EXE_secmpc");
+    let o = Command::new(bin)
+        .args(["run", "examples/pick_place.seq", "--quiet", "--log"])
+        .arg(&path)
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&path).expect("log written");
+    let summary = mcap::Summary::read(&bytes).expect("readable").expect("has a summary");
+    let topics: BTreeMap<String, String> = summary
+        .channels
+        .values()
+        .map(|c| (c.topic.clone(), c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default()))
+        .collect();
+    assert_eq!(topics.get("/tf").map(String::as_str), Some("foxglove.FrameTransforms"));
+    assert_eq!(topics.get("/scene").map(String::as_str), Some("foxglove.SceneUpdate"));
+    assert_eq!(topics.get("/plan").map(String::as_str), Some("foxglove.SceneUpdate"));
+    assert_eq!(topics.get("/secmpc/cycle").map(String::as_str), Some("secmpc.Cycle"));
+    assert_eq!(topics.get("/secmpc/joints").map(String::as_str), Some("secmpc.Joints"));
+    let mut cycles = 0;
+    let mut events = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).expect("stream") {
+        let m = m.expect("message");
+        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON message");
+        if m.channel.topic == "/secmpc/cycle" {
+            cycles += 1;
+            events.extend(v["events"].as_array().into_iter().flatten().filter_map(|e| e.as_str().map(str::to_string)));
+        }
+        if m.channel.topic == "/tf" {
+            assert!(v["transforms"].as_array().is_some_and(|t| t.iter().any(|x| x["child_frame_id"] == "red")));
+        }
+    }
+    assert!(cycles > 100, "{cycles} cycle messages");
+    assert_eq!(events, ["close", "open"]);
+    // The sources and the program are attached.
+    let attachments: Vec<String> = summary.attachment_indexes.iter().map(|a| a.name.clone()).collect();
+    assert!(
+        attachments.iter().any(|a| a.ends_with("pick_place.seq")) && attachments.contains(&"program.json".to_string()),
+        "{attachments:?}"
+    );
+    assert!(Path::new(&path).metadata().is_ok_and(|m| m.len() > 10_000));
+}
