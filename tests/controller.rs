@@ -31,7 +31,11 @@ struct Sim {
 
 impl Sim {
     fn new(program: Program, cycle: f64) -> Self {
-        let controller = Controller::new(&program, Settings::default()).expect("controller");
+        Self::with_settings(program, cycle, Settings::default())
+    }
+
+    fn with_settings(program: Program, cycle: f64, settings: Settings) -> Self {
+        let controller = Controller::new(&program, settings).expect("controller");
         let q = program.joints.iter().map(|j| j.home).collect();
         let qdot = vec![0.0; program.joints.len()];
         let objects = program.objects.iter().map(|o| o.initial_pose).collect();
@@ -195,8 +199,10 @@ fn a_missed_waypoint_is_retargeted() {
     while sim.time < 30.0 {
         let c = sim.step();
         retargets += c.retargets;
-        // Just before the first waypoint is due, knock the robot off its path.
-        if !shoved && c.phase == 0 && c.durations.first().is_some_and(|t| *t < 0.05) {
+        // Two cycles before the first waypoint is due (τ ≤ 0.08 s, under the cutoff, so the
+        // timing is frozen), knock the robot off its path: neither of the two observations
+        // around the planned arrival, nor the motion between them, is at the waypoint.
+        if !shoved && c.phase == 0 && c.durations.first().is_some_and(|t| *t < 0.08) {
             sim.q[0] -= 0.15;
             shoved = true;
         }
@@ -430,4 +436,24 @@ fn a_receding_waypoint_is_detected_as_a_stall_and_the_timing_commits() {
             a.durations[0]
         );
     }
+}
+
+#[test]
+fn a_waypoint_passed_between_two_cycles_counts() {
+    // point2d passes (0, 0) at about 0.9 m/s: 9 cm per 0.1 s cycle, so no observation need be
+    // within θ̂ = 2 cm of it. The motion between the two observations around the planned
+    // arrival is, so the phase progresses without a re-target, and the task ends when the
+    // first plan said.
+    let mut sim = Sim::new(compile("examples/point2d.seq"), 0.1);
+    let commands = sim.run(20.0);
+    let first = commands[0].time_to_go;
+    let last = commands.last().expect("commands");
+    assert!(last.done, "not done");
+    assert_eq!(commands.iter().map(|c| c.retargets).sum::<usize>(), 0);
+    assert!((last.time - first).abs() <= 0.1 + 1e-9, "done at {} s, planned {first} s", last.time);
+    // Checking the observations alone misses it.
+    let settings = Settings { passage_samples: 0, ..Settings::default() };
+    let mut sim = Sim::with_settings(compile("examples/point2d.seq"), 0.1, settings);
+    let commands = sim.run(20.0);
+    assert!(commands.iter().map(|c| c.retargets).sum::<usize>() >= 1, "no re-target without the passage check");
 }

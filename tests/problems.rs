@@ -96,6 +96,7 @@ fn short_path_jacobians_match_finite_differences() {
             p.set_inputs(&ShortPathInputs {
                 q0: &home,
                 v0: &v0,
+                a0: &v0,
                 reference: &reference,
                 dofs: &dofs,
                 q_measured: &home,

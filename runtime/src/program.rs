@@ -329,7 +329,7 @@ pub struct Options {
     pub horizon: f64,
     /// Step of the short path [s].
     pub step: f64,
-    /// ε: below this time to the next waypoint the timing is frozen [s].
+    /// ε: below this time to the next waypoint the timing is frozen, unless the waypoint moves [s].
     pub cutoff: f64,
     /// θ̂: tolerance of the waypoint check for phase progression (scaled residual units).
     pub waypoint_tol: f64,

@@ -3,8 +3,10 @@
 //! Every [`Controller::cycle`]:
 //! 1. *time shift*: `τ_κ −= δ` with δ the time since the last cycle;
 //! 2. *expected transition* (`τ_κ ≤ δ/2`, the cycle nearest to the planned arrival): progress
-//!    if every waypoint constraint of phase κ holds within θ̂ on the measured state (and emit
-//!    its events); otherwise, once `τ_κ ≤ 0`, re-target the waypoint (`τ_κ ← τ_init`, the
+//!    if every waypoint constraint of phase κ holds within θ̂ on the measured state — or, once
+//!    `τ_κ ≤ 0`, anywhere on the measured motion since the last cycle (a Hermite curve through
+//!    the two observations), so a waypoint passed at speed between two cycles counts — and
+//!    emit its events; otherwise, once `τ_κ ≤ 0`, re-target the waypoint (`τ_κ ← τ_init`, the
 //!    spline loops back);
 //! 3. *backtracking*: while a running constraint of phase κ is violated beyond θ̄, go to the
 //!    phase's restart target (default κ − 1) and re-initialise the timing; when done, a final
@@ -68,6 +70,11 @@ pub struct Settings {
     /// A cycle "grows" the time to the waypoint when the re-optimised τ_κ exceeds its
     /// shifted value by more than this fraction of the elapsed time (the reference's 0.8).
     pub stall_factor: f64,
+    /// A waypoint that is due is also checked on the motion since the last cycle: the cubic
+    /// Hermite curve through the last and the current measured `(q, q̇)`, at this many
+    /// interior points (0: the current state only). A waypoint passed at speed v between two
+    /// observations δ apart is otherwise seen up to v·δ/2 away. Default 8.
+    pub passage_samples: usize,
     /// Optional wall-time budget of one cycle, shared by the sub-problems (waypoints 50 %,
     /// timing 15 %, short path 35 %); each returns its best iterate when its share is spent.
     pub cycle_budget: Option<Duration>,
@@ -111,6 +118,7 @@ impl Default for Settings {
             feasibility_tol: 1e-3,
             stall_cycles: 10,
             stall_factor: 0.8,
+            passage_samples: 8,
             cycle_budget: None,
             max_warnings: 32,
             first_cycle_iterations: 500,
@@ -209,6 +217,13 @@ pub struct Controller {
     done: bool,
     started: bool,
     last_time: f64,
+    /// The first waypoint as the timing last saw it.
+    timed_first: Vec<f64>,
+    /// The last cycle's measured joints and velocities (for the passage check).
+    last_q: Vec<f64>,
+    last_qdot: Vec<f64>,
+    passage_q: Vec<f64>,
+    passage_qdot: Vec<f64>,
     active_template: Option<usize>,
     /// The virtual index of the last waypoint solve.
     solved_kappa: usize,
@@ -228,6 +243,8 @@ pub struct Controller {
     // Buffers.
     x_ref: Vec<f64>,
     v_ref: Vec<f64>,
+    /// The new reference's acceleration at the short path's start.
+    a_ref: Vec<f64>,
     scratch_a: Vec<f64>,
     scratch_b: Vec<f64>,
     reference: Vec<f64>,
@@ -317,6 +334,11 @@ impl Controller {
             done: false,
             started: false,
             last_time: f64::NEG_INFINITY,
+            timed_first: Vec::with_capacity(n),
+            last_q: vec![0.0; n],
+            last_qdot: vec![0.0; n],
+            passage_q: vec![0.0; n],
+            passage_qdot: vec![0.0; n],
             active_template: None,
             solved_kappa: 0,
             dofs: vec![0.0; dof_len],
@@ -331,6 +353,7 @@ impl Controller {
             anchor: vec![0.0; n],
             x_ref: vec![0.0; n],
             v_ref: vec![0.0; n],
+            a_ref: vec![0.0; n],
             scratch_a: vec![0.0; n],
             scratch_b: vec![0.0; n],
             reference: vec![0.0; steps * n],
@@ -403,6 +426,8 @@ impl Controller {
         self.fill_command(t);
         self.started = true;
         self.last_time = t;
+        self.last_q.copy_from_slice(obs.q);
+        self.last_qdot.copy_from_slice(obs.qdot);
         self.cmd.stats.time = start.elapsed();
         Ok(&self.cmd)
     }
@@ -486,7 +511,12 @@ impl Controller {
     /// The largest violation of a phase's constraints on the measured state, relative to
     /// each constraint's tolerance (≤ 1 means within tolerance), with the worst index.
     fn violation(&mut self, obs: &Observation<'_>, phase: usize, kind: Kind) -> (f64, usize, f64) {
-        let state = State { q: obs.q, qdot: obs.qdot, dofs: &self.dofs, objects: &self.objects };
+        self.violation_at(obs.q, obs.qdot, phase, kind)
+    }
+
+    /// [`Controller::violation`] at a given joint state (the sensed objects, the current DOFs).
+    fn violation_at(&mut self, q: &[f64], qdot: &[f64], phase: usize, kind: Kind) -> (f64, usize, f64) {
+        let state = State { q, qdot, dofs: &self.dofs, objects: &self.objects };
         if self.checks.set_state(&state, Some(phase)).is_err() {
             return (0.0, 0, 0.0);
         }
@@ -512,6 +542,31 @@ impl Controller {
         (worst, index, raw)
     }
 
+    /// The smallest relative waypoint violation of phase `p` along the measured motion since
+    /// the last cycle (`delta` ago): the cubic Hermite curve through the last and the current
+    /// `(q, q̇)`, at [`Settings::passage_samples`] interior points.
+    fn passage_violation(&mut self, obs: &Observation<'_>, p: usize, delta: f64) -> f64 {
+        let samples = self.settings.passage_samples;
+        let mut best = f64::INFINITY;
+        for k in 1..=samples {
+            let s = k as f64 / (samples + 1) as f64;
+            let (s2, s3) = (s * s, s * s * s);
+            let (h00, h10, h01, h11) = (2.0 * s3 - 3.0 * s2 + 1.0, s3 - 2.0 * s2 + s, -2.0 * s3 + 3.0 * s2, s3 - s2);
+            let (d00, d10, d01, d11) =
+                (6.0 * s2 - 6.0 * s, 3.0 * s2 - 4.0 * s + 1.0, -6.0 * s2 + 6.0 * s, 3.0 * s2 - 2.0 * s);
+            for j in 0..self.n {
+                let (q0, v0, q1, v1) = (self.last_q[j], self.last_qdot[j], obs.q[j], obs.qdot[j]);
+                self.passage_q[j] = h00 * q0 + h10 * delta * v0 + h01 * q1 + h11 * delta * v1;
+                self.passage_qdot[j] = (d00 * q0 + d01 * q1) / delta + d10 * v0 + d11 * v1;
+            }
+            let (q, qdot) = (std::mem::take(&mut self.passage_q), std::mem::take(&mut self.passage_qdot));
+            let (v, _, _) = self.violation_at(&q, &qdot, p, Kind::Waypoint);
+            (self.passage_q, self.passage_qdot) = (q, qdot);
+            best = best.min(v);
+        }
+        best
+    }
+
     /// Steps 1–3: time shift, expected transition, backtracking.
     fn manage_phases(&mut self, obs: &Observation<'_>, delta: f64) {
         let tau_init = self.program.options.tau_init;
@@ -530,7 +585,10 @@ impl Controller {
                 // phase reached early starts the next segment now.)
                 let rem = remaining.filter(|_| near).unwrap_or(0.0);
                 let p = self.seq.phase(self.kappa);
-                let (v, _, _) = self.violation(obs, p, Kind::Waypoint);
+                let (mut v, _, _) = self.violation(obs, p, Kind::Waypoint);
+                if v > 1.0 && (due || self.committed) {
+                    v = v.min(self.passage_violation(obs, p, delta));
+                }
                 if v <= 1.0 {
                     for e in 0..self.program.phases[p].events.len() {
                         if self.cmd.events.len() < self.cmd.events.capacity() {
@@ -793,7 +851,20 @@ impl Controller {
         let tau0 = self.timing.tau().first().copied();
         let fresh = self.timing.segments() != w;
         let cutoff = self.program.options.cutoff;
-        if !fresh && (self.committed || tau0.is_some_and(|t0| t0 <= cutoff)) {
+        // Below the cutoff the timing is frozen — unless the next waypoint has moved since it
+        // was timed (by more than the filter radius, in joint space): the frozen spline would
+        // run to where the waypoint was, and the waypoint would be missed.
+        let moved = self.timed_first.len() == n
+            && w > 0
+            && self
+                .timed_first
+                .iter()
+                .zip(&self.waypoints_flat[..n])
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt()
+                > self.program.options.filter_radius;
+        if !fresh && (self.committed || (tau0.is_some_and(|t0| t0 <= cutoff) && !moved)) {
             return;
         }
         // The timing problem takes a few microseconds; it is not given a budget share.
@@ -801,6 +872,8 @@ impl Controller {
         match self.timing.solve(&self.x_ref, &self.v_ref, &self.waypoints_flat) {
             Ok(stats) => {
                 self.cmd.stats.timing = Some(stats);
+                self.timed_first.clear();
+                self.timed_first.extend_from_slice(&self.waypoints_flat[..n.min(self.waypoints_flat.len())]);
                 self.reference_start = t;
                 self.use_hold = false;
                 if matches!(stats.status, Status::NumericalFailure) {
@@ -863,6 +936,11 @@ impl Controller {
             }
             self.active[s] = if self.done { usize::MAX } else { k.min(PHASES_AHEAD - 1) };
         }
+        if !have_reference
+            || spline.eval(t - self.reference_start, &mut self.scratch_a, &mut self.scratch_b, &mut self.a_ref).is_err()
+        {
+            self.a_ref.fill(0.0);
+        }
         // Warm start: the last path shifted to this cycle; past its end, the reference plus
         // the last path's final deviation from it (the running constraints may hold the path
         // away from the reference; jumping back onto it would be a large acceleration).
@@ -886,6 +964,7 @@ impl Controller {
         tpl.sp.set_inputs(&ShortPathInputs {
             q0: &self.x_ref,
             v0: &self.v_ref,
+            a0: &self.a_ref,
             reference: &self.reference,
             dofs: &self.dofs,
             q_measured: obs.q,

@@ -7,8 +7,10 @@
 //! subject to the running constraints of phase k(t) at q_t (velocities (q_t − q_{t−1})/dt),
 //!            joint limits,
 //! ```
-//! with `w` the program's `path_smoothness` (eq. 18's α), `q_0` the start configuration and `q_{−1} = q_0 − dt·v_0` (so the start velocity is
-//! the reference's). Variables are `[q_1 | … | q_T]`. The running constraints of the next few
+//! with `w` the program's `path_smoothness` (eq. 18's α), `q_0` the start configuration and
+//! `q_{−1} = q_0 − dt·v_0 + ½dt²·a_0` with the reference's start velocity and acceleration (the
+//! past of a path on the reference: without `a_0` the first step would see a kink from zero
+//! acceleration, and the optimum would trade tracking to smooth it). Variables are `[q_1 | … | q_T]`. The running constraints of the next few
 //! phases are present at every step and switched on or off by the phase timing, so the
 //! sparsity pattern is fixed. Objects attached at the current phase move with their frame;
 //! all others stay at their sensed poses; DOFs are held at the waypoint solution.
@@ -34,6 +36,8 @@ pub struct ShortPathInputs<'a> {
     pub q0: &'a [f64],
     /// Start velocity v₀.
     pub v0: &'a [f64],
+    /// Start acceleration a₀ (the reference's).
+    pub a0: &'a [f64],
     /// The reference at the step times: `reference[t·n..]` is ξ*((t+1)·dt).
     pub reference: &'a [f64],
     /// DOF values (held fixed).
@@ -230,11 +234,11 @@ impl ShortPathProblem {
     /// # Real-time
     /// No allocation.
     pub fn set_inputs(&mut self, inputs: &ShortPathInputs<'_>) {
-        let ShortPathInputs { q0, v0, reference, dofs, q_measured, objects, active_phase } = *inputs;
+        let ShortPathInputs { q0, v0, a0, reference, dofs, q_measured, objects, active_phase } = *inputs;
         let (n, dt) = (self.n, self.dt);
         self.q0.copy_from_slice(q0);
         for j in 0..n {
-            self.q_prev[j] = q0[j] - dt * v0[j];
+            self.q_prev[j] = q0[j] - dt * v0[j] + 0.5 * dt * dt * a0[j];
         }
         for t in 0..self.steps {
             for j in 0..n {
