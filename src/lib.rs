@@ -14,6 +14,8 @@ pub use secmpc_dsl as dsl;
 pub use secmpc_runtime as runtime;
 pub use secmpc_stdlib as stdlib;
 
+pub mod paper;
+
 use std::path::Path;
 
 use compiler::{Compilation, Loader};

@@ -28,6 +28,8 @@ enum Command {
     Eval(cmd::eval::EvalArgs),
     /// Solve a timing-optimal spline problem given as JSON.
     Timing(cmd::timing::TimingArgs),
+    /// Reproduce the paper's analytic studies (figures and tables).
+    Paper(cmd::paper::PaperArgs),
 }
 
 fn main() -> ExitCode {
@@ -39,5 +41,6 @@ fn main() -> ExitCode {
         Command::Run(args) => cmd::run::run_cmd(&args),
         Command::Eval(args) => cmd::eval::run(&args),
         Command::Timing(args) => cmd::timing::run(&args),
+        Command::Paper(args) => cmd::paper::run(&args),
     }
 }
