@@ -13,7 +13,7 @@ use secmpc_dsl::ast::{self, Call, ClauseKind, ItemKind};
 use secmpc_dsl::diag::did_you_mean;
 use secmpc_dsl::{Diagnostic, FileId, SourceMap, Span};
 use secmpc_runtime::geom::matrix_to_quat;
-use secmpc_runtime::program::{Geometry, Joint, JointKind, Options, Pose, RobotModel, Shape};
+use secmpc_runtime::program::{Geometry, Joint, JointKind, OptionError, Options, Pose, RobotModel, Shape};
 
 use crate::load::Loader;
 use crate::typed::{Checked, FrameIr, ObjectIr, RobotIr, TExpr, TKind, Ty};
@@ -961,38 +961,29 @@ impl<'a> Checker<'a> {
                 continue;
             }
             seen.insert(key.to_string(), entry.key.span);
-            let Some(slot) = option_slot(&mut o, key) else {
+            if !Options::names().any(|name| name == key) {
                 let mut d = Diagnostic::error(
                     "unknown-option",
                     format!("unknown option `{key}`"),
                     entry.key.span,
                     "not an option",
                 );
-                d = match did_you_mean(key, OPTION_NAMES.iter().copied()) {
+                d = match did_you_mean(key, Options::names()) {
                     Some(s) => d.with_help(format!("did you mean `{s}`?")),
-                    None => d.with_help(format!("options: {}", OPTION_NAMES.join(", "))),
+                    None => d.with_help(format!("options: {}", Options::names().collect::<Vec<_>>().join(", "))),
                 };
                 self.diags.push(d);
                 continue;
-            };
+            }
             let Some(v) = self.number(&entry.value, &format!("option `{key}`"), false) else { continue };
-            match slot {
-                OptionSlot::Positive(s) if v > 0.0 => *s = v,
-                OptionSlot::NonNegative(s) if v >= 0.0 => *s = v,
-                OptionSlot::Count(s) if v >= 1.0 && v.fract() == 0.0 && v <= 1000.0 => *s = v as usize,
-                slot => {
-                    let need = match slot {
-                        OptionSlot::Positive(_) => "positive",
-                        OptionSlot::NonNegative(_) => "zero or positive",
-                        OptionSlot::Count(_) => "a whole number from 1 to 1000",
-                    };
-                    self.diags.push(Diagnostic::error(
-                        "invalid-value",
-                        format!("option `{key}` must be {need}, found {v}"),
-                        entry.value.span,
-                        format!("must be {need}"),
-                    ));
-                }
+            if let Err(OptionError::OutOfDomain(domain)) = o.set(key, v) {
+                let need = domain.describe();
+                self.diags.push(Diagnostic::error(
+                    "invalid-value",
+                    format!("option `{key}` must be {need}, found {v}"),
+                    entry.value.span,
+                    format!("must be {need}"),
+                ));
             }
         }
         if o.step > o.horizon {
@@ -1011,47 +1002,4 @@ impl<'a> Checker<'a> {
     pub fn rotation_quat(r: &[f64]) -> [f64; 4] {
         matrix_to_quat(&nalgebra::Matrix3::from_column_slice(r))
     }
-}
-
-/// The option names, in documentation order.
-pub const OPTION_NAMES: &[&str] = &[
-    "alpha",
-    "horizon",
-    "step",
-    "cutoff",
-    "waypoint_tol",
-    "running_tol",
-    "filter_radius",
-    "home_weight",
-    "motion_weight",
-    "slide_weight",
-    "path_smoothness",
-    "tau_init",
-    "lookahead",
-];
-
-enum OptionSlot<'o> {
-    Positive(&'o mut f64),
-    NonNegative(&'o mut f64),
-    Count(&'o mut usize),
-}
-
-fn option_slot<'o>(o: &'o mut Options, key: &str) -> Option<OptionSlot<'o>> {
-    use OptionSlot::*;
-    Some(match key {
-        "alpha" => Positive(&mut o.alpha),
-        "horizon" => Positive(&mut o.horizon),
-        "step" => Positive(&mut o.step),
-        "cutoff" => NonNegative(&mut o.cutoff),
-        "waypoint_tol" => Positive(&mut o.waypoint_tol),
-        "running_tol" => Positive(&mut o.running_tol),
-        "filter_radius" => NonNegative(&mut o.filter_radius),
-        "home_weight" => NonNegative(&mut o.home_weight),
-        "motion_weight" => NonNegative(&mut o.motion_weight),
-        "slide_weight" => NonNegative(&mut o.slide_weight),
-        "path_smoothness" => NonNegative(&mut o.path_smoothness),
-        "tau_init" => Positive(&mut o.tau_init),
-        "lookahead" => Count(&mut o.lookahead),
-        _ => return None,
-    })
 }

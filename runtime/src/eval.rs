@@ -14,7 +14,7 @@ use crate::distance::Shapes;
 use crate::feature::{EvalContext, Tape, TapeWork, TooManyArgs};
 use crate::geom::{log_so3, pose_parts};
 use crate::kin::{FrameTable, Kinematics, ObjectSource};
-use crate::program::{Mode, Pose, Program};
+use crate::program::{ConstraintKind, Mode, Pose, Program};
 
 /// A constraint prepared for evaluation.
 #[derive(Debug, Clone)]
@@ -253,6 +253,44 @@ impl Evaluator {
             Kind::Running => self.running.get(phase).map_or(0, Vec::len),
         }
     }
+
+    /// The most violated of a phase's waypoint or running constraints at the state last set
+    /// (`program` is the one this evaluator was built for). A constraint's violation is
+    /// `max |h|` for an equality and `max(0, g)` for an inequality, in its residual's units,
+    /// and is judged relative to its tolerance: its own `tol`, else θ̂ or θ̄.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn worst_violation(&mut self, program: &Program, phase: usize, kind: Kind) -> Violation {
+        let Some(p) = program.phases.get(phase) else { return Violation::default() };
+        let (constraints, default_tol) = match kind {
+            Kind::Waypoint => (&p.waypoint, program.options.waypoint_tol),
+            Kind::Running => (&p.running, program.options.running_tol),
+        };
+        let mut worst = Violation::default();
+        for (index, c) in constraints.iter().enumerate().take(self.count(phase, kind)) {
+            let eq = c.kind == ConstraintKind::Eq;
+            let Some((value, _)) = self.constraint(phase, kind, index) else { continue };
+            let raw = value.iter().map(|r| if eq { r.abs() } else { r.max(0.0) }).fold(0.0, f64::max);
+            let relative = raw / c.tolerance.unwrap_or(default_tol);
+            if relative > worst.relative {
+                worst = Violation { relative, raw, index };
+            }
+        }
+        worst
+    }
+}
+
+/// The most violated constraint of a phase ([`Evaluator::worst_violation`]); all zero when
+/// every constraint holds exactly.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Violation {
+    /// Violation over tolerance (≤ 1: within tolerance).
+    pub relative: f64,
+    /// Violation in the residual's units.
+    pub raw: f64,
+    /// Index of the constraint in its list.
+    pub index: usize,
 }
 
 fn check(what: &'static str, v: &[f64], expected: usize) -> Result<(), StateError> {

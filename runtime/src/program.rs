@@ -375,33 +375,109 @@ impl Default for Options {
     }
 }
 
+/// The values an option admits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OptionDomain {
+    /// A finite number > 0.
+    Positive,
+    /// A finite number ≥ 0.
+    NonNegative,
+    /// A whole number from 1 to 1000.
+    Count,
+}
+
+impl OptionDomain {
+    /// Whether `v` lies in the domain.
+    #[must_use]
+    pub fn admits(self, v: f64) -> bool {
+        match self {
+            Self::Positive => v.is_finite() && v > 0.0,
+            Self::NonNegative => v.is_finite() && v >= 0.0,
+            Self::Count => (1.0..=1000.0).contains(&v) && v.fract() == 0.0,
+        }
+    }
+
+    /// The domain in words, for messages.
+    #[must_use]
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Positive => "positive",
+            Self::NonNegative => "zero or positive",
+            Self::Count => "a whole number from 1 to 1000",
+        }
+    }
+}
+
+/// One option's value, by reference.
+enum OptionSlot<'o> {
+    Real(&'o mut f64),
+    Count(&'o mut usize),
+}
+
+/// Every option: its name in `options { }`, its domain and its field — the one table the
+/// compiler (names, domains, diagnostics) and [`Program::validate`] read.
+type OptionField = (&'static str, OptionDomain, for<'o> fn(&'o mut Options) -> OptionSlot<'o>);
+
+const OPTION_FIELDS: [OptionField; 13] = [
+    ("alpha", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.alpha)),
+    ("horizon", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.horizon)),
+    ("step", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.step)),
+    ("cutoff", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.cutoff)),
+    ("waypoint_tol", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.waypoint_tol)),
+    ("running_tol", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.running_tol)),
+    ("filter_radius", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.filter_radius)),
+    ("home_weight", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.home_weight)),
+    ("motion_weight", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.motion_weight)),
+    ("slide_weight", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.slide_weight)),
+    ("path_smoothness", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.path_smoothness)),
+    ("tau_init", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.tau_init)),
+    ("lookahead", OptionDomain::Count, |o| OptionSlot::Count(&mut o.lookahead)),
+];
+
+/// Why [`Options::set`] refused a value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OptionError {
+    /// No option of that name.
+    Unknown,
+    /// The value is outside the option's domain.
+    OutOfDomain(OptionDomain),
+}
+
 impl Options {
-    /// The name of the first option outside its domain, if any: α, H, the step, θ̂, θ̄ and
-    /// τ_init must be positive, the rest non-negative, every value finite, and the horizon at
-    /// least one step. (The compiler reports the same rules with source locations.)
+    /// The option names, in documentation order.
+    pub fn names() -> impl Iterator<Item = &'static str> {
+        OPTION_FIELDS.iter().map(|f| f.0)
+    }
+
+    /// Sets option `name` to `value`.
+    ///
+    /// # Errors
+    /// An unknown name, or a value outside the option's domain (the option is unchanged).
+    pub fn set(&mut self, name: &str, value: f64) -> Result<(), OptionError> {
+        let (_, domain, field) = OPTION_FIELDS.iter().find(|f| f.0 == name).ok_or(OptionError::Unknown)?;
+        if !domain.admits(value) {
+            return Err(OptionError::OutOfDomain(*domain));
+        }
+        match field(self) {
+            OptionSlot::Real(v) => *v = value,
+            OptionSlot::Count(v) => *v = value as usize,
+        }
+        Ok(())
+    }
+
+    /// The name of the first option outside its domain, if any, or `horizon` if the horizon
+    /// is shorter than one step. (The compiler reports the same rules with source locations.)
     #[must_use]
     pub fn invalid(&self) -> Option<&'static str> {
-        let positive = [
-            ("alpha", self.alpha),
-            ("horizon", self.horizon),
-            ("step", self.step),
-            ("waypoint_tol", self.waypoint_tol),
-            ("running_tol", self.running_tol),
-            ("tau_init", self.tau_init),
-        ];
-        let non_negative = [
-            ("cutoff", self.cutoff),
-            ("filter_radius", self.filter_radius),
-            ("home_weight", self.home_weight),
-            ("motion_weight", self.motion_weight),
-            ("slide_weight", self.slide_weight),
-            ("path_smoothness", self.path_smoothness),
-        ];
-        if let Some((name, _)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-            return Some(name);
-        }
-        if let Some((name, _)) = non_negative.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
-            return Some(name);
+        let mut copy = *self;
+        for (name, domain, field) in &OPTION_FIELDS {
+            let value = match field(&mut copy) {
+                OptionSlot::Real(v) => *v,
+                OptionSlot::Count(v) => *v as f64,
+            };
+            if !domain.admits(value) {
+                return Some(name);
+            }
         }
         (self.horizon < self.step).then_some("horizon")
     }

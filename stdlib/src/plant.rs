@@ -577,15 +577,13 @@ impl Plant {
         } else if self.drone {
             let w = self.config.drone_bandwidth;
             let (kp, kd) = (w * w, 2.0 * w);
-            let mut a: Vec<f64> =
-                (0..self.n).map(|j| kp * (self.q_ref[j] - self.q[j]) + kd * (self.qd_ref[j] - self.qdot[j])).collect();
-            let norm = a.iter().map(|x| x * x).sum::<f64>().sqrt();
-            if norm > self.config.drone_max_accel {
-                a.iter_mut().for_each(|x| *x *= self.config.drone_max_accel / norm);
-            }
+            let accel = |p: &Self, j: usize| kp * (p.q_ref[j] - p.q[j]) + kd * (p.qd_ref[j] - p.qdot[j]);
+            let norm = (0..self.n).map(|j| accel(self, j).powi(2)).sum::<f64>().sqrt();
+            let scale = if norm > self.config.drone_max_accel { self.config.drone_max_accel / norm } else { 1.0 };
             for j in 0..self.n {
+                let a = scale * accel(self, j);
                 let disturbance = noise.as_ref().map_or(0.0, |d| d.sample(&mut self.rng));
-                self.qdot[j] += (a[j] - self.config.drone_drag * self.qdot[j] + disturbance) * dt;
+                self.qdot[j] += (a - self.config.drone_drag * self.qdot[j] + disturbance) * dt;
                 self.q[j] += self.qdot[j] * dt;
             }
         } else {
@@ -617,8 +615,10 @@ impl Plant {
                 b.set_next_kinematic_position(to_pose(&(self.table.pos(f) + rf * t), &(rf * r)));
             }
         }
-        let walks: Vec<Walk> = self.walks.iter().copied().filter(|w| self.time < w.until).collect();
-        for w in &walks {
+        let now = self.time;
+        self.walks.retain(|w| now < w.until);
+        for k in 0..self.walks.len() {
+            let w = self.walks[k];
             let d = Normal::new(0.0, w.sigma * dt.sqrt()).ok();
             let mut p = self.poses[w.object];
             for k in 0..2 {
@@ -633,7 +633,6 @@ impl Plant {
                 b.set_position(to_pose(&t, &r), true);
             }
         }
-        self.walks.retain(|w| self.time < w.until);
         self.world.step();
         for (o, body) in self.objects.iter().enumerate() {
             if let Body::Dynamic(h) = body

@@ -10,7 +10,7 @@
 
 use secmpc_runtime::controller::{Command, Controller, Settings, Warning};
 use secmpc_runtime::eval::{Evaluator, Kind, State};
-use secmpc_runtime::program::{Action, ConstraintKind, Pose, Program, Trigger};
+use secmpc_runtime::program::{Action, Pose, Program, Trigger};
 
 use crate::plant::{Plant, PlantConfig, PlantError};
 
@@ -257,7 +257,7 @@ fn final_violation(program: &Program, checks: &mut Evaluator, plant: &Plant, dof
 }
 
 /// The largest violation of one phase's waypoint or running constraints on the plant's true
-/// state, each relative to its tolerance (θ̂ or θ̄ unless the constraint sets its own).
+/// state, relative to the tolerances.
 fn violation(
     program: &Program,
     checks: &mut Evaluator,
@@ -268,19 +268,5 @@ fn violation(
 ) -> Result<f64, RunError> {
     let (q, qdot) = plant.joints();
     checks.set_state(&State { q, qdot, dofs, objects: plant.object_poses() }, Some(phase))?;
-    let (constraints, default_tol) = match kind {
-        Kind::Waypoint => (&program.phases[phase].waypoint, program.options.waypoint_tol),
-        Kind::Running => (&program.phases[phase].running, program.options.running_tol),
-    };
-    let mut worst: f64 = 0.0;
-    for (i, c) in constraints.iter().enumerate() {
-        if let Some((value, _)) = checks.constraint(phase, kind, i) {
-            let v = value
-                .iter()
-                .map(|r| if c.kind == ConstraintKind::Eq { r.abs() } else { r.max(0.0) })
-                .fold(0.0, f64::max);
-            worst = worst.max(v / c.tolerance.unwrap_or(default_tol));
-        }
-    }
-    Ok(worst)
+    Ok(checks.worst_violation(program, phase, kind).relative)
 }

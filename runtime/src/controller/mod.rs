@@ -42,12 +42,12 @@ use std::time::{Duration, Instant};
 
 pub use command::{Command, CycleStats, EmittedEvent, ShortPath, SubProblem, Warning};
 
-use crate::eval::{Evaluator, Kind, State, initial_dofs};
+use crate::eval::{Evaluator, Kind, State, Violation, initial_dofs};
 use crate::nlp::{self, NlpError, Solver, Status};
 use crate::problems::short_path::{PHASES_AHEAD, ShortPathInputs, ShortPathProblem};
 use crate::problems::timing::{TimingError, TimingSettings, TimingSolver};
 use crate::problems::waypoints::{BuildError, RowId, RowOrigin, VarId, WaypointProblem, WaypointWeights};
-use crate::program::{ConstraintKind, Pose, Program};
+use crate::program::{Pose, Program};
 use crate::sequence::Sequence;
 use crate::spline::CubicSpline;
 
@@ -508,38 +508,18 @@ impl Controller {
         self.timing.reset();
     }
 
-    /// The largest violation of a phase's constraints on the measured state, relative to
-    /// each constraint's tolerance (≤ 1 means within tolerance), with the worst index.
-    fn violation(&mut self, obs: &Observation<'_>, phase: usize, kind: Kind) -> (f64, usize, f64) {
+    /// The most violated of a phase's constraints on the measured state.
+    fn violation(&mut self, obs: &Observation<'_>, phase: usize, kind: Kind) -> Violation {
         self.violation_at(obs.q, obs.qdot, phase, kind)
     }
 
     /// [`Controller::violation`] at a given joint state (the sensed objects, the current DOFs).
-    fn violation_at(&mut self, q: &[f64], qdot: &[f64], phase: usize, kind: Kind) -> (f64, usize, f64) {
+    fn violation_at(&mut self, q: &[f64], qdot: &[f64], phase: usize, kind: Kind) -> Violation {
         let state = State { q, qdot, dofs: &self.dofs, objects: &self.objects };
         if self.checks.set_state(&state, Some(phase)).is_err() {
-            return (0.0, 0, 0.0);
+            return Violation::default();
         }
-        let default_tol = match kind {
-            Kind::Waypoint => self.program.options.waypoint_tol,
-            Kind::Running => self.program.options.running_tol,
-        };
-        let (mut worst, mut index, mut raw) = (0.0, 0, 0.0);
-        for i in 0..self.checks.count(phase, kind) {
-            let c = match kind {
-                Kind::Waypoint => &self.program.phases[phase].waypoint[i],
-                Kind::Running => &self.program.phases[phase].running[i],
-            };
-            let (tol, eq) = (c.tolerance.unwrap_or(default_tol), c.kind == ConstraintKind::Eq);
-            let Some((value, _)) = self.checks.constraint(phase, kind, i) else { continue };
-            let v = value.iter().map(|r| if eq { r.abs() } else { r.max(0.0) }).fold(0.0, f64::max);
-            if v / tol > worst {
-                worst = v / tol;
-                index = i;
-                raw = v;
-            }
-        }
-        (worst, index, raw)
+        self.checks.worst_violation(&self.program, phase, kind)
     }
 
     /// The smallest relative waypoint violation of phase `p` along the measured motion since
@@ -560,7 +540,7 @@ impl Controller {
                 self.passage_qdot[j] = (d00 * q0 + d01 * q1) / delta + d10 * v0 + d11 * v1;
             }
             let (q, qdot) = (std::mem::take(&mut self.passage_q), std::mem::take(&mut self.passage_qdot));
-            let (v, _, _) = self.violation_at(&q, &qdot, p, Kind::Waypoint);
+            let v = self.violation_at(&q, &qdot, p, Kind::Waypoint).relative;
             (self.passage_q, self.passage_qdot) = (q, qdot);
             best = best.min(v);
         }
@@ -585,7 +565,7 @@ impl Controller {
                 // phase reached early starts the next segment now.)
                 let rem = remaining.filter(|_| near).unwrap_or(0.0);
                 let p = self.seq.phase(self.kappa);
-                let (mut v, _, _) = self.violation(obs, p, Kind::Waypoint);
+                let mut v = self.violation(obs, p, Kind::Waypoint).relative;
                 if v > 1.0 && (due || self.committed) {
                     v = v.min(self.passage_violation(obs, p, delta));
                 }
@@ -615,7 +595,7 @@ impl Controller {
         }
         if self.done {
             let last = self.program.phases.len() - 1;
-            let (_, _, raw) = self.violation(obs, last, Kind::Waypoint);
+            let raw = self.violation(obs, last, Kind::Waypoint).raw;
             // A final waypoint that no longer holds (beyond the running tolerance) re-opens it.
             if raw > self.program.options.running_tol {
                 self.done = false;
@@ -626,7 +606,7 @@ impl Controller {
         }
         while !self.done {
             let p = self.seq.phase(self.kappa);
-            let (v, index, raw) = self.violation(obs, p, Kind::Running);
+            let Violation { relative: v, index, raw } = self.violation(obs, p, Kind::Running);
             if v <= 1.0 {
                 break;
             }
@@ -752,18 +732,10 @@ impl Controller {
         if nlp::Problem::eval(&mut tpl.wp, &tpl.wp_x, &mut tpl.wp_values, &mut tpl.wp_jac).is_err() {
             return None;
         }
-        let eq_start = nlp::Problem::dims(&tpl.wp).residuals;
-        let eq_end = eq_start + nlp::Problem::dims(&tpl.wp).equalities;
+        let dims = nlp::Problem::dims(&tpl.wp);
         let mut worst: (f64, Option<(usize, usize, bool)>) = (0.0, None);
         for (k, origin) in tpl.wp.origins().iter().enumerate() {
-            let rows = tpl.wp.rows_of(k);
-            if rows.start < eq_start {
-                continue;
-            }
-            let v = tpl.wp_values[rows.clone()]
-                .iter()
-                .map(|r| if rows.start < eq_end { r.abs() } else { r.max(0.0) })
-                .fold(0.0, f64::max);
+            let v = dims.violation(&tpl.wp_values, tpl.wp.rows_of(k));
             if v > worst.0 {
                 worst = (
                     v,
@@ -1002,14 +974,9 @@ impl Controller {
             return None;
         }
         let dims = nlp::Problem::dims(&tpl.sp);
-        let eq_end = dims.residuals + dims.equalities;
         let mut worst = (0.0, None);
         for i in 0..tpl.sp.instances() {
-            let rows = tpl.sp.rows_of(i);
-            let v = tpl.sp_values[rows.clone()]
-                .iter()
-                .map(|r| if rows.start < eq_end { r.abs() } else { r.max(0.0) })
-                .fold(0.0, f64::max);
+            let v = dims.violation(&tpl.sp_values, tpl.sp.rows_of(i));
             if tpl.sp.is_active(i) && v > worst.0 {
                 let (_, phase, index) = tpl.sp.instance_origin(i);
                 worst = (v, Some((phase, index)));

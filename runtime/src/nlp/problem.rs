@@ -38,6 +38,19 @@ impl Dims {
     pub fn constraints(&self) -> usize {
         self.equalities + self.inequalities
     }
+
+    /// The largest violation among `rows` of the stacked values `f`: `|h|` for an equality
+    /// row, `max(0, g)` for an inequality row, nothing for a residual row.
+    #[must_use]
+    pub fn violation(&self, f: &[f64], rows: std::ops::Range<usize>) -> f64 {
+        let eq_end = self.residuals + self.equalities;
+        rows.filter_map(|k| match f.get(k) {
+            Some(v) if k >= eq_end => Some(v.max(0.0)),
+            Some(v) if k >= self.residuals => Some(v.abs()),
+            _ => None,
+        })
+        .fold(0.0, f64::max)
+    }
 }
 
 /// A numerical fault while evaluating a problem (a NaN, a division by zero, a point outside

@@ -631,9 +631,7 @@ impl Solver {
     /// `max(|h|∞, max(0, g)∞)` at the current point.
     fn violation(&self) -> f64 {
         let dims = self.dims();
-        let (eq, ineq) = self.values[dims.residuals..].split_at(dims.equalities);
-        let worst_eq = eq.iter().fold(0.0_f64, |m, h| m.max(h.abs()));
-        ineq.iter().fold(worst_eq, |m, &g| m.max(g))
+        dims.violation(&self.values, dims.residuals..dims.rows())
     }
 
     /// Final statistics, with the Lagrangian gradient at the current multipliers.
