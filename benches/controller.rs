@@ -16,8 +16,7 @@ fn percentile(sorted: &[Duration], p: f64) -> Duration {
 
 fn measure(file: &str, cycle: f64, count: usize) -> (Vec<Duration>, usize) {
     let program = secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}"));
-    let objects: Vec<(&str, Option<Pose>)> =
-        program.objects.iter().map(|o| (o.name.as_str(), Some(o.initial_pose))).collect();
+    let objects: Vec<Option<Pose>> = program.objects.iter().map(|o| Some(o.initial_pose)).collect();
     let mut times = Vec::with_capacity(count);
     let mut runs = 0;
     while times.len() < count {

@@ -13,16 +13,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let file = std::env::args().nth(1).unwrap_or_else(|| "examples/reach.seq".into());
     let program = secmpc::compile_file(&file)?;
     let mut controller = Controller::new(&program, Settings::default())?;
-    let names: Vec<String> = program.objects.iter().map(|o| o.name.clone()).collect();
-    let poses: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
+    // What the host's sensors report of every object, in program order (a host resolves its
+    // own names once with `program.object_index(name)`).
+    let objects: Vec<Option<Pose>> = program.objects.iter().map(|o| Some(o.initial_pose)).collect();
     let mut q: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
     let mut qdot = vec![0.0; q.len()];
     let cycle = 0.03;
     let mut phase = usize::MAX;
     for k in 0..2000 {
         let time = k as f64 * cycle;
-        let objects: Vec<(&str, Option<Pose>)> =
-            names.iter().map(String::as_str).zip(poses.iter().copied().map(Some)).collect();
         let cmd = controller.cycle(&Observation { time, q: &q, qdot: &qdot, objects: &objects })?;
         for w in &cmd.warnings {
             println!("{time:6.2} s  warning: {}", w.describe(&program));

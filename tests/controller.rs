@@ -6,6 +6,7 @@ use std::path::Path;
 use secmpc::runtime::controller::{Command, Controller, CycleError, Observation, Settings, Warning};
 use secmpc::runtime::kin::{FrameTable, Kinematics};
 use secmpc::runtime::program::{Pose, Program};
+use secmpc::sim::tracking::PerfectTracking;
 
 fn compile_text(name: &str, text: &str) -> Program {
     let loader = secmpc::loader().with_file(name, text.as_bytes().to_vec());
@@ -18,15 +19,24 @@ fn compile(path: &str) -> Program {
     secmpc::compile_file(path).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// A host loop with a perfect plant: the robot is where the command says one cycle later.
+/// The perfect-tracking host with the program it runs; each step is one cycle.
 struct Sim {
     program: Program,
-    controller: Controller,
-    q: Vec<f64>,
-    qdot: Vec<f64>,
-    objects: Vec<Pose>,
-    time: f64,
+    host: PerfectTracking,
     cycle: f64,
+}
+
+impl std::ops::Deref for Sim {
+    type Target = PerfectTracking;
+    fn deref(&self) -> &PerfectTracking {
+        &self.host
+    }
+}
+
+impl std::ops::DerefMut for Sim {
+    fn deref_mut(&mut self) -> &mut PerfectTracking {
+        &mut self.host
+    }
 }
 
 impl Sim {
@@ -35,23 +45,19 @@ impl Sim {
     }
 
     fn with_settings(program: Program, cycle: f64, settings: Settings) -> Self {
-        let controller = Controller::new(&program, settings).expect("controller");
-        let q = program.joints.iter().map(|j| j.home).collect();
-        let qdot = vec![0.0; program.joints.len()];
-        let objects = program.objects.iter().map(|o| o.initial_pose).collect();
-        Sim { program, controller, q, qdot, objects, time: 0.0, cycle }
+        let host = PerfectTracking::new(&program, settings).expect("controller");
+        Sim { program, host, cycle }
     }
 
     fn step(&mut self) -> Command {
-        let names: Vec<&str> = self.program.objects.iter().map(|o| o.name.as_str()).collect();
-        let objects: Vec<(&str, Option<Pose>)> =
-            names.iter().copied().zip(self.objects.iter().copied().map(Some)).collect();
-        let obs = Observation { time: self.time, q: &self.q, qdot: &self.qdot, objects: &objects };
-        let cmd = self.controller.cycle(&obs).expect("a good observation").clone();
+        let cmd = self.host.step(self.cycle).expect("a good observation").clone();
         assert_finite(&cmd);
-        self.time += self.cycle;
-        cmd.sample(self.time, &mut self.q, &mut self.qdot);
         cmd
+    }
+
+    /// The pose the next observation reports of object `o`.
+    fn pose(&mut self, o: usize) -> &mut Pose {
+        self.host.objects[o].as_mut().expect("every object is seen")
     }
 
     /// Steps until done (or the limit); returns the commands.
@@ -174,7 +180,7 @@ fn a_broken_running_constraint_backtracks_and_the_task_still_completes() {
         backtracks += c.backtracks;
         // In the last phase, move the marker sideways: the robot is no longer in line.
         if !moved && c.phase == 2 {
-            sim.objects[marker].translation[1] += 0.3;
+            sim.pose(marker).translation[1] += 0.3;
             moved = true;
         }
         let done = c.done;
@@ -225,7 +231,7 @@ fn a_moved_target_changes_the_far_waypoints_at_once() {
     let t4 = sim.object("t4");
     let before = sim.step();
     assert_eq!(before.phase, 0);
-    sim.objects[t4].translation = [0.45, -0.2, 0.35];
+    sim.pose(t4).translation = [0.45, -0.2, 0.35];
     let after = sim.step();
     let n = sim.program.joints.len();
     let far = &after.waypoints[3 * n..4 * n];
@@ -244,7 +250,7 @@ fn dofs_follow_the_objects_that_constrain_them() {
     let c = sim.step();
     let place0 = c.dofs.clone();
     let green = sim.object("green");
-    sim.objects[green].translation[1] += 0.1;
+    sim.pose(green).translation[1] += 0.1;
     let c = sim.step();
     assert!(
         (c.dofs[1] - place0[1] - 0.1).abs() < 0.02 && (c.dofs[0] - place0[0]).abs() < 0.05,
@@ -261,39 +267,41 @@ fn bad_observations_are_rejected_and_change_nothing() {
     for _ in 0..10 {
         sim.step();
     }
-    let snapshot = format!("{:?}", sim.controller);
+    let snapshot = format!("{:?}", sim.controller());
     let n = program.joints.len();
     let good_q = sim.q.clone();
     let zeros = vec![0.0; n];
-    let names: Vec<&str> = program.objects.iter().map(|o| o.name.as_str()).collect();
-    let all: Vec<(&str, Option<Pose>)> = names.iter().copied().zip(sim.objects.iter().copied().map(Some)).collect();
+    let all = sim.objects.clone();
     let mut nan_q = good_q.clone();
     nan_q[2] = f64::NAN;
     let mut inf_qdot = zeros.clone();
     inf_qdot[0] = f64::INFINITY;
     let short = &good_q[..n - 1];
     let missing = &all[1..];
-    let mut unknown = all.clone();
-    unknown[0].0 = "nobody";
+    let mut extra = all.clone();
+    extra.push(all[0]);
     let mut nan_pose = all.clone();
-    nan_pose[0].1 = Some(Pose { translation: [f64::NAN, 0.0, 0.0], rotation: [1.0, 0.0, 0.0, 0.0] });
+    nan_pose[0] = Some(Pose { translation: [f64::NAN, 0.0, 0.0], rotation: [1.0, 0.0, 0.0, 0.0] });
+    let mut zero_quat = all.clone();
+    zero_quat[1] = Some(Pose { translation: [0.5, 0.0, 0.0], rotation: [0.0; 4] });
     let t = sim.time;
     let cases: Vec<(Observation<'_>, &str)> = vec![
         (Observation { time: t, q: &nan_q, qdot: &zeros, objects: &all }, "NaN position"),
         (Observation { time: t, q: &good_q, qdot: &inf_qdot, objects: &all }, "infinite velocity"),
         (Observation { time: t, q: short, qdot: &zeros, objects: &all }, "wrong length"),
         (Observation { time: t, q: &good_q, qdot: &zeros, objects: missing }, "missing object"),
-        (Observation { time: t, q: &good_q, qdot: &zeros, objects: &unknown }, "unknown object"),
+        (Observation { time: t, q: &good_q, qdot: &zeros, objects: &extra }, "one object too many"),
         (Observation { time: t, q: &good_q, qdot: &zeros, objects: &nan_pose }, "NaN object pose"),
         (Observation { time: t - 1.0, q: &good_q, qdot: &zeros, objects: &all }, "time going backwards"),
         (Observation { time: f64::NAN, q: &good_q, qdot: &zeros, objects: &all }, "NaN time"),
+        (Observation { time: t, q: &good_q, qdot: &zeros, objects: &zero_quat }, "zero quaternion"),
     ];
     for (obs, what) in &cases {
-        let r = sim.controller.cycle(obs);
+        let r = sim.controller_mut().cycle(obs);
         assert!(r.is_err(), "{what} was accepted");
-        assert_eq!(format!("{:?}", sim.controller), snapshot, "{what} changed the controller");
+        assert_eq!(format!("{:?}", sim.controller()), snapshot, "{what} changed the controller");
     }
-    assert!(matches!(sim.controller.cycle(&cases[6].0), Err(CycleError::TimeWentBackwards { .. })));
+    assert!(matches!(sim.controller_mut().cycle(&cases[6].0), Err(CycleError::TimeWentBackwards { .. })));
     // And the controller carries on.
     let cmds = sim.run(30.0);
     assert!(cmds.last().is_some_and(|c| c.done));
@@ -302,14 +310,10 @@ fn bad_observations_are_rejected_and_change_nothing() {
 #[test]
 fn an_unseen_object_uses_its_last_pose() {
     let program = compile("examples/reach.seq");
-    let mut sim = Sim::new(program.clone(), 0.03);
+    let mut sim = Sim::new(program, 0.03);
     sim.step();
-    let names: Vec<&str> = program.objects.iter().map(|o| o.name.as_str()).collect();
-    let mut objects: Vec<(&str, Option<Pose>)> =
-        names.iter().copied().zip(sim.objects.iter().copied().map(Some)).collect();
-    objects[2].1 = None;
-    let obs = Observation { time: sim.time, q: &sim.q, qdot: &sim.qdot, objects: &objects };
-    let cmd = sim.controller.cycle(&obs).expect("accepted");
+    sim.objects[2] = None;
+    let cmd = sim.step();
     assert!(cmd.warnings.iter().any(|w| matches!(w, Warning::ObjectNotSeen { object: 2 })));
 }
 
@@ -319,8 +323,7 @@ fn a_time_budget_is_honoured_with_the_best_iterate() {
     let settings = Settings { cycle_budget: Some(std::time::Duration::from_nanos(1)), ..Settings::default() };
     let mut controller = Controller::new(&program, settings).expect("controller");
     let q: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
-    let objects: Vec<(&str, Option<Pose>)> =
-        program.objects.iter().map(|o| (o.name.as_str(), Some(o.initial_pose))).collect();
+    let objects: Vec<Option<Pose>> = program.objects.iter().map(|o| Some(o.initial_pose)).collect();
     let zeros = vec![0.0; q.len()];
     for k in 0..3 {
         let cmd = controller
@@ -368,7 +371,7 @@ fn events_fire_on_reaching_the_waypoint_and_pick_and_place_completes() {
         for e in &c.events {
             let name = sim.program.phases[e.phase].events[e.event].name.clone();
             if name == "close" {
-                held = Some(nalgebra::Vector3::from(sim.objects[red].translation) - p);
+                held = Some(nalgebra::Vector3::from(sim.pose(red).translation) - p);
             } else if name == "open" {
                 held = None;
             }
@@ -376,7 +379,7 @@ fn events_fire_on_reaching_the_waypoint_and_pick_and_place_completes() {
         }
         if let Some(offset) = held {
             let at = p + offset;
-            sim.objects[red].translation = [at.x, at.y, at.z];
+            sim.pose(red).translation = [at.x, at.y, at.z];
         }
         if c.done {
             done = true;
@@ -389,7 +392,7 @@ fn events_fire_on_reaching_the_waypoint_and_pick_and_place_completes() {
     assert!(done, "not done after {} s", sim.time);
     // The box rests on the green one.
     let green = sim.program.objects[sim.object("green")].initial_pose.translation;
-    let box_at = sim.objects[red].translation;
+    let box_at = sim.pose(red).translation;
     assert!((box_at[0] - green[0]).abs() < 0.02 && (box_at[1] - green[1]).abs() < 0.02, "box at {box_at:?}");
     assert!((box_at[2] - (green[2] + 0.04 + 0.025)).abs() < 0.02, "box at height {}", box_at[2]);
 }
@@ -417,7 +420,7 @@ fn a_receding_waypoint_is_detected_as_a_stall_and_the_timing_commits() {
     let goal = sim.object("goal");
     let mut after_stall: Vec<Command> = Vec::new();
     while sim.time < 20.0 && after_stall.len() < 6 {
-        sim.objects[goal].translation[0] += 0.15 * 0.03;
+        sim.pose(goal).translation[0] += 0.15 * 0.03;
         let c = sim.step();
         if !after_stall.is_empty() || c.warnings.iter().any(|w| matches!(w, Warning::Stalled { .. })) {
             after_stall.push(c);

@@ -5,8 +5,9 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use secmpc::runtime::controller::{Controller, Observation, Settings};
+use secmpc::runtime::controller::Settings;
 use secmpc::runtime::program::Pose;
+use secmpc::sim::tracking::PerfectTracking;
 
 struct Counting;
 
@@ -48,29 +49,23 @@ fn run(
     disturb: impl Fn(usize, &mut Vec<f64>, &mut Vec<Pose>),
 ) -> (usize, usize, usize, usize) {
     let program = secmpc::compile_file(path).unwrap_or_else(|e| panic!("{e}"));
-    let mut controller = Controller::new(&program, Settings::default()).expect("controller");
-    let mut q: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
-    let mut qdot = vec![0.0; q.len()];
+    let mut host = PerfectTracking::new(&program, Settings::default()).expect("controller");
     let mut poses: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
-    let names: Vec<&str> = program.objects.iter().map(|o| o.name.as_str()).collect();
-    let mut objects: Vec<(&str, Option<Pose>)> = names.iter().map(|n| (*n, None)).collect();
     let (mut progressed, mut backtracks, mut retargets) = (0, 0, 0);
     let mut allocations = 0;
     for k in 0..cycles {
-        disturb(k, &mut q, &mut poses);
-        for (slot, p) in objects.iter_mut().zip(&poses) {
-            slot.1 = Some(*p);
+        disturb(k, &mut host.q, &mut poses);
+        for (slot, p) in host.objects.iter_mut().zip(&poses) {
+            *slot = Some(*p);
         }
-        let time = k as f64 * 0.03;
         ALLOCATIONS.store(0, Ordering::Relaxed);
         COUNTING.store(k > 0, Ordering::Relaxed);
-        let cmd = controller.cycle(&Observation { time, q: &q, qdot: &qdot, objects: &objects }).expect("cycle");
+        let cmd = host.step(0.03).expect("cycle");
         COUNTING.store(false, Ordering::Relaxed);
         allocations += ALLOCATIONS.load(Ordering::Relaxed);
         progressed += cmd.progressed;
         backtracks += cmd.backtracks;
         retargets += cmd.retargets;
-        cmd.sample(time + 0.03, &mut q, &mut qdot);
     }
     (allocations, progressed, backtracks, retargets)
 }

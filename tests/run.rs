@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
 
-use secmpc::stdlib::sim::{RunConfig, Summary, run};
+use secmpc::sim::sim::{RunConfig, Summary, run};
 
 fn run_example(file: &str, scenario: Option<&str>, seed: u64) -> Summary {
     let program = secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}"));

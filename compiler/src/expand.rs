@@ -13,7 +13,7 @@ use secmpc_dsl::Diagnostic;
 use secmpc_dsl::ast::{self, CmpOp, ConstraintOpt, ModeKind, PhaseStmtKind, StmtKind};
 use secmpc_dsl::diag::did_you_mean;
 use secmpc_dsl::span::Span;
-use secmpc_runtime::program::{DofKind, Mode, Op};
+use secmpc_runtime::program::{DofKind, Mode, Op, mode_timeline};
 
 use crate::check::{Binding, Checker, Scope};
 use crate::typed::{ConstraintIr, CostIr, DofIr, PhaseIr, TExpr, TKind, Ty};
@@ -866,11 +866,13 @@ impl Checker<'_> {
 
     /// Constraints that no decision variable can change, given the modes in force.
     fn check_phases(&mut self) {
-        let mut modes: Vec<Option<Mode>> = vec![None; self.out.scene.objects.len()];
+        let objects = self.out.scene.objects.len();
+        let timeline = mode_timeline(objects, self.out.phases.iter().map(|p| p.modes.iter().map(|&(o, m, _)| (o, m))));
         let mut reported: Vec<Span> = Vec::new();
         for k in 0..self.out.phases.len() {
+            let before = |o: usize| k.checked_sub(1).and_then(|j| timeline[j][o].mode);
             for &(o, m, span) in &self.out.phases[k].modes.clone() {
-                if matches!(m, Mode::Sliding { .. }) && matches!(modes[o], Some(Mode::Attached { .. })) {
+                if matches!(m, Mode::Sliding { .. }) && matches!(before(o), Some(Mode::Attached { .. })) {
                     let name = self.out.scene.objects[o].name.clone();
                     self.diags.push(
                         Diagnostic::error(
@@ -882,11 +884,15 @@ impl Checker<'_> {
                         .with_help(format!("release it first: `mode {name} released` in an earlier phase")),
                     );
                 }
-                modes[o] = match m {
-                    Mode::Released => None,
-                    m => Some(m),
-                };
             }
+            // Whether decision variables move each object at this phase.
+            let modes: Vec<bool> = (0..objects)
+                .map(|o| {
+                    let state = timeline[k][o];
+                    let previous = state.since.and_then(|s| s.checked_sub(1)).and_then(|s| timeline[s][o].mode);
+                    state.moved_by_decisions(previous)
+                })
+                .collect();
             let phase = &self.out.phases[k];
             let mut bad: Vec<(Span, String, &'static str)> = Vec::new();
             for (c, kind) in
@@ -920,11 +926,10 @@ impl Checker<'_> {
         }
     }
 
-    /// Whether an expression depends on a decision variable, given the objects' modes.
-    fn moves(&self, e: &TExpr, modes: &[Option<Mode>]) -> bool {
+    /// Whether an expression depends on a decision variable, given which objects decisions move.
+    fn moves(&self, e: &TExpr, moving: &[bool]) -> bool {
         let scene = &self.out.scene;
-        let frame_moves =
-            |f: usize| scene.driven_by_joints(f) || scene.object_of(f).is_some_and(|o| modes[o].is_some());
+        let frame_moves = |f: usize| scene.driven_by_joints(f) || scene.object_of(f).is_some_and(|o| moving[o]);
         let mut any = false;
         e.walk(&mut |n| {
             if let TKind::Node(op, _) = &n.kind {

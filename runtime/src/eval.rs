@@ -12,9 +12,9 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::distance::Shapes;
 use crate::feature::{EvalContext, Tape, TapeWork, TooManyArgs};
-use crate::geom::{log_so3, pose_parts};
+use crate::geom::{pose_parts, pose_vector, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource};
-use crate::program::{ConstraintKind, Mode, Pose, Program};
+use crate::program::{ConstraintKind, DofLayout, Mode, ModeState, Pose, Program, mode_timeline};
 
 /// A constraint prepared for evaluation.
 #[derive(Debug, Clone)]
@@ -38,11 +38,11 @@ pub struct Evaluator {
     table: FrameTable,
     columns: Vec<String>,
     qdot_column: Option<usize>,
-    dof_offsets: Vec<usize>,
+    dof_layout: DofLayout,
     dof_columns: Vec<Option<usize>>,
     slide_column: Vec<Option<usize>>,
     /// The mode of every object at every phase (`None`: at its given pose).
-    modes: Vec<Vec<Option<Mode>>>,
+    modes: Vec<Vec<ModeState>>,
     waypoint: Vec<Vec<Prepared>>,
     running: Vec<Vec<Prepared>>,
     dofs: Vec<f64>,
@@ -81,21 +81,16 @@ impl Evaluator {
     /// A graph the evaluator cannot run.
     pub fn new(program: &Program) -> Result<Self, StateError> {
         let n = program.joints.len();
-        let uses_velocity = program
-            .phases
-            .iter()
-            .flat_map(|p| p.waypoint.iter().chain(&p.running))
-            .any(|c| c.graph.nodes.iter().any(|node| matches!(node.op, crate::program::Op::FrameVel { .. })));
+        let uses_velocity =
+            program.phases.iter().flat_map(|p| p.waypoint.iter().chain(&p.running)).any(|c| c.graph.reads_velocity());
         let mut columns: Vec<String> = program.joints.iter().map(|j| j.name.clone()).collect();
         let qdot_column = uses_velocity.then(|| {
             columns.extend(program.joints.iter().map(|j| format!("d/dt {}", j.name)));
             n
         });
-        let mut dof_offsets = Vec::new();
+        let dof_layout = program.dof_layout();
         let mut dof_columns = Vec::new();
-        let mut off = 0;
         for d in &program.dofs {
-            dof_offsets.push(off);
             dof_columns.push(Some(columns.len()));
             let suffix: &[&str] = match d.kind.dim() {
                 1 => &[""],
@@ -104,19 +99,14 @@ impl Evaluator {
                 _ => &[".x", ".y", ".z", ".rx", ".ry", ".rz"],
             };
             columns.extend(suffix.iter().map(|s| format!("{}{s}", d.name)));
-            off += d.kind.dim();
         }
-        let mut modes = Vec::with_capacity(program.phases.len());
-        let mut current: Vec<Option<Mode>> = vec![None; program.objects.len()];
-        for p in &program.phases {
-            for m in &p.modes {
-                current[m.object] = Some(m.mode);
-            }
-            modes.push(current.clone());
-        }
+        let modes = mode_timeline(
+            program.objects.len(),
+            program.phases.iter().map(|p| p.modes.iter().map(|m| (m.object, m.mode))),
+        );
         let mut slide_column = vec![None; program.objects.len()];
         for (o, sc) in slide_column.iter_mut().enumerate() {
-            if modes.iter().any(|ms| matches!(ms[o], Some(Mode::Sliding { .. }))) {
+            if modes.iter().any(|ms| matches!(ms[o].mode, Some(Mode::Sliding { .. }))) {
                 *sc = Some(columns.len());
                 let name = &program.objects[o].name;
                 columns.extend([format!("{name}.slide.x"), format!("{name}.slide.y"), format!("{name}.slide.yaw")]);
@@ -140,13 +130,13 @@ impl Evaluator {
             table: FrameTable::new(program.scene.frames.len(), m),
             columns,
             qdot_column,
-            dof_offsets,
+            dof_layout,
             dof_columns,
             slide_column,
             modes,
             waypoint,
             running,
-            dofs: vec![0.0; off],
+            dofs: vec![0.0; program.dof_layout().len()],
             qdot: vec![0.0; n],
             n_joints: n,
         })
@@ -194,19 +184,16 @@ impl Evaluator {
         self.kin.update_robot(state.q, &mut self.table);
         for (o, pose) in state.objects.iter().enumerate() {
             let (t, r) = pose_parts(pose);
-            let mode = phase.and_then(|k| self.modes.get(k)).and_then(|ms| ms[o]);
+            let mode = phase.and_then(|k| self.modes.get(k)).and_then(|ms| ms[o].mode);
             let source = match mode {
                 Some(Mode::Attached { frame }) => {
-                    // The relative pose that puts the object where it is: R_Fᵀ (p − p_F), R_Fᵀ R.
-                    let (pf, rf) = (*self.table.pos(frame), *self.table.rot(frame));
-                    let t_rel = rf.transpose() * (t - pf);
-                    let phi = log_so3(&(rf.transpose() * r));
-                    ObjectSource::Attached { frame, rel: [t_rel.x, t_rel.y, t_rel.z, phi.x, phi.y, phi.z], col: None }
+                    // The relative pose that puts the object where it is.
+                    let rel = relative_pose(self.table.pos(frame), self.table.rot(frame), &t, &r);
+                    ObjectSource::Attached { frame, rel, col: None }
                 }
                 Some(Mode::Sliding { surface }) => {
                     let surface = surface.map_or_else(Matrix3::identity, |s| *self.table.rot(s));
-                    let phi = log_so3(&r);
-                    let start = [t.x, t.y, t.z, phi.x, phi.y, phi.z];
+                    let start = pose_vector(&t, &r);
                     ObjectSource::Sliding { start, start_col: None, surface, d: [0.0; 3], col: self.slide_column[o] }
                 }
                 _ => ObjectSource::Fixed { t, r },
@@ -236,7 +223,7 @@ impl Evaluator {
             kin: &self.kin,
             frames: &self.table,
             dofs: &self.dofs,
-            dof_offsets: &self.dof_offsets,
+            dof_offsets: self.dof_layout.offsets(),
             dof_columns: &self.dof_columns,
             qdot: &self.qdot,
             qdot_column: self.qdot_column,
@@ -310,7 +297,7 @@ fn check(what: &'static str, v: &[f64], expected: usize) -> Result<(), StateErro
 /// As [`Evaluator::set_state`].
 pub fn initial_dofs(program: &Program, objects: &[Pose]) -> Result<Vec<f64>, StateError> {
     let n = program.joints.len();
-    let total: usize = program.dofs.iter().map(|d| d.kind.dim()).sum();
+    let layout = program.dof_layout();
     let kin = Kinematics::new(program);
     let shapes = Shapes::new(program);
     let mut table = FrameTable::new(program.scene.frames.len(), 0);
@@ -326,16 +313,10 @@ pub fn initial_dofs(program: &Program, objects: &[Pose]) -> Result<Vec<f64>, Sta
     for (o, p) in objects.iter().enumerate() {
         kin.set_object_pose(o, p, &mut table);
     }
-    let mut values = vec![0.0; total];
-    let mut offsets = Vec::new();
-    let mut off = 0;
-    for d in &program.dofs {
-        offsets.push(off);
-        off += d.kind.dim();
-    }
+    let mut values = vec![0.0; layout.len()];
     let no_columns = vec![None; program.dofs.len()];
     for (i, d) in program.dofs.iter().enumerate() {
-        let o = offsets[i];
+        let o = layout.offset(i);
         if let Some(g) = &d.init {
             let tape = Tape::new(g, &program.dofs)?;
             let mut w = tape.work(0, n);
@@ -343,7 +324,7 @@ pub fn initial_dofs(program: &Program, objects: &[Pose]) -> Result<Vec<f64>, Sta
                 kin: &kin,
                 frames: &table,
                 dofs: &values,
-                dof_offsets: &offsets,
+                dof_offsets: layout.offsets(),
                 dof_columns: &no_columns,
                 qdot: &[],
                 qdot_column: None,
@@ -353,10 +334,8 @@ pub fn initial_dofs(program: &Program, objects: &[Pose]) -> Result<Vec<f64>, Sta
             let v = tape.value(&w);
             if d.kind.dim() == 6 {
                 // A pose DOF stores translation and rotation vector; the graph gives p and R.
-                let r = Matrix3::from_column_slice(&v[3..12]);
-                let phi = log_so3(&r);
-                values[o..o + 3].copy_from_slice(&v[..3]);
-                values[o + 3..o + 6].copy_from_slice(phi.as_slice());
+                let (t, r) = (Vector3::new(v[0], v[1], v[2]), Matrix3::from_column_slice(&v[3..12]));
+                values[o..o + 6].copy_from_slice(&pose_vector(&t, &r));
             } else {
                 values[o..o + v.len()].copy_from_slice(v);
             }

@@ -98,7 +98,7 @@ impl Tape {
             vals += ty.storage();
             rows += ty.tangent();
         }
-        let uses_velocity = graph.nodes.iter().any(|n| matches!(n.op, Op::FrameVel { .. }));
+        let uses_velocity = graph.reads_velocity();
         Ok(Tape { nodes, output: graph.output, vals, rows, uses_velocity })
     }
 

@@ -33,6 +33,18 @@ pub fn pose_from_parts(t: &Vector3<f64>, r: &Matrix3<f64>) -> Pose {
     Pose { translation: [t.x, t.y, t.z], rotation: matrix_to_quat(r) }
 }
 
+/// The pose `(t, R)` as the 6-vector `[t, log R]` (translation, rotation vector).
+pub fn pose_vector(t: &Vector3<f64>, r: &Matrix3<f64>) -> [f64; 6] {
+    let phi = log_so3(r);
+    [t.x, t.y, t.z, phi.x, phi.y, phi.z]
+}
+
+/// The pose `P = (t, R)` relative to a frame `F = (t_F, R_F)`, `F⁻¹P`, as the 6-vector
+/// `[R_Fᵀ (t − t_F), log(R_Fᵀ R)]`: how an object attached to `F` sits on it.
+pub fn relative_pose(t_f: &Vector3<f64>, r_f: &Matrix3<f64>, t: &Vector3<f64>, r: &Matrix3<f64>) -> [f64; 6] {
+    pose_vector(&(r_f.transpose() * (t - t_f)), &(r_f.transpose() * r))
+}
+
 /// `exp([φ]×)`: the rotation by angle |φ| about φ/|φ| (Rodrigues).
 pub fn exp_so3(phi: &Vector3<f64>) -> Matrix3<f64> {
     let theta2 = phi.norm_squared();

@@ -312,6 +312,52 @@ pub enum Mode {
     Released,
 }
 
+/// The mode of one object at one phase, and the phase whose `mode` statement set it (its
+/// start waypoint, the one before, is the switch).
+///
+/// The one reading of modes that the compiler, the evaluator and the problems share:
+/// - `mode: None`: never moved by a mode, always at its sensed pose;
+/// - `Attached`/`Sliding`: moved by a decision variable (a relative grasp pose, planar slide
+///   poses) from the switch waypoint on;
+/// - `Released`: resting where the switch waypoint put it — a rest pose tied to the previous
+///   mode in the waypoint problem, the sensed pose on the measured state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ModeState {
+    pub mode: Option<Mode>,
+    pub since: Option<usize>,
+}
+
+impl ModeState {
+    /// Whether decision variables can move the object at this phase (attached, sliding, or
+    /// released after a mode that moved it: its rest pose is where that mode left it).
+    pub fn moved_by_decisions(&self, previous: Option<Mode>) -> bool {
+        match self.mode {
+            Some(Mode::Attached { .. } | Mode::Sliding { .. }) => true,
+            Some(Mode::Released) => previous.is_some_and(|m| m != Mode::Released),
+            None => false,
+        }
+    }
+}
+
+/// Every object's [`ModeState`] at each phase of a sequence: `phases` yields, in order, each
+/// phase's mode changes `(object, mode)`; entry `k` of the result holds the modes in force at
+/// phase `k` (a mode lasts until the object's next change).
+pub fn mode_timeline<P, C>(objects: usize, phases: P) -> Vec<Vec<ModeState>>
+where
+    P: IntoIterator<Item = C>,
+    C: IntoIterator<Item = (usize, Mode)>,
+{
+    let mut state = vec![ModeState::default(); objects];
+    let mut out = Vec::new();
+    for (k, changes) in phases.into_iter().enumerate() {
+        for (o, mode) in changes {
+            state[o] = ModeState { mode: Some(mode), since: Some(k) };
+        }
+        out.push(state.clone());
+    }
+    out
+}
+
 /// An event the host acts on, e.g. `close(panda.hand)`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Event {
@@ -709,6 +755,54 @@ mod ext_f64_vec {
     }
 }
 
+/// Where each DOF's coordinates sit in the flat DOF vector `[dof₀ coords, dof₁ coords, …]`:
+/// DOF `d` occupies `range(d) = offset(d) .. offset(d) + dim(d)`. Computed once per program
+/// ([`Program::dof_layout`]) and shared by the evaluator, the problems and the controller.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct DofLayout {
+    offsets: Vec<usize>,
+    len: usize,
+}
+
+impl DofLayout {
+    /// The layout of `dofs`, in order.
+    pub fn new(dofs: &[Dof]) -> Self {
+        let mut offsets = Vec::with_capacity(dofs.len());
+        let mut len = 0;
+        for d in dofs {
+            offsets.push(len);
+            len += d.kind.dim();
+        }
+        Self { offsets, len }
+    }
+
+    /// The first coordinate of DOF `d`.
+    pub fn offset(&self, d: usize) -> usize {
+        self.offsets[d]
+    }
+
+    /// The coordinates of DOF `d` in the flat vector.
+    pub fn range(&self, d: usize) -> std::ops::Range<usize> {
+        let end = self.offsets.get(d + 1).copied().unwrap_or(self.len);
+        self.offsets[d]..end
+    }
+
+    /// Every DOF's first coordinate, in DOF order.
+    pub fn offsets(&self) -> &[usize] {
+        &self.offsets
+    }
+
+    /// Total number of DOF coordinates.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there are no DOF coordinates.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
 /// A program that does not hang together: an index out of range or an ill-typed graph.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("invalid program: {0}")]
@@ -733,7 +827,18 @@ impl Program {
 
     /// Number of configuration coordinates: joints, then DOF coordinates.
     pub fn config_dim(&self) -> usize {
-        self.joints.len() + self.dofs.iter().map(|d| d.kind.dim()).sum::<usize>()
+        self.joints.len() + self.dof_layout().len()
+    }
+
+    /// Where each DOF's coordinates sit in the flat DOF vector.
+    pub fn dof_layout(&self) -> DofLayout {
+        DofLayout::new(&self.dofs)
+    }
+
+    /// The index of the object called `name` (the position hosts use in
+    /// [`Observation::objects`](crate::controller::Observation::objects)).
+    pub fn object_index(&self, name: &str) -> Option<usize> {
+        self.objects.iter().position(|o| o.name == name)
     }
 
     /// Checks every index and every graph, so the runtime can trust the program.
@@ -866,6 +971,12 @@ struct GraphContext<'a> {
 }
 
 impl FeatureGraph {
+    /// Whether the graph reads a frame velocity (so it needs the joint velocities `q̇` as
+    /// inputs or decision variables).
+    pub fn reads_velocity(&self) -> bool {
+        self.nodes.iter().any(|n| matches!(n.op, Op::FrameVel { .. }))
+    }
+
     /// Checks arguments and types of every node; returns the output type.
     fn validate(&self, ctx: &GraphContext<'_>) -> Result<ValueType, String> {
         let mut types = Vec::with_capacity(self.nodes.len());

@@ -7,16 +7,8 @@
 //! and the window is the next `lookahead` phases. Windows that see the same program phases in
 //! the same modes share one prebuilt problem, its *template*.
 
-use crate::program::{Mode, Program};
-
-/// The mode of an object at a waypoint and where that mode began.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ModeState {
-    /// `None`: at its sensed pose (never moved by a mode).
-    pub mode: Option<Mode>,
-    /// The virtual phase whose `mode` statement set it; its start waypoint is the switch.
-    pub since: Option<usize>,
-}
+pub use crate::program::ModeState;
+use crate::program::{Program, mode_timeline};
 
 /// The phase sequence of a program.
 #[derive(Debug, Clone)]
@@ -41,15 +33,10 @@ impl Sequence {
             modes: Vec::new(),
             restart: program.phases.iter().map(|p| p.restart).collect(),
         };
-        // Enough virtual indices for every template's window.
+        // Enough virtual indices for every template's window; `since` is a virtual index.
         let horizon = seq.templates() + seq.window_len_max() + 1;
-        let mut state = vec![ModeState { mode: None, since: None }; program.objects.len()];
-        for v in 0..horizon {
-            for m in &program.phases[seq.phase(v)].modes {
-                state[m.object] = ModeState { mode: Some(m.mode), since: Some(v) };
-            }
-            seq.modes.push(state.clone());
-        }
+        let phases = (0..horizon).map(|v| program.phases[seq.phase(v)].modes.iter().map(|m| (m.object, m.mode)));
+        seq.modes = mode_timeline(program.objects.len(), phases);
         seq
     }
 

@@ -163,6 +163,15 @@ impl CubicSpline {
         self.velocities.extend_from_slice(v0);
     }
 
+    /// Makes this spline a copy of `other`, reusing its buffers (no allocation when they are
+    /// large enough).
+    pub fn copy_from(&mut self, other: &CubicSpline) {
+        self.dim = other.dim;
+        self.times.clone_from(&other.times);
+        self.points.clone_from(&other.points);
+        self.velocities.clone_from(&other.velocities);
+    }
+
     /// Dimension of the configuration.
     #[must_use]
     pub fn dim(&self) -> usize {
@@ -221,15 +230,22 @@ impl CubicSpline {
         let (p0, p1) = (&self.points[k * d..(k + 1) * d], &self.points[(k + 1) * d..(k + 2) * d]);
         let (v0, v1) = (&self.velocities[k * d..(k + 1) * d], &self.velocities[(k + 1) * d..(k + 2) * d]);
         for j in 0..d {
-            let delta = p1[j] - p0[j];
-            let b = (3.0 * delta - tau * (v1[j] + 2.0 * v0[j])) / (tau * tau);
-            let a = (-2.0 * delta + tau * (v1[j] + v0[j])) / (tau * tau * tau);
-            x[j] = p0[j] + s * (v0[j] + s * (b + s * a));
-            xd[j] = v0[j] + s * (2.0 * b + 3.0 * a * s);
-            xdd[j] = 2.0 * b + 6.0 * a * s;
+            (x[j], xd[j], xdd[j]) = hermite(p0[j], v0[j], p1[j], v1[j], tau, s);
         }
         Ok(())
     }
+}
+
+/// One coordinate of the cubic Hermite piece from `(p0, v0)` to `(p1, v1)` over a duration
+/// `tau` > 0, at `s ∈ [0, tau]` (the [module](self)'s formula): `(ξ, ξ̇, ξ̈)` at `s`.
+/// The one definition of the cubic used by the spline, the short path's sampling and the
+/// controller's passage check.
+#[must_use]
+pub fn hermite(p0: f64, v0: f64, p1: f64, v1: f64, tau: f64, s: f64) -> (f64, f64, f64) {
+    let delta = p1 - p0;
+    let b = (3.0 * delta - tau * (v1 + 2.0 * v0)) / (tau * tau);
+    let a = (-2.0 * delta + tau * (v1 + v0)) / (tau * tau * tau);
+    (p0 + s * (v0 + s * (b + s * a)), v0 + s * (2.0 * b + 3.0 * a * s), 2.0 * b + 6.0 * a * s)
 }
 
 fn check(what: &'static str, values: &[f64], expected: usize) -> Result<(), SplineError> {

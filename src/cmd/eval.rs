@@ -101,16 +101,7 @@ fn eval(args: &EvalArgs) -> Result<String, String> {
         };
     }
     let mut dofs = initial_dofs(&program, &objects).map_err(|e| e.to_string())?;
-    let mut offset = 0;
-    let offsets: Vec<usize> = program
-        .dofs
-        .iter()
-        .map(|d| {
-            let o = offset;
-            offset += d.kind.dim();
-            o
-        })
-        .collect();
+    let layout = program.dof_layout();
     for spec in &args.dofs {
         let (name, values) = spec.split_once('=').ok_or_else(|| format!("--dof `{spec}`: expected NAME=v[,v...]"))?;
         let i = program.dofs.iter().position(|d| d.name == name).ok_or_else(|| {
@@ -121,11 +112,11 @@ fn eval(args: &EvalArgs) -> Result<String, String> {
             )
         })?;
         let v = numbers(values, "--dof")?;
-        let dim = program.dofs[i].kind.dim();
-        if v.len() != dim {
-            return Err(format!("--dof `{name}` has {dim} coordinates, got {}", v.len()));
+        let range = layout.range(i);
+        if v.len() != range.len() {
+            return Err(format!("--dof `{name}` has {} coordinates, got {}", range.len(), v.len()));
         }
-        dofs[offsets[i]..offsets[i] + dim].copy_from_slice(&v);
+        dofs[range].copy_from_slice(&v);
     }
     let phases: Vec<usize> = match &args.phase {
         None => (0..program.phases.len()).collect(),

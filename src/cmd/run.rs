@@ -6,9 +6,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use secmpc::runtime::program::Program;
-use secmpc::stdlib::log::McapLogger;
-use secmpc::stdlib::plant::PlantConfig;
-use secmpc::stdlib::sim::{RunConfig, Summary, run};
+use secmpc::sim::log::McapLogger;
+use secmpc::sim::plant::PlantConfig;
+use secmpc::sim::sim::{RunConfig, Summary, run};
 
 /// Arguments of `secmpc run`.
 #[derive(Debug, clap::Args)]
@@ -40,7 +40,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub quiet: bool,
     /// A plant setting, e.g. `--plant delay=0.02 --plant sensing_noise=0.005` (see
-    /// `secmpc::stdlib::plant::PlantConfig`).
+    /// `secmpc::sim::plant::PlantConfig`).
     #[arg(long = "plant", value_name = "NAME=VALUE")]
     pub plant: Vec<String>,
 }

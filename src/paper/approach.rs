@@ -29,9 +29,11 @@ use secmpc_runtime::nlp::Status;
 use secmpc_runtime::problems::timing::{TimingSettings, TimingSolver};
 use serde_json::{Value, json};
 
-use super::plant::{Plant, Reference, compile_text};
+use super::plant::compile_text;
 use super::plot::{BLUE, Figure, GREEN, GREY, Mark, ORANGE, Panel, Series};
 use super::{PaperError, Study, Table};
+use crate::runtime::controller::Settings;
+use crate::sim::tracking::PerfectTracking;
 
 /// `α` of the 1-D studies: the authors' ctrlCost 0.5, squared.
 pub const ALPHA: f64 = 0.25;
@@ -263,24 +265,24 @@ pub fn closed_loop(x0: f64, v0: f64, cycle: f64, duration: f64) -> Result<Closed
         return Err(PaperError::Invalid("the cycle time must be a positive multiple of 1 ms"));
     }
     let program = compile_text("point1d.seq", &program_text(ALPHA))?;
-    let mut plant = Plant::new(&program, &[x0], &[v0], 0.0)?;
+    let mut plant = PerfectTracking::at(&program, Settings::default(), &[x0], &[v0], 0.0)?;
     let mut samples = vec![Sample { t: 0.0, x: x0, v: v0, a: 0.0 }];
     let mut reference = Vec::new();
     let mut cycles = Vec::new();
-    let mut plan = Reference::default();
     let (mut x, mut v, mut xdd) = ([0.0], [0.0], [0.0]);
     while plant.time < duration - 1e-9 {
         let (q, qdot) = (plant.q[0], plant.qdot[0]);
-        let cmd = plant.cycle(&[])?;
+        let cmd = plant.cycle()?;
         let start = |k: &[f64]| k.first().copied().unwrap_or(f64::NAN);
         let jump = [start(&cmd.path.positions) - q, start(&cmd.path.velocities) - qdot];
         cycles.push(CycleRecord { time: cmd.time, time_to_go: cmd.time_to_go, done: cmd.done, jump });
-        plan.update(cmd, 1)?;
         let first = if cycles.len() == 1 { 0 } else { samples.len() };
         plant.follow(cycle, substeps as usize, |t, q, qdot| samples.push(Sample { t, x: q[0], v: qdot[0], a: 0.0 }));
         reference.truncate(first);
+        // The reference this cycle's command tracks (none once done: the final hold).
+        let cmd = plant.controller().command();
         for s in &mut samples[first..] {
-            if plan.eval(s.t, &mut x, &mut v, &mut xdd)? {
+            if !cmd.done && cmd.reference.eval(s.t, &mut x, &mut v, &mut xdd)? {
                 s.a = xdd[0];
                 reference.push([x[0], v[0]]);
             } else {

@@ -39,12 +39,14 @@
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal};
-use secmpc_runtime::program::Program;
+use secmpc_runtime::controller::Settings;
+use secmpc_runtime::program::{Pose, Program};
 use serde_json::{Value, json};
 
-use super::plant::{Plant, compile_text};
+use super::plant::compile_text;
 use super::plot::{BLUE, Figure, Mark, ORANGE, Panel, Series};
 use super::{PaperError, Study, Table};
+use crate::sim::tracking::PerfectTracking;
 
 /// Parameters of the study (the defaults are the paper's setting as the issue states it).
 #[derive(Debug, Clone, PartialEq)]
@@ -217,11 +219,13 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
     let mut run = Run { time: 0.0, perturbations: 0, retargets: 0, planned: 0.0 };
     let (mut q, mut qdot) = (vec![0.0; 3], vec![0.0; 3]);
     for stage in stages {
-        let mut plant = Plant::new(&stage.program, &q, &qdot, run.time)?;
+        let mut plant = PerfectTracking::at(&stage.program, Settings::default(), &q, &qdot, run.time)?;
         let mut first = true;
         loop {
-            let positions: Vec<[f64; 3]> = stage.objects.iter().map(|&i| waypoints[i]).collect();
-            let cmd = plant.cycle(&positions)?;
+            for (slot, &i) in plant.objects.iter_mut().zip(&stage.objects) {
+                *slot = Some(Pose::from_translation(waypoints[i]));
+            }
+            let cmd = plant.cycle()?;
             let (done, phase) = (cmd.done, cmd.phase);
             run.retargets += cmd.retargets;
             if first {

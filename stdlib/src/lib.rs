@@ -1,4 +1,6 @@
-//! The secmpc standard library: `.seq` macros, robot models, and the built-in plant.
+//! The secmpc standard library: the language's own resources — `.seq` macros and robot
+//! descriptions. It has no dependencies, so the compiler, a language server or the Python
+//! package can embed it without linking a physics engine (the plant is `secmpc-sim`).
 //!
 //! The `.seq` modules are embedded in the binary: `import std.push` reads [`SEQ_MODULES`];
 //! `urdf("std/robots/panda.urdf")` reads [`FILES`].
@@ -14,7 +16,3 @@ pub const SEQ_MODULES: &[(&str, &str)] = &[
 
 /// Resource files under `std/` (robot models), by path.
 pub const FILES: &[(&str, &str)] = &[("robots/panda.urdf", include_str!("../robots/panda.urdf"))];
-
-pub mod log;
-pub mod plant;
-pub mod sim;

@@ -4,6 +4,7 @@ use std::fmt;
 
 use crate::nlp::SolveStats;
 use crate::program::Program;
+use crate::spline::{CubicSpline, SplineError, hermite};
 
 /// The short path to execute: knots at absolute times with positions and velocities.
 #[derive(Debug, Clone, Default)]
@@ -49,20 +50,10 @@ impl ShortPath {
         let i = self.times.partition_point(|&s| s <= t).saturating_sub(1).min(k - 2);
         let (t0, t1) = (self.times[i], self.times[i + 1]);
         let h = (t1 - t0).max(1e-12);
-        let s = (t - t0) / h;
-        let (h00, h10, h01, h11) = (
-            2.0 * s * s * s - 3.0 * s * s + 1.0,
-            s * s * s - 2.0 * s * s + s,
-            -2.0 * s * s * s + 3.0 * s * s,
-            s * s * s - s * s,
-        );
-        let (d00, d10, d01, d11) =
-            (6.0 * s * s - 6.0 * s, 3.0 * s * s - 4.0 * s + 1.0, -6.0 * s * s + 6.0 * s, 3.0 * s * s - 2.0 * s);
         for j in 0..n {
             let (p0, p1) = (self.positions[i * n + j], self.positions[(i + 1) * n + j]);
             let (v0, v1) = (self.velocities[i * n + j], self.velocities[(i + 1) * n + j]);
-            q[j] = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1;
-            qdot[j] = (d00 * p0 + d10 * h * v0 + d01 * p1 + d11 * h * v1) / h;
+            (q[j], qdot[j], _) = hermite(p0, v0, p1, v1, h, t - t0);
         }
     }
 }
@@ -194,6 +185,9 @@ pub struct Command {
     pub time_to_go: f64,
     /// The path to execute.
     pub path: ShortPath,
+    /// The timing-optimal reference `ξ*` the short path tracks (the hold of the final
+    /// waypoint once done; no pieces before the first timing solve).
+    pub reference: Reference,
     /// The planned waypoints of the remaining phases (`durations.len() × joints`).
     pub waypoints: Vec<f64>,
     /// Time from one waypoint to the next, starting now [s].
@@ -212,6 +206,35 @@ pub struct Command {
     pub backtracks: usize,
     pub retargets: usize,
     pub stats: CycleStats,
+}
+
+/// The reference spline the controller tracks, with the absolute time of its `t = 0`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    pub spline: CubicSpline,
+    /// Absolute time [s] of the spline's `t = 0`.
+    pub start: f64,
+}
+
+impl Default for Reference {
+    fn default() -> Self {
+        Self { spline: CubicSpline::new(0), start: 0.0 }
+    }
+}
+
+impl Reference {
+    /// `ξ*`, `ξ̇*` and `ξ̈*` at absolute time `t` [s]; `false` (nothing written) when there
+    /// is no reference yet.
+    ///
+    /// # Errors
+    /// A slice whose length is not the spline's dimension, or `t` NaN.
+    pub fn eval(&self, t: f64, x: &mut [f64], xd: &mut [f64], xdd: &mut [f64]) -> Result<bool, SplineError> {
+        if self.spline.pieces() == 0 {
+            return Ok(false);
+        }
+        self.spline.eval(t - self.start, x, xd, xdd)?;
+        Ok(true)
+    }
 }
 
 impl Command {

@@ -40,16 +40,16 @@ mod command;
 
 use std::time::{Duration, Instant};
 
-pub use command::{Command, CycleStats, EmittedEvent, ShortPath, SubProblem, Warning};
+pub use command::{Command, CycleStats, EmittedEvent, Reference, ShortPath, SubProblem, Warning};
 
 use crate::eval::{Evaluator, Kind, State, Violation, initial_dofs};
 use crate::nlp::{self, NlpError, Solver, Status};
 use crate::problems::short_path::{PHASES_AHEAD, ShortPathInputs, ShortPathProblem};
 use crate::problems::timing::{TimingError, TimingSettings, TimingSolver};
 use crate::problems::waypoints::{BuildError, RowId, RowOrigin, VarId, WaypointProblem, WaypointWeights};
-use crate::program::{Pose, Program};
+use crate::program::{DofLayout, Pose, Program};
 use crate::sequence::Sequence;
-use crate::spline::CubicSpline;
+use crate::spline::{CubicSpline, hermite};
 
 /// Every tunable of the controller (the program's `options` give α, the horizon and step,
 /// ε, θ̂, θ̄, r, the cost weights, τ_init and the lookahead).
@@ -135,8 +135,10 @@ pub struct Observation<'a> {
     pub q: &'a [f64],
     /// Joint velocities.
     pub qdot: &'a [f64],
-    /// Every object of the program by name, with its pose, or `None` when it is not seen.
-    pub objects: &'a [(&'a str, Option<Pose>)],
+    /// Every object of the program in program order ([`Program::objects`]; resolve names
+    /// once with [`Program::object_index`]), with its sensed pose, or `None` when it is not
+    /// seen this cycle.
+    pub objects: &'a [Option<Pose>],
 }
 
 /// A controller that cannot be built.
@@ -173,12 +175,6 @@ pub enum CycleError {
     Dimension { what: &'static str, expected: usize, got: usize },
     #[error("{what} contains a value that is not finite")]
     NotFinite { what: &'static str },
-    #[error("observed object #{position} is not an object of the program")]
-    UnknownObject { position: usize },
-    #[error("program object #{object} is missing from the observation")]
-    MissingObject { object: usize },
-    #[error("program object #{object} appears twice in the observation")]
-    DuplicateObject { object: usize },
     #[error("object #{object} has never been seen")]
     NeverSeen { object: usize },
 }
@@ -208,6 +204,7 @@ pub struct Controller {
     program: Program,
     settings: Settings,
     seq: Sequence,
+    dof_layout: DofLayout,
     n: usize,
     templates: Vec<Template>,
     timing: TimingSolver,
@@ -307,13 +304,15 @@ impl Controller {
         timing.prepare(max_window)?;
         let steps = templates.iter().map(|t| t.sp.steps()).max().unwrap_or(1);
         let max_rows = templates.iter().map(|t| t.wp.row_ids().len()).max().unwrap_or(0);
-        let dof_len: usize = program.dofs.iter().map(|d| d.kind.dim()).sum();
+        let dof_layout = program.dof_layout();
+        let dof_len = dof_layout.len();
         let mut cmd = Command {
             path: ShortPath {
                 times: Vec::with_capacity(steps + 1),
                 positions: Vec::with_capacity((steps + 1) * n),
                 velocities: Vec::with_capacity((steps + 1) * n),
             },
+            reference: Reference { spline: CubicSpline::with_capacity(n, max_window), start: 0.0 },
             waypoints: Vec::with_capacity(max_window * n),
             durations: Vec::with_capacity(max_window),
             waypoint_velocities: Vec::with_capacity(max_window * n),
@@ -327,6 +326,7 @@ impl Controller {
         Ok(Self {
             checks: Evaluator::new(program)?,
             seq,
+            dof_layout,
             n,
             templates,
             timing,
@@ -417,7 +417,7 @@ impl Controller {
         let budget = self.settings.cycle_budget;
         let share = |f: f64| budget.map(|b| b.mul_f64(f));
         if self.done {
-            self.hold_final();
+            self.hold_final(t);
         } else {
             let wp_ok = self.solve_waypoints(obs, share(0.5));
             self.solve_timing(t, delta, wp_ok, share(0.15));
@@ -448,25 +448,21 @@ impl Controller {
                 return Err(CycleError::NotFinite { what });
             }
         }
-        for (position, (name, pose)) in obs.objects.iter().enumerate() {
-            let Some(o) = self.program.objects.iter().position(|p| p.name == *name) else {
-                return Err(CycleError::UnknownObject { position });
-            };
-            if obs.objects[..position].iter().any(|(n, _)| n == name) {
-                return Err(CycleError::DuplicateObject { object: o });
-            }
+        if obs.objects.len() != self.program.objects.len() {
+            return Err(CycleError::Dimension {
+                what: "objects",
+                expected: self.program.objects.len(),
+                got: obs.objects.len(),
+            });
+        }
+        for (object, pose) in obs.objects.iter().enumerate() {
             if let Some(p) = pose {
                 let qn = p.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
                 if p.translation.iter().chain(&p.rotation).any(|v| !v.is_finite()) || !(qn > 1e-9) {
                     return Err(CycleError::NotFinite { what: "object poses" });
                 }
-            } else if !self.seen[o] && !self.started {
-                return Err(CycleError::NeverSeen { object: o });
-            }
-        }
-        for (o, obj) in self.program.objects.iter().enumerate() {
-            if !obs.objects.iter().any(|(n, _)| *n == obj.name) {
-                return Err(CycleError::MissingObject { object: o });
+            } else if !self.seen[object] && !self.started {
+                return Err(CycleError::NeverSeen { object });
             }
         }
         Ok(())
@@ -479,8 +475,7 @@ impl Controller {
     }
 
     fn update_objects(&mut self, obs: &Observation<'_>) {
-        for (name, pose) in obs.objects {
-            let Some(o) = self.program.objects.iter().position(|p| p.name == *name) else { continue };
+        for (o, pose) in obs.objects.iter().enumerate() {
             match pose {
                 Some(p) => {
                     let n = p.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -529,15 +524,10 @@ impl Controller {
         let samples = self.settings.passage_samples;
         let mut best = f64::INFINITY;
         for k in 1..=samples {
-            let s = k as f64 / (samples + 1) as f64;
-            let (s2, s3) = (s * s, s * s * s);
-            let (h00, h10, h01, h11) = (2.0 * s3 - 3.0 * s2 + 1.0, s3 - 2.0 * s2 + s, -2.0 * s3 + 3.0 * s2, s3 - s2);
-            let (d00, d10, d01, d11) =
-                (6.0 * s2 - 6.0 * s, 3.0 * s2 - 4.0 * s + 1.0, -6.0 * s2 + 6.0 * s, 3.0 * s2 - 2.0 * s);
+            let s = delta * k as f64 / (samples + 1) as f64;
             for j in 0..self.n {
                 let (q0, v0, q1, v1) = (self.last_q[j], self.last_qdot[j], obs.q[j], obs.qdot[j]);
-                self.passage_q[j] = h00 * q0 + h10 * delta * v0 + h01 * q1 + h11 * delta * v1;
-                self.passage_qdot[j] = (d00 * q0 + d01 * q1) / delta + d10 * v0 + d11 * v1;
+                (self.passage_q[j], self.passage_qdot[j], _) = hermite(q0, v0, q1, v1, delta, s);
             }
             let (q, qdot) = (std::mem::take(&mut self.passage_q), std::mem::take(&mut self.passage_qdot));
             let v = self.violation_at(&q, &qdot, p, Kind::Waypoint).relative;
@@ -756,7 +746,7 @@ impl Controller {
         let prev = self.active_template.filter(|&p| p != t);
         // The previous template was last solved at virtual index `solved_kappa`.
         let prev_offset = prev.map_or(0, |p| self.solved_kappa.saturating_sub(self.templates[p].start));
-        let Self { templates, seq, phase_q, dofs, program, anchor, objects, dual_scratch, .. } = self;
+        let Self { templates, seq, phase_q, dofs, dof_layout, anchor, objects, dual_scratch, .. } = self;
         let (cur, old) = match prev {
             Some(p) if p < t => {
                 let (a, b) = templates.split_at_mut(t);
@@ -776,10 +766,7 @@ impl Controller {
                     let p = seq.phase(v + offset);
                     cur.wp_x[k] = phase_q[p].get(j).copied().unwrap_or(obs.q[j]);
                 }
-                VarId::Dof { d, k: c } => {
-                    let off: usize = program.dofs[..d].iter().map(|x| x.kind.dim()).sum();
-                    cur.wp_x[k] = dofs[off + c];
-                }
+                VarId::Dof { d, k: c } => cur.wp_x[k] = dofs[dof_layout.offset(d) + c],
                 VarId::Mode { o, kind, v, k: c } => {
                     let Some(old) = old else { continue };
                     // The same mode variable (object, kind, virtual phase, coordinate) there.
@@ -869,13 +856,17 @@ impl Controller {
         }
     }
 
-    /// The done state: the reference holds the final waypoint.
-    fn hold_final(&mut self) {
+    /// The done state: the reference moves from the current start state to the final
+    /// waypoint in τ_init and holds it.
+    fn hold_final(&mut self, t: f64) {
         let last = self.program.phases.len() - 1;
         let q = &self.phase_q[last];
-        if q.len() == self.n && !self.use_hold {
-            let _ = self.hold.set_to_rest(&self.x_ref, &self.v_ref, &[self.program.options.tau_init], q, &[]);
+        if q.len() == self.n
+            && !self.use_hold
+            && self.hold.set_to_rest(&self.x_ref, &self.v_ref, &[self.program.options.tau_init], q, &[]).is_ok()
+        {
             self.use_hold = true;
+            self.reference_start = t;
         }
     }
 
@@ -1039,6 +1030,9 @@ impl Controller {
         self.cmd.phase = self.seq.phase(self.kappa);
         self.cmd.done = self.done;
         self.cmd.dofs.copy_from_slice(&self.dofs);
+        let spline = if self.use_hold { &self.hold } else { self.timing.spline() };
+        self.cmd.reference.spline.copy_from(spline);
+        self.cmd.reference.start = self.reference_start;
         self.cmd.durations.clear();
         self.cmd.waypoints.clear();
         self.cmd.waypoint_velocities.clear();

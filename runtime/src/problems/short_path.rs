@@ -20,10 +20,10 @@ use nalgebra::{Matrix3, Vector3};
 use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind};
 use crate::distance::Shapes;
 use crate::feature::{EvalContext, TooManyArgs};
-use crate::geom::{log_so3, pose_parts};
+use crate::geom::{pose_parts, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource};
 use crate::nlp::{Dims, EvalError, Problem};
-use crate::program::{ConstraintKind, Mode, Op, Pose, Program};
+use crate::program::{ConstraintKind, DofLayout, Mode, Pose, Program};
 use crate::sequence::Sequence;
 
 /// How many phases ahead of the current one the short path carries running constraints for.
@@ -70,7 +70,7 @@ pub struct ShortPathProblem {
     q_prev: Vec<f64>,
     qdot: Vec<f64>,
     dofs: Vec<f64>,
-    dof_offsets: Vec<usize>,
+    dof_layout: DofLayout,
     no_dof_columns: Vec<Option<usize>>,
     qdot_column: Option<usize>,
     sensed: Vec<(Vector3<f64>, Matrix3<f64>)>,
@@ -123,10 +123,8 @@ impl ShortPathProblem {
             .collect();
         let candidates: Vec<usize> =
             (v0..v0 + seq.window_len(v0).clamp(1, PHASES_AHEAD)).map(|v| seq.phase(v)).collect();
-        let uses_velocity = candidates
-            .iter()
-            .flat_map(|&p| &program.phases[p].running)
-            .any(|c| c.graph.nodes.iter().any(|nd| matches!(nd.op, Op::FrameVel { .. })));
+        let uses_velocity =
+            candidates.iter().flat_map(|&p| &program.phases[p].running).any(|c| c.graph.reads_velocity());
         let m = if uses_velocity { 2 * n } else { n };
         let vars = steps * n;
         let mut assembly = Assembly::new(vars);
@@ -183,12 +181,7 @@ impl ShortPathProblem {
             }
         }
         assembly.finish();
-        let mut dof_offsets = Vec::new();
-        let mut off = 0;
-        for d in &program.dofs {
-            dof_offsets.push(off);
-            off += d.kind.dim();
-        }
+        let dof_layout = program.dof_layout();
         let frames = program.scene.frames.len();
         let lower = (0..vars).map(|i| program.joints[i % n].lower).collect();
         let upper = (0..vars).map(|i| program.joints[i % n].upper).collect();
@@ -206,8 +199,8 @@ impl ShortPathProblem {
             q0: vec![0.0; n],
             q_prev: vec![0.0; n],
             qdot: vec![0.0; n],
-            dofs: vec![0.0; off],
-            dof_offsets,
+            dofs: vec![0.0; program.dof_layout().len()],
+            dof_layout,
             no_dof_columns: vec![None; program.dofs.len()],
             qdot_column: uses_velocity.then_some(n),
             sensed: vec![(Vector3::zeros(), Matrix3::identity()); program.objects.len()],
@@ -259,11 +252,8 @@ impl ShortPathProblem {
         self.kin.update_robot(q_measured, &mut self.scratch);
         for o in 0..self.rel.len() {
             if let Some(frame) = self.attached[o] {
-                let (pf, rf) = (self.scratch.pos(frame), self.scratch.rot(frame));
                 let (t, r) = &self.sensed[o];
-                let tr = rf.transpose() * (t - pf);
-                let phi = log_so3(&(rf.transpose() * r));
-                self.rel[o] = [tr.x, tr.y, tr.z, phi.x, phi.y, phi.z];
+                self.rel[o] = relative_pose(self.scratch.pos(frame), self.scratch.rot(frame), t, r);
             }
         }
         let per_step = self.instance_phase.len() / self.steps.max(1);
@@ -335,7 +325,7 @@ impl Problem for ShortPathProblem {
                 kin: &self.kin,
                 frames: &self.tables[t],
                 dofs: &self.dofs,
-                dof_offsets: &self.dof_offsets,
+                dof_offsets: self.dof_layout.offsets(),
                 dof_columns: &self.no_dof_columns,
                 qdot: &self.qdot,
                 qdot_column: self.qdot_column,

@@ -24,10 +24,10 @@ use nalgebra::{Matrix3, Vector3};
 use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind};
 use crate::distance::Shapes;
 use crate::feature::{EvalContext, TooManyArgs};
-use crate::geom::{log_so3, pose_parts};
+use crate::geom::{pose_parts, pose_vector, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource};
 use crate::nlp::{Dims, EvalError, Problem};
-use crate::program::{ConstraintKind, Dof, DofKind, FeatureGraph, Mode, Node, Op, Pose, Program, SourceLoc};
+use crate::program::{ConstraintKind, Dof, DofKind, DofLayout, FeatureGraph, Mode, Node, Op, Pose, Program, SourceLoc};
 use crate::sequence::{ModeState, Sequence};
 
 /// How an object is placed at one waypoint of a window.
@@ -96,7 +96,7 @@ pub struct WaypointProblem {
     n: usize,
     /// Program phase of each waypoint.
     phases: Vec<usize>,
-    dof_offsets: Vec<usize>,
+    dof_layout: DofLayout,
     dof_columns: Vec<Option<usize>>,
     extras: usize,
     placements: Vec<Vec<Placement>>,
@@ -288,15 +288,10 @@ impl WaypointProblem {
                 placements[i][o] = placement;
             }
         }
-        let extras: usize = dofs.iter().map(|d| d.kind.dim()).sum();
+        let dof_layout = DofLayout::new(&dofs);
+        let extras = dof_layout.len();
         let m = n + extras;
-        let mut dof_offsets = Vec::with_capacity(dofs.len());
-        let mut off = 0;
-        for d in &dofs {
-            dof_offsets.push(off);
-            off += d.kind.dim();
-        }
-        let dof_columns: Vec<Option<usize>> = dof_offsets.iter().map(|o| Some(n + o)).collect();
+        let dof_columns: Vec<Option<usize>> = dof_layout.offsets().iter().map(|o| Some(n + o)).collect();
         let vars = w * n + extras;
         let mut ids: Vec<VarId> = (0..w).flat_map(|i| (0..n).map(move |j| VarId::Joint { v: v0 + i, j })).collect();
         ids.extend(var_ids);
@@ -335,7 +330,7 @@ impl WaypointProblem {
         let maps: Vec<Vec<Vec<(usize, f64)>>> = (0..w)
             .map(|i| (0..m).map(|l| if l < n { vec![(i * n + l, 1.0)] } else { vec![(w * n + l - n, 1.0)] }).collect())
             .collect();
-        let no_velocity = |g: &FeatureGraph| !g.nodes.iter().any(|nd| matches!(nd.op, Op::FrameVel { .. }));
+        let no_velocity = |g: &FeatureGraph| !g.reads_velocity();
         for i in 0..w {
             let p = phases[i];
             let phase = &program.phases[p];
@@ -458,8 +453,8 @@ impl WaypointProblem {
         }
         for (d, dof) in program.dofs.iter().enumerate() {
             for k in 0..dof.kind.dim() {
-                lower[w * n + dof_offsets[d] + k] = dof.lower[k];
-                upper[w * n + dof_offsets[d] + k] = dof.upper[k];
+                lower[w * n + dof_layout.offset(d) + k] = dof.lower[k];
+                upper[w * n + dof_layout.offset(d) + k] = dof.upper[k];
             }
         }
         let frames = program.scene.frames.len();
@@ -467,7 +462,7 @@ impl WaypointProblem {
             shapes: Shapes::new(program),
             n,
             phases,
-            dof_offsets,
+            dof_layout,
             dof_columns,
             extras,
             placements,
@@ -524,11 +519,8 @@ impl WaypointProblem {
             }) else {
                 continue;
             };
-            let (pf, rf) = (self.scratch.pos(frame), self.scratch.rot(frame));
             let (t, r) = &self.sensed[o];
-            let tr = rf.transpose() * (t - pf);
-            let phi = log_so3(&(rf.transpose() * r));
-            *rel = [tr.x, tr.y, tr.z, phi.x, phi.y, phi.z];
+            *rel = relative_pose(self.scratch.pos(frame), self.scratch.rot(frame), t, r);
         }
     }
 
@@ -539,19 +531,18 @@ impl WaypointProblem {
         for ps in &self.placements {
             for (o, p) in ps.iter().enumerate() {
                 let (t, r) = &self.sensed[o];
-                let phi = log_so3(r);
-                let free = [t.x, t.y, t.z, phi.x, phi.y, phi.z];
+                let free = pose_vector(t, r);
                 match *p {
                     Placement::AttachedVar { dof, .. } => {
-                        let off = base + self.dof_offsets[dof];
+                        let off = base + self.dof_layout.offset(dof);
                         x[off..off + 6].copy_from_slice(&self.measured_rel[o]);
                     }
                     Placement::Released { dof } => {
-                        let off = base + self.dof_offsets[dof];
+                        let off = base + self.dof_layout.offset(dof);
                         x[off..off + 6].copy_from_slice(&free);
                     }
                     Placement::SlidingFromSensed { dof, .. } | Placement::SlidingFromVar { dof, .. } => {
-                        let off = base + self.dof_offsets[dof];
+                        let off = base + self.dof_layout.offset(dof);
                         x[off..off + 3].fill(0.0);
                     }
                     _ => {}
@@ -590,20 +581,17 @@ impl WaypointProblem {
         for o in 0..self.placements[i].len() {
             let (t, r) = self.sensed[o];
             let read6 = |d: usize| -> [f64; 6] {
-                let off = self.dof_offsets[d];
+                let off = self.dof_layout.offset(d);
                 let mut a = [0.0; 6];
                 a.copy_from_slice(&dofs[off..off + 6]);
                 a
             };
             let read3 = |d: usize| -> [f64; 3] {
-                let off = self.dof_offsets[d];
+                let off = self.dof_layout.offset(d);
                 [dofs[off], dofs[off + 1], dofs[off + 2]]
             };
             let surface = |s: Option<usize>, table: &FrameTable| s.map_or_else(Matrix3::identity, |f| *table.rot(f));
-            let sensed6 = || {
-                let phi = log_so3(&r);
-                [t.x, t.y, t.z, phi.x, phi.y, phi.z]
-            };
+            let sensed6 = || pose_vector(&t, &r);
             let source = match self.placements[i][o] {
                 Placement::Sensed => ObjectSource::Fixed { t, r },
                 Placement::AttachedMeasured { frame } => {
@@ -657,7 +645,7 @@ impl Problem for WaypointProblem {
                 kin: &self.kin,
                 frames: &self.tables[i],
                 dofs: &x[w * n..w * n + self.extras],
-                dof_offsets: &self.dof_offsets,
+                dof_offsets: self.dof_layout.offsets(),
                 dof_columns: &self.dof_columns,
                 qdot: &[],
                 qdot_column: None,

@@ -26,7 +26,6 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use secmpc_runtime::geom::pose_parts;
 use secmpc_runtime::kin::{FrameTable, Kinematics};
 use secmpc_runtime::program::{Geometry, Op, Program};
-use secmpc_runtime::spline::CubicSpline;
 use serde_json::{Value, json};
 
 use crate::sim::CycleRecord;
@@ -63,7 +62,6 @@ pub struct McapLogger {
     kin: Kinematics,
     table: FrameTable,
     tool: Option<usize>,
-    spline: CubicSpline,
     scene_sent: bool,
     present: Vec<bool>,
 }
@@ -149,7 +147,6 @@ impl McapLogger {
             writer: Some(handle),
             table: FrameTable::new(program.scene.frames.len(), 0),
             tool,
-            spline: CubicSpline::new(program.joints.len()),
             scene_sent: false,
             present: vec![true; program.objects.len()],
             kin,
@@ -242,17 +239,15 @@ impl McapLogger {
         let mut scratch = FrameTable::new(program.scene.frames.len(), 0);
         let waypoints: Vec<Value> = cmd.waypoints.chunks(n).map(|q| point(q, &mut scratch)).collect();
         let short: Vec<Value> = cmd.path.positions.chunks(n).map(|q| point(q, &mut scratch)).collect();
+        // The reference the controller tracks, from now to its end.
         let mut spline_points = Vec::new();
-        if !cmd.durations.is_empty() && cmd.path.positions.len() >= n && cmd.path.velocities.len() >= n {
-            let x0 = &cmd.path.positions[..n];
-            let v0 = &cmd.path.velocities[..n];
-            if self.spline.set(x0, v0, &cmd.durations, &cmd.waypoints, &cmd.waypoint_velocities).is_ok() {
-                let end = self.spline.end_time();
-                let (mut x, mut xd, mut xdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-                for k in 0..=40 {
-                    if self.spline.eval(end * f64::from(k) / 40.0, &mut x, &mut xd, &mut xdd).is_ok() {
-                        spline_points.push(point(&x, &mut scratch));
-                    }
+        let reference = &cmd.reference;
+        if reference.spline.dim() == n && reference.spline.pieces() > 0 {
+            let (from, to) = (t, (reference.start + reference.spline.end_time()).max(t));
+            let (mut x, mut xd, mut xdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+            for k in 0..=40 {
+                if reference.eval(from + (to - from) * f64::from(k) / 40.0, &mut x, &mut xd, &mut xdd).is_ok() {
+                    spline_points.push(point(&x, &mut scratch));
                 }
             }
         }

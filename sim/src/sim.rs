@@ -1,0 +1,384 @@
+//! Running a program against the built-in plant: the controller in the loop, the scenario's
+//! perturbations, and a summary. This is `secmpc run`.
+//!
+//! [`Simulation::step`] runs one cycle (default 30 ms of simulated time): the plant advances to
+//! the cycle's time, due perturbations are applied, the sensors are read, the controller runs,
+//! its events go to the plant (a gripper closes or opens) and its short path becomes the
+//! robot's reference; the returned [`CycleRecord`] shows everything (to the progress line, the
+//! MCAP log, a Python host). The run succeeds when all phases
+//! are done and the final waypoint constraints hold on the plant's *true* state (for a
+//! repeating skeleton: after the requested number of laps).
+
+use secmpc_runtime::controller::{Command, Controller, Observation, Settings, Warning};
+use secmpc_runtime::eval::{Evaluator, Kind, State};
+use secmpc_runtime::program::{Action, Pose, Program, ScenarioEvent, Trigger};
+
+use crate::plant::{Plant, PlantConfig, PlantError};
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    /// Control cycle [s]. Default 0.03.
+    pub cycle: f64,
+    /// Simulated time limit [s]. Default 60.
+    pub duration: f64,
+    /// Seed of the plant's noise and random walks.
+    pub seed: u64,
+    /// The scenario (`None` or `"none"`: no perturbation).
+    pub scenario: Option<String>,
+    /// For a repeating skeleton: how many laps make a success. Default 2.
+    pub laps: usize,
+    pub plant: PlantConfig,
+    pub controller: Settings,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            cycle: 0.03,
+            duration: 60.0,
+            seed: 0,
+            scenario: None,
+            laps: 2,
+            plant: PlantConfig::default(),
+            controller: Settings::default(),
+        }
+    }
+}
+
+/// Median, 99th percentile and maximum of the controller's cycle time [µs].
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct CycleTimes {
+    pub median: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+/// What happened in a run.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// All phases done (or the laps completed) and the final waypoint holds on the true state.
+    pub success: bool,
+    /// When it succeeded, or the simulated time at the end [s].
+    pub time_s: f64,
+    /// Phases completed (progressions).
+    pub phases: usize,
+    pub backtracks: usize,
+    pub retargets: usize,
+    /// Cycles whose waypoint problem was infeasible.
+    pub infeasible_cycles: usize,
+    /// Cycles in which the controller fell back to holding.
+    pub holding_cycles: usize,
+    pub cycles: usize,
+    /// Laps of a repeating skeleton (0 otherwise).
+    pub laps: usize,
+    /// Events emitted, in order (`close`, `open`, ...).
+    pub events: Vec<String>,
+    /// Scripted perturbations applied.
+    pub perturbations: usize,
+    /// Largest violation of the final waypoint constraints on the true state at the end,
+    /// relative to their tolerance (≤ 1: holds).
+    pub final_violation: f64,
+    /// Largest violation of the current phase's running constraints on the true state over
+    /// all cycles, relative to their tolerance θ̄ (perturbations that break them count too).
+    pub running_violation: f64,
+    pub cycle_us: CycleTimes,
+}
+
+impl Summary {
+    /// The summary without wall-clock measurements (equal across runs with the same seed).
+    pub fn deterministic(&self) -> Summary {
+        Summary { cycle_us: CycleTimes::default(), ..self.clone() }
+    }
+}
+
+/// A run that could not start or continue.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    #[error(transparent)]
+    Controller(#[from] secmpc_runtime::controller::SetupError),
+    #[error("the controller rejected an observation: {0}")]
+    Cycle(#[from] secmpc_runtime::controller::CycleError),
+    #[error(transparent)]
+    Eval(#[from] secmpc_runtime::eval::StateError),
+    #[error("no scenario `{name}` (scenarios: {known})")]
+    UnknownScenario { name: String, known: String },
+    #[error("invalid run setting: {0}")]
+    Setting(&'static str),
+}
+
+/// Everything an observer sees after a cycle.
+#[derive(Debug)]
+pub struct CycleRecord<'a> {
+    pub program: &'a Program,
+    pub plant: &'a Plant,
+    pub command: &'a Command,
+    /// Totals so far.
+    pub summary: &'a Summary,
+}
+
+/// A run of a program against the plant, one control cycle per [`Simulation::step`].
+///
+/// `secmpc run`, Monte-Carlo trials and hosts in other languages all drive this one loop:
+///
+/// ```no_run
+/// # fn demo(program: &secmpc_runtime::program::Program) -> Result<(), secmpc_sim::sim::RunError> {
+/// use secmpc_sim::sim::{RunConfig, Simulation};
+/// let mut sim = Simulation::new(program, RunConfig::default())?;
+/// while let Some(record) = sim.step()? {
+///     println!("{:.2} s: phase {}", record.command.time, record.command.phase);
+/// }
+/// println!("success: {}", sim.summary().success);
+/// # Ok(()) }
+/// ```
+#[derive(Debug)]
+pub struct Simulation {
+    program: Program,
+    config: RunConfig,
+    plant: Plant,
+    controller: Controller,
+    checks: Evaluator,
+    q: Vec<f64>,
+    qdot: Vec<f64>,
+    /// The objects as sensed this cycle, in program order.
+    sensed: Vec<Option<Pose>>,
+    /// The scenario's perturbations.
+    perturbations: Vec<ScenarioEvent>,
+    /// When each perturbation is due: time triggers at their time, phase entries once entered.
+    due: Vec<Option<f64>>,
+    fired: Vec<bool>,
+    /// Which program phases have been entered.
+    entered: Vec<bool>,
+    summary: Summary,
+    /// The controller's cycle times so far [µs].
+    cycle_us: Vec<f64>,
+    /// Cycles run so far, and the most the duration allows.
+    cycles: usize,
+    max_cycles: usize,
+    finished: bool,
+}
+
+impl Simulation {
+    /// Sets up the plant, the controller and the scenario.
+    ///
+    /// # Errors
+    /// Invalid settings, an unknown scenario, or a plant/controller that cannot be built.
+    pub fn new(program: &Program, config: RunConfig) -> Result<Self, RunError> {
+        if !(config.cycle > 0.0 && config.cycle.is_finite() && config.duration > 0.0 && config.duration.is_finite()) {
+            return Err(RunError::Setting("cycle and duration must be positive"));
+        }
+        if config.duration / config.cycle > MAX_CYCLES {
+            return Err(RunError::Setting("duration / cycle exceeds 10⁷ cycles"));
+        }
+        let perturbations = match config.scenario.as_deref() {
+            None | Some("none") => Vec::new(),
+            Some(name) => match program.scenarios.iter().find(|s| s.name == name) {
+                Some(s) => s.events.clone(),
+                None => {
+                    let mut known: Vec<&str> = vec!["none"];
+                    known.extend(program.scenarios.iter().map(|s| s.name.as_str()));
+                    return Err(RunError::UnknownScenario { name: name.to_string(), known: known.join(", ") });
+                }
+            },
+        };
+        let plant = Plant::new(program, config.plant.clone(), config.seed)?;
+        let controller = Controller::new(program, config.controller.clone())?;
+        let n = program.joints.len();
+        Ok(Self {
+            checks: Evaluator::new(program)?,
+            q: vec![0.0; n],
+            qdot: vec![0.0; n],
+            sensed: vec![None; program.objects.len()],
+            due: perturbations
+                .iter()
+                .map(|e| if let Trigger::Time { t } = e.trigger { Some(t) } else { None })
+                .collect(),
+            fired: vec![false; perturbations.len()],
+            entered: vec![false; program.phases.len()],
+            perturbations,
+            summary: Summary::default(),
+            cycle_us: Vec::new(),
+            cycles: 0,
+            max_cycles: (config.duration / config.cycle).ceil() as usize + 1,
+            finished: false,
+            program: program.clone(),
+            plant,
+            controller,
+            config,
+        })
+    }
+
+    /// Runs one control cycle: the plant advances to the cycle's time (from the second cycle
+    /// on), due perturbations are applied, the sensors are read, the controller runs, its
+    /// events go to the plant and its short path becomes the robot's reference; success is
+    /// judged on the true state. Returns what happened, or `None` once the run has ended (it
+    /// succeeded, or the duration ran out).
+    ///
+    /// # Errors
+    /// The controller rejected an observation, or the true state cannot be evaluated.
+    pub fn step(&mut self) -> Result<Option<CycleRecord<'_>>, RunError> {
+        if self.finished {
+            return Ok(None);
+        }
+        if self.cycles > 0 {
+            self.plant.advance(self.config.cycle);
+        }
+        let t = self.plant.time();
+        for (k, e) in self.perturbations.iter().enumerate() {
+            if !self.fired[k] && self.due[k].is_some_and(|d| t + 1e-9 >= d) {
+                apply(&mut self.plant, &e.action);
+                self.fired[k] = true;
+                self.summary.perturbations += 1;
+            }
+        }
+        self.plant.sense(&mut self.q, &mut self.qdot, &mut self.sensed);
+        let obs = Observation { time: t, q: &self.q, qdot: &self.qdot, objects: &self.sensed };
+        let cmd = self.controller.cycle(&obs)?;
+        self.cycles += 1;
+        let summary = &mut self.summary;
+        summary.cycles += 1;
+        self.cycle_us.push(cmd.stats.time.as_secs_f64() * 1e6);
+        summary.phases += cmd.progressed;
+        summary.backtracks += cmd.backtracks;
+        summary.retargets += cmd.retargets;
+        summary.infeasible_cycles +=
+            usize::from(cmd.warnings.iter().any(|w| matches!(w, Warning::WaypointInfeasible { .. })));
+        summary.holding_cycles += usize::from(cmd.holding);
+        for e in &cmd.events {
+            let ev = &self.program.phases[e.phase].events[e.event];
+            self.plant.event(&ev.name, &ev.frames);
+            summary.events.push(ev.name.clone());
+        }
+        if !self.entered[cmd.phase] {
+            self.entered[cmd.phase] = true;
+            for (k, e) in self.perturbations.iter().enumerate() {
+                if let Trigger::Enter { phase, delay } = e.trigger
+                    && phase == cmd.phase
+                    && self.due[k].is_none()
+                {
+                    self.due[k] = Some(t + delay);
+                }
+            }
+        }
+        let running = violation(&self.program, &mut self.checks, &self.plant, &cmd.dofs, cmd.phase, Kind::Running)?;
+        summary.running_violation = summary.running_violation.max(running);
+        self.plant.command(&cmd.path);
+        let mut success = false;
+        if let Some(repeat_from) = self.program.repeat_from {
+            // Laps from how far the sequence has got, so phases repeated after a backtrack
+            // do not count twice.
+            let lap_len = (self.program.phases.len() - repeat_from).max(1);
+            summary.laps = cmd.phase_index.saturating_sub(repeat_from) / lap_len;
+            success = summary.laps >= self.config.laps;
+        } else if cmd.done {
+            let v = final_violation(&self.program, &mut self.checks, &self.plant, &cmd.dofs)?;
+            summary.final_violation = v;
+            success = v <= 1.0;
+        }
+        summary.time_s = t;
+        summary.success = success;
+        if success || self.cycles >= self.max_cycles {
+            self.finished = true;
+            if !success && self.program.repeat_from.is_none() {
+                summary.final_violation = final_violation(&self.program, &mut self.checks, &self.plant, &cmd.dofs)?;
+            }
+        }
+        Ok(Some(CycleRecord { program: &self.program, plant: &self.plant, command: cmd, summary: &self.summary }))
+    }
+
+    /// Whether the run has ended.
+    pub fn is_finished(&self) -> bool {
+        self.finished
+    }
+
+    /// The totals so far, with the controller's cycle-time statistics.
+    pub fn summary(&self) -> Summary {
+        let mut sorted = self.cycle_us.clone();
+        sorted.sort_by(f64::total_cmp);
+        let pick =
+            |p: f64| sorted.get(((sorted.len().saturating_sub(1)) as f64 * p).round() as usize).copied().unwrap_or(0.0);
+        let cycle_us = CycleTimes { median: pick(0.5), p99: pick(0.99), max: sorted.last().copied().unwrap_or(0.0) };
+        Summary { cycle_us, ..self.summary.clone() }
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// The program being run.
+    pub fn program(&self) -> &Program {
+        &self.program
+    }
+}
+
+/// The most cycles one run may take (a guard against absurd durations).
+const MAX_CYCLES: f64 = 1e7;
+
+/// Runs `program` to the end, calling `observe` after every cycle.
+///
+/// # Errors
+/// As [`Simulation::new`] and [`Simulation::step`].
+pub fn run(
+    program: &Program,
+    config: &RunConfig,
+    mut observe: impl FnMut(&CycleRecord<'_>),
+) -> Result<Summary, RunError> {
+    let mut sim = Simulation::new(program, config.clone())?;
+    while let Some(record) = sim.step()? {
+        observe(&record);
+    }
+    Ok(sim.summary())
+}
+
+/// Applies a scripted perturbation.
+fn apply(plant: &mut Plant, action: &Action) {
+    match action {
+        Action::Move { object, pose } => plant.move_object(*object, pose),
+        Action::Shift { object, by, yaw } => {
+            let p = plant.object_poses()[*object];
+            let (t, r) = secmpc_runtime::geom::pose_parts(&p);
+            let moved = secmpc_runtime::geom::pose_from_parts(
+                &(t + nalgebra::Vector3::from(*by)),
+                &(secmpc_runtime::geom::rot_z(*yaw) * r),
+            );
+            plant.move_object(*object, &moved);
+        }
+        Action::Remove { object } => plant.set_present(*object, false),
+        Action::Restore { object, pose } => {
+            plant.set_present(*object, true);
+            plant.move_object(*object, pose);
+        }
+        Action::Shove { velocity } => plant.shove(velocity),
+        Action::Hold { duration } => plant.hold(*duration),
+        Action::Wander { object, sigma, duration } => plant.wander(*object, *sigma, *duration),
+    }
+}
+
+/// The largest violation of the last phase's waypoint constraints on the plant's true state,
+/// relative to each constraint's tolerance (≤ 1: holds).
+fn final_violation(program: &Program, checks: &mut Evaluator, plant: &Plant, dofs: &[f64]) -> Result<f64, RunError> {
+    violation(program, checks, plant, dofs, program.phases.len() - 1, Kind::Waypoint)
+}
+
+/// The largest violation of one phase's waypoint or running constraints on the plant's true
+/// state, relative to the tolerances.
+fn violation(
+    program: &Program,
+    checks: &mut Evaluator,
+    plant: &Plant,
+    dofs: &[f64],
+    phase: usize,
+    kind: Kind,
+) -> Result<f64, RunError> {
+    let (q, qdot) = plant.joints();
+    checks.set_state(&State { q, qdot, dofs, objects: plant.object_poses() }, Some(phase))?;
+    Ok(checks.worst_violation(program, phase, kind).relative)
+}
