@@ -7,8 +7,8 @@
 
 use std::time::{Duration, Instant};
 
-use secmpc::runtime::controller::{Controller, Observation, Settings};
-use secmpc::runtime::program::Pose;
+use secmpc::runtime::controller::Settings;
+use secmpc::sim::tracking::PerfectTracking;
 
 fn percentile(sorted: &[Duration], p: f64) -> Duration {
     sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
@@ -16,21 +16,16 @@ fn percentile(sorted: &[Duration], p: f64) -> Duration {
 
 fn measure(file: &str, cycle: f64, count: usize) -> (Vec<Duration>, usize) {
     let program = secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}"));
-    let objects: Vec<Option<Pose>> = program.objects.iter().map(|o| Some(o.initial_pose)).collect();
     let mut times = Vec::with_capacity(count);
     let mut runs = 0;
     while times.len() < count {
-        let mut controller = Controller::new(&program, Settings::default()).expect("controller");
-        let mut q: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
-        let mut qdot = vec![0.0; q.len()];
+        let mut host = PerfectTracking::new(&program, Settings::default()).expect("controller");
         runs += 1;
-        for k in 0..1000 {
-            let time = k as f64 * cycle;
+        for _ in 0..1000 {
             let start = Instant::now();
-            let cmd = controller.cycle(&Observation { time, q: &q, qdot: &qdot, objects: &objects }).expect("cycle");
+            let done = host.cycle().expect("cycle").done;
             times.push(start.elapsed());
-            let done = cmd.done;
-            cmd.sample(time + cycle, &mut q, &mut qdot);
+            host.follow(cycle, 1, |_, _, _| {});
             if done || times.len() >= count {
                 break;
             }

@@ -28,7 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         for e in &cmd.events {
             let ev = &program.phases[e.phase].events[e.event];
-            println!("{time:6.2} s  event {}", ev.name);
+            println!("{time:6.2} s  event {}", ev.kind.name());
         }
         if cmd.done {
             println!("{time:6.2} s  done");

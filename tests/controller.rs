@@ -5,7 +5,7 @@ use std::path::Path;
 
 use secmpc::runtime::controller::{Command, Controller, CycleError, Observation, Settings, Warning};
 use secmpc::runtime::kin::{FrameTable, Kinematics};
-use secmpc::runtime::program::{Pose, Program};
+use secmpc::runtime::program::{EventKind, Pose, Program};
 use secmpc::sim::tracking::PerfectTracking;
 
 fn compile_text(name: &str, text: &str) -> Program {
@@ -369,7 +369,7 @@ fn events_fire_on_reaching_the_waypoint_and_pick_and_place_completes() {
         kin.update_robot(&sim.q, &mut table);
         let p = *table.pos(tcp);
         for e in &c.events {
-            let name = sim.program.phases[e.phase].events[e.event].name.clone();
+            let name = sim.program.phases[e.phase].events[e.event].kind.name().to_string();
             if name == "close" {
                 held = Some(nalgebra::Vector3::from(sim.pose(red).translation) - p);
             } else if name == "open" {
@@ -459,4 +459,18 @@ fn a_waypoint_passed_between_two_cycles_counts() {
     let mut sim = Sim::with_settings(compile("examples/point2d.seq"), 0.1, settings);
     let commands = sim.run(20.0);
     assert!(commands.iter().map(|c| c.retargets).sum::<usize>() >= 1, "no re-target without the passage check");
+}
+
+#[test]
+fn a_host_defined_event_reaches_the_host_typed() {
+    // `beep` is declared by the program; the controller emits it typed, by its declared name,
+    // when the phase's waypoint is reached, and the built-in kinds stay distinct.
+    let mut sim = Sim::new(compile("tests/diagnostics/host-event.seq"), 0.03);
+    let cmds = sim.run(20.0);
+    assert!(cmds.last().is_some_and(|c| c.done), "not done");
+    let kinds: Vec<EventKind> = cmds
+        .iter()
+        .flat_map(|c| c.events.iter().map(|e| sim.program.phases[e.phase].events[e.event].kind.clone()))
+        .collect();
+    assert_eq!(kinds, [EventKind::Host { name: "beep".into() }]);
 }

@@ -91,7 +91,7 @@ fn short_path_jacobians_match_finite_differences() {
             let n = home.len();
             let steps = p.steps();
             let reference: Vec<f64> = (0..steps * n).map(|i| home[i % n] + 0.01 * i as f64 / n as f64).collect();
-            let active: Vec<usize> = (0..steps).map(|s| s * 3 / steps).collect();
+            let active: Vec<Option<usize>> = (0..steps).map(|s| Some(s * 3 / steps)).collect();
             let v0 = vec![0.1; n];
             p.set_inputs(&ShortPathInputs {
                 q0: &home,

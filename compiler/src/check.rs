@@ -11,9 +11,9 @@ use std::path::PathBuf;
 
 use secmpc_dsl::ast::{self, Call, ClauseKind, ItemKind};
 use secmpc_dsl::diag::did_you_mean;
-use secmpc_dsl::{Diagnostic, FileId, SourceMap, Span};
+use secmpc_dsl::{Diagnostic, FileId, Span};
 use secmpc_runtime::geom::matrix_to_quat;
-use secmpc_runtime::program::{Geometry, Joint, JointKind, OptionError, Options, Pose, RobotModel, Shape};
+use secmpc_runtime::program::{EventKind, Geometry, Joint, JointKind, OptionError, Options, Pose, RobotModel, Shape};
 
 use crate::load::Loader;
 use crate::typed::{Checked, FrameIr, ObjectIr, RobotIr, TExpr, TKind, Ty};
@@ -59,24 +59,27 @@ pub struct Scope {
     pub names: HashMap<String, (Binding, Span)>,
 }
 
-/// The checker: scene, DOFs, phases being built, and the diagnostics found.
+/// The context of the resolve and expand passes: the sources, the program being built
+/// (scene, DOFs, phases), the globals and local scopes, and the diagnostics found.
 pub struct Checker<'a> {
-    pub sources: &'a SourceMap,
-    pub loader: &'a Loader,
-    pub dirs: &'a HashMap<FileId, PathBuf>,
-    pub diags: Vec<Diagnostic>,
-    pub out: Checked,
+    pub(crate) loader: &'a Loader,
+    pub(crate) dirs: &'a HashMap<FileId, PathBuf>,
+    pub(crate) diags: Vec<Diagnostic>,
+    pub(crate) out: Checked,
     globals: HashMap<String, Global<'a>>,
     /// Global names in declaration order (for resolving everything and for hints).
     global_order: Vec<String>,
     /// Macro definitions, by index.
-    pub macros: Vec<(&'a ast::MacroDef, Span)>,
+    pub(crate) macros: Vec<(&'a ast::MacroDef, Span)>,
     /// Local scopes, innermost last.
-    pub scopes: Vec<Scope>,
+    pub(crate) scopes: Vec<Scope>,
     /// The skeleton (root file only) and its span.
-    pub skeleton: Option<&'a ast::Block>,
-    pub scenarios: Vec<&'a ast::Scenario>,
+    pub(crate) skeleton: Option<&'a ast::Block>,
+    pub(crate) scenarios: Vec<&'a ast::Scenario>,
     options: Vec<&'a ast::OptionEntry>,
+    /// Host-defined event kinds (`event NAME(...)`), their own namespace beside the
+    /// built-in `close` and `open`.
+    pub(crate) events: HashMap<String, &'a ast::EventDecl>,
 }
 
 impl std::fmt::Debug for Checker<'_> {
@@ -87,15 +90,13 @@ impl std::fmt::Debug for Checker<'_> {
 
 impl<'a> Checker<'a> {
     /// Registers the top-level items of all files (root last).
-    pub fn new(
-        sources: &'a SourceMap,
+    pub(crate) fn new(
         loader: &'a Loader,
         dirs: &'a HashMap<FileId, PathBuf>,
         files: &'a [(FileId, ast::File)],
         root: Option<FileId>,
     ) -> Self {
         let mut c = Checker {
-            sources,
             loader,
             dirs,
             diags: Vec::new(),
@@ -107,6 +108,7 @@ impl<'a> Checker<'a> {
             skeleton: None,
             scenarios: Vec::new(),
             options: Vec::new(),
+            events: HashMap::new(),
         };
         c.out.scene.frames.push(FrameIr {
             name: "world".into(),
@@ -161,6 +163,10 @@ impl<'a> Checker<'a> {
                 self.options.extend(entries.iter());
                 return;
             }
+            ItemKind::Event(e) => {
+                self.register_event(e);
+                return;
+            }
             ItemKind::Import(_) => return,
         };
         if name.name == "world" || name.name == "pi" {
@@ -193,9 +199,96 @@ impl<'a> Checker<'a> {
         self.globals.insert(name.name.clone(), Global { kind, item, file, span: name.span, state: State::Unresolved });
     }
 
+    /// Records a host-defined event kind: a new name whose parameters are all frames.
+    fn register_event(&mut self, e: &'a ast::EventDecl) {
+        let name = &e.name;
+        if EventKind::built_in(&name.name).is_some() {
+            self.diags.push(
+                Diagnostic::error(
+                    "duplicate-name",
+                    format!("`{}` is a built-in event", name.name),
+                    name.span,
+                    "cannot be redeclared",
+                )
+                .with_help("`close(gripper)` and `open(gripper)` are built in; give a host event another name"),
+            );
+            return;
+        }
+        if let Some(prev) = self.events.get(&name.name) {
+            self.diags.push(
+                Diagnostic::error(
+                    "duplicate-name",
+                    format!("event `{}` is declared twice", name.name),
+                    name.span,
+                    "second declaration",
+                )
+                .with_label(prev.name.span, "first declared here"),
+            );
+            return;
+        }
+        for p in &e.params {
+            if p.ty.as_ref().is_none_or(|t| t.name != "frame") || p.default.is_some() {
+                self.diags.push(
+                    Diagnostic::error(
+                        "bad-event-parameter",
+                        format!("parameter `{}` of event `{}` is not a frame", p.name.name, name.name),
+                        p.span,
+                        "events name frames",
+                    )
+                    .with_help(format!("write `{}: frame`, without a default", p.name.name)),
+                );
+            }
+        }
+        self.events.insert(name.name.clone(), e);
+    }
+
+    /// The kind of an `emit`: built in or declared, with the right number of frames.
+    pub fn event_kind(&mut self, e: &ast::Emit) -> Option<EventKind> {
+        let (kind, params) = match EventKind::built_in(&e.name.name) {
+            Some(kind) => (kind, vec!["gripper".to_string()]),
+            None => match self.events.get(&e.name.name) {
+                Some(decl) => (
+                    EventKind::Host { name: e.name.name.clone() },
+                    decl.params.iter().map(|p| p.name.name.clone()).collect(),
+                ),
+                None => {
+                    let mut d = Diagnostic::error(
+                        "unknown-event",
+                        format!("unknown event `{}`", e.name.name),
+                        e.name.span,
+                        "not an event kind",
+                    );
+                    let known = EventKind::BUILT_IN.iter().copied().chain(self.events.keys().map(String::as_str));
+                    d = match did_you_mean(&e.name.name, known) {
+                        Some(s) => d.with_help(format!("did you mean `{s}`?")),
+                        None => d.with_help(format!(
+                            "events are `close(gripper)`, `open(gripper)`, or declared: `event {}(source: frame)`",
+                            e.name.name
+                        )),
+                    };
+                    self.diags.push(d);
+                    return None;
+                }
+            },
+        };
+        if e.args.len() != params.len() {
+            self.diags.push(
+                Diagnostic::error(
+                    "event-arity",
+                    format!("event `{}` names {} frame(s), got {}", e.name.name, params.len(), e.args.len()),
+                    e.name.span,
+                    "wrong number of frames",
+                )
+                .with_help(format!("write `emit {}({})`", e.name.name, params.join(", "))),
+            );
+            return None;
+        }
+        Some(kind)
+    }
+
     /// Resolves every global (so errors in unused declarations are reported too) and reads the
     /// options.
-    pub fn resolve_all(&mut self) {
+    pub(crate) fn resolve_all(&mut self) {
         let mut macro_index = 0;
         for name in self.global_order.clone() {
             if self.globals.get(&name).is_some_and(|g| g.kind == GlobalKind::Macro) {

@@ -13,10 +13,11 @@ use secmpc_dsl::Diagnostic;
 use secmpc_dsl::ast::{self, CmpOp, ConstraintOpt, ModeKind, PhaseStmtKind, StmtKind};
 use secmpc_dsl::diag::did_you_mean;
 use secmpc_dsl::span::Span;
-use secmpc_runtime::program::{DofKind, Mode, Op, mode_timeline};
+use secmpc_runtime::program::{DofKind, Mode, Op};
 
 use crate::check::{Binding, Checker, Scope};
-use crate::typed::{ConstraintIr, CostIr, DofIr, PhaseIr, TExpr, TKind, Ty};
+use crate::resolve::Resolved;
+use crate::typed::{Checked, ConstraintIr, CostIr, DofIr, PhaseIr, TExpr, TKind, Ty};
 
 /// The deepest macro call nesting accepted.
 const MAX_CALL_DEPTH: usize = 32;
@@ -59,9 +60,19 @@ pub struct ExpandState {
     in_forever: bool,
 }
 
+/// Expands the skeleton of a resolved program into typed phases (macro calls, DOFs, running
+/// blocks, modes, events, restarts, repeats) and checks its scenarios; returns the typed
+/// program with every diagnostic so far.
+pub fn expand(resolved: Resolved<'_>) -> (Checked, Vec<Diagnostic>) {
+    let mut checker = resolved.checker;
+    checker.expand_skeleton();
+    checker.check_scenarios();
+    (checker.out, checker.diags)
+}
+
 impl Checker<'_> {
     /// Validates macro parameter types once, at their definitions.
-    pub fn check_macro_defs(&mut self) {
+    pub(crate) fn check_macro_defs(&mut self) {
         for (m, _) in self.macros.clone() {
             for p in &m.params {
                 if let Some(t) = &p.ty
@@ -91,7 +102,7 @@ impl Checker<'_> {
     }
 
     /// Expands the skeleton into phases.
-    pub fn expand_skeleton(&mut self) {
+    fn expand_skeleton(&mut self) {
         let Some(skeleton) = self.skeleton else { return };
         let mut st = ExpandState::default();
         st.expansions.push(Expansion::default());
@@ -99,8 +110,6 @@ impl Checker<'_> {
         self.block(&mut st, &skeleton.stmts, String::new(), String::new(), 0, true);
         self.scopes.clear();
         self.resolve_restarts(&st);
-        self.check_phases();
-        self.check_unused_dofs();
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -301,7 +310,7 @@ impl Checker<'_> {
                 ));
                 return None;
             }
-            if uses_dof(&t) {
+            if t.reads_dof() {
                 self.diags.push(Diagnostic::error(
                     "invalid-init",
                     "a dof's initial value cannot use other dofs",
@@ -413,9 +422,10 @@ impl Checker<'_> {
                     }
                 }
                 PhaseStmtKind::Emit(e) => {
+                    let kind = self.event_kind(e);
                     let frames: Vec<usize> = e.args.iter().filter_map(|a| self.frame_path(a)).collect();
-                    if frames.len() == e.args.len() {
-                        phase.events.push((e.name.name.clone(), frames));
+                    if let Some(kind) = kind.filter(|_| frames.len() == e.args.len()) {
+                        phase.events.push((kind, frames));
                     }
                 }
                 PhaseStmtKind::Restart(target) => {
@@ -863,132 +873,6 @@ impl Checker<'_> {
             }
         }
     }
-
-    /// Constraints that no decision variable can change, given the modes in force.
-    fn check_phases(&mut self) {
-        let objects = self.out.scene.objects.len();
-        let timeline = mode_timeline(objects, self.out.phases.iter().map(|p| p.modes.iter().map(|&(o, m, _)| (o, m))));
-        let mut reported: Vec<Span> = Vec::new();
-        for k in 0..self.out.phases.len() {
-            let before = |o: usize| k.checked_sub(1).and_then(|j| timeline[j][o].mode);
-            for &(o, m, span) in &self.out.phases[k].modes.clone() {
-                if matches!(m, Mode::Sliding { .. }) && matches!(before(o), Some(Mode::Attached { .. })) {
-                    let name = self.out.scene.objects[o].name.clone();
-                    self.diags.push(
-                        Diagnostic::error(
-                            "slide-while-attached",
-                            format!("`{name}` cannot start sliding while it is attached"),
-                            span,
-                            "still attached",
-                        )
-                        .with_help(format!("release it first: `mode {name} released` in an earlier phase")),
-                    );
-                }
-            }
-            // Whether decision variables move each object at this phase.
-            let modes: Vec<bool> = (0..objects)
-                .map(|o| {
-                    let state = timeline[k][o];
-                    let previous = state.since.and_then(|s| s.checked_sub(1)).and_then(|s| timeline[s][o].mode);
-                    state.moved_by_decisions(previous)
-                })
-                .collect();
-            let phase = &self.out.phases[k];
-            let mut bad: Vec<(Span, String, &'static str)> = Vec::new();
-            for (c, kind) in
-                phase.waypoint.iter().map(|c| (c, "waypoint")).chain(phase.running.iter().map(|c| (c, "running")))
-            {
-                if !self.moves(&c.lhs, &modes) && !self.moves(&c.rhs, &modes) {
-                    bad.push((c.span, c.name.clone(), kind));
-                }
-            }
-            for c in &phase.costs {
-                if !self.moves(&c.expr, &modes) {
-                    bad.push((c.span, c.name.clone(), "cost"));
-                }
-            }
-            for (span, name, kind) in bad {
-                if reported.contains(&span) {
-                    continue;
-                }
-                reported.push(span);
-                let phase_name = self.out.phases[k].name.clone();
-                self.diags.push(
-                    Diagnostic::error(
-                        "no-decision-variable",
-                        format!("{kind} `{name}` of phase `{phase_name}` cannot be influenced by the controller"),
-                        span,
-                        "depends on no robot joint, dof or moving object",
-                    )
-                    .with_help("it only involves constants and sensed objects; name a robot frame, a dof, or an object that is attached or sliding"),
-                );
-            }
-        }
-    }
-
-    /// Whether an expression depends on a decision variable, given which objects decisions move.
-    fn moves(&self, e: &TExpr, moving: &[bool]) -> bool {
-        let scene = &self.out.scene;
-        let frame_moves = |f: usize| scene.driven_by_joints(f) || scene.object_of(f).is_some_and(|o| moving[o]);
-        let mut any = false;
-        e.walk(&mut |n| {
-            if let TKind::Node(op, _) = &n.kind {
-                any |= match *op {
-                    Op::FramePos { frame }
-                    | Op::FrameRot { frame }
-                    | Op::FramePose { frame }
-                    | Op::FrameVel { frame } => frame_moves(frame),
-                    Op::Distance { a, b } => frame_moves(a) || frame_moves(b),
-                    Op::Dof { .. } => true,
-                    _ => false,
-                };
-            }
-        });
-        any
-    }
-
-    fn check_unused_dofs(&mut self) {
-        let mut used = vec![false; self.out.dofs.len()];
-        let mut mark = |e: &TExpr| {
-            e.walk(&mut |n| {
-                if let TKind::Node(Op::Dof { dof }, _) = &n.kind
-                    && let Some(u) = used.get_mut(*dof)
-                {
-                    *u = true;
-                }
-            });
-        };
-        for p in &self.out.phases {
-            for c in p.waypoint.iter().chain(&p.running) {
-                mark(&c.lhs);
-                mark(&c.rhs);
-            }
-            for c in &p.costs {
-                mark(&c.expr);
-            }
-        }
-        for (i, u) in used.iter().enumerate() {
-            if !u {
-                let d = &self.out.dofs[i];
-                self.diags.push(
-                    Diagnostic::warning(
-                        "unused-dof",
-                        format!("dof `{}` is not used by any constraint", d.name),
-                        d.span,
-                        "never used",
-                    )
-                    .with_help("remove it, or use it in a waypoint or running constraint"),
-                );
-            }
-        }
-    }
-}
-
-/// Whether an expression reads a DOF.
-fn uses_dof(e: &TExpr) -> bool {
-    let mut any = false;
-    e.walk(&mut |n| any |= matches!(n.kind, TKind::Node(Op::Dof { .. }, _)));
-    any
 }
 
 /// The parameter types of macros.

@@ -2,10 +2,14 @@
 //!
 //! | stage | module | input → output |
 //! |---|---|---|
-//! | load | [`load`] | root path → parsed files (imports resolved, cycles reported) |
-//! | resolve | [`check`] | files → scene (robots, frames, objects), globals, options |
-//! | expand | [`expand`], [`scenario`] | skeleton → phases with typed constraints ([`typed`]) |
-//! | lower | [`lower`] | typed program → [`Program`] |
+//! | load | [`load::load`] | root path → parsed files (imports resolved, cycles reported) |
+//! | resolve | [`resolve::resolve`] | files → [`resolve::Resolved`]: scene (robots, frames, objects), globals, macros, event kinds, options |
+//! | expand | [`expand::expand`] | resolved → typed phases ([`typed::Checked`]), scenarios checked |
+//! | check sequence | [`sequence::check_sequence`] | typed phases → diagnostics needing the whole sequence |
+//! | lower | [`lower::lower`] | typed program → [`Program`] |
+//!
+//! [`check::Checker`] is the context the resolve and expand passes share (diagnostics, scopes,
+//! the program being built); [`expr`] types expressions for both.
 //!
 //! Every stage reports problems as [`Diagnostic`]s and keeps going, so one run shows all of
 //! them; lowering runs only when there are no errors.
@@ -15,7 +19,9 @@ pub mod expand;
 pub mod expr;
 pub mod load;
 pub mod lower;
+pub mod resolve;
 pub mod scenario;
+pub mod sequence;
 pub mod typed;
 pub mod urdf;
 
@@ -71,13 +77,10 @@ pub fn compile(root: &Path, loader: &Loader) -> Compilation {
         out.diagnostics = finish(diags);
         return out;
     }
-    let mut checker = check::Checker::new(&out.sources, loader, &loaded.dirs, &out.files, loaded.root);
-    checker.check_macro_defs();
-    checker.resolve_all();
-    checker.expand_skeleton();
-    checker.check_scenarios();
-    diags.append(&mut checker.diags);
-    let checked = checker.out;
+    let resolved = resolve::resolve(loader, &loaded.dirs, &out.files, loaded.root);
+    let (checked, mut found) = expand::expand(resolved);
+    diags.append(&mut found);
+    diags.extend(sequence::check_sequence(&checked));
     if !diags.iter().any(Diagnostic::is_error) {
         let program = lower::lower(&checked, &out.sources, &root.display().to_string());
         match program.validate() {

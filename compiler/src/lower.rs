@@ -70,7 +70,7 @@ pub fn lower(c: &Checked, sources: &SourceMap, root: &str) -> Program {
                 .map(|k| Cost { name: k.name.clone(), at: loc(k.span), graph: graph_of(&k.expr), weight: k.weight })
                 .collect(),
             modes: p.modes.iter().map(|(o, m, _)| ModeChange { object: *o, mode: *m }).collect(),
-            events: p.events.iter().map(|(n, f)| Event { name: n.clone(), frames: f.clone() }).collect(),
+            events: p.events.iter().map(|(k, f)| Event { kind: k.clone(), frames: f.clone() }).collect(),
             restart: p.restart,
         })
         .collect();

@@ -24,7 +24,7 @@ const ACTIONS: &[&str] = &["move", "shift", "remove", "restore", "shove", "hold"
 
 impl Checker<'_> {
     /// Checks every scenario block (after the skeleton, so phases can be named).
-    pub fn check_scenarios(&mut self) {
+    pub(crate) fn check_scenarios(&mut self) {
         let mut seen: Vec<(String, secmpc_dsl::Span)> = Vec::new();
         for s in self.scenarios.clone() {
             if let Some((_, prev)) = seen.iter().find(|(n, _)| *n == s.name.name) {

@@ -5,7 +5,9 @@ use std::fmt::{self, Write as _};
 
 use secmpc_dsl::Span;
 use secmpc_dsl::ast::CmpOp;
-use secmpc_runtime::program::{DofKind, Joint, Mode, Op, Options, Pose, RobotModel, Shape, Trigger, ValueType};
+use secmpc_runtime::program::{
+    DofKind, EventKind, Joint, Mode, Op, Options, Pose, RobotModel, Shape, Trigger, ValueType,
+};
 
 /// The type of an expression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,6 +90,13 @@ pub enum TKind {
 }
 
 impl TExpr {
+    /// Whether the expression reads a DOF.
+    pub fn reads_dof(&self) -> bool {
+        let mut any = false;
+        self.walk(&mut |n| any |= matches!(n.kind, TKind::Node(Op::Dof { .. }, _)));
+        any
+    }
+
     /// An error placeholder.
     pub fn error(span: Span) -> TExpr {
         TExpr { kind: TKind::Error, ty: Ty::Error, span }
@@ -225,7 +234,7 @@ pub struct PhaseIr {
     pub running: Vec<ConstraintIr>,
     pub costs: Vec<CostIr>,
     pub modes: Vec<(usize, Mode, Span)>,
-    pub events: Vec<(String, Vec<usize>)>,
+    pub events: Vec<(EventKind, Vec<usize>)>,
     pub restart: Option<usize>,
 }
 
@@ -286,7 +295,7 @@ impl Checked {
             }
             for (e, fs) in &p.events {
                 let names: Vec<String> = fs.iter().map(|f| frame(*f)).collect();
-                let _ = writeln!(s, "    emit {e}({})", names.join(", "));
+                let _ = writeln!(s, "    emit {}({})", e.name(), names.join(", "));
             }
             if let Some(r) = p.restart {
                 let _ = writeln!(s, "    restart {}", self.phases[r].name);

@@ -64,6 +64,7 @@ pub enum ItemKind {
     Frame(FrameDecl),
     Object(ObjectDecl),
     Macro(MacroDef),
+    Event(EventDecl),
     Skeleton(Block),
     Scenario(Scenario),
     Let(Let),
@@ -142,6 +143,13 @@ pub struct MacroDef {
     pub name: Ident,
     pub params: Vec<Param>,
     pub body: Block,
+}
+
+/// `event beep(source: frame)`: a host-defined event kind and the frames it names.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EventDecl {
+    pub name: Ident,
+    pub params: Vec<Param>,
 }
 
 /// A macro parameter: a type, a default, or both.

@@ -207,6 +207,10 @@ impl Printer<'_> {
                 self.line(&format!("frame {} on {}{}", f.name.name, f.parent.dotted(), clauses(&f.clauses)));
             }
             ItemKind::Object(o) => self.line(&format!("object {}{}", o.name.name, clauses(&o.clauses))),
+            ItemKind::Event(e) => {
+                let params: Vec<String> = e.params.iter().map(param).collect();
+                self.line(&format!("event {}({})", e.name.name, params.join(", ")));
+            }
             ItemKind::Macro(m) => {
                 let params: Vec<String> = m.params.iter().map(param).collect();
                 let head = format!("macro {}({})", m.name.name, params.join(", "));

@@ -200,6 +200,7 @@ fn describe(rule: Rule) -> Option<&'static str> {
         Rule::frame_decl | Rule::kw_frame => "`frame`",
         Rule::object_decl | Rule::kw_object => "`object`",
         Rule::macro_def | Rule::kw_macro => "`macro`",
+        Rule::event_decl | Rule::kw_event => "`event`",
         Rule::skeleton | Rule::kw_skeleton => "`skeleton`",
         Rule::scenario | Rule::kw_scenario => "`scenario`",
         Rule::dof_decl | Rule::kw_dof => "`dof`",
@@ -267,6 +268,7 @@ fn is_token(rule: Rule) -> bool {
             | Rule::EOI
             | Rule::kw_import
             | Rule::kw_options
+            | Rule::kw_event
             | Rule::kw_robot
             | Rule::kw_frame
             | Rule::kw_object
@@ -374,6 +376,12 @@ impl Builder {
                 let name = self.ident(next(&mut it));
                 let clauses = it.map(|c| self.clause(c)).collect();
                 ItemKind::Object(ObjectDecl { name, clauses })
+            }
+            Rule::event_decl => {
+                let mut it = kids(pair);
+                let name = self.ident(next(&mut it));
+                let params = it.map(|p| self.param(p)).collect();
+                ItemKind::Event(EventDecl { name, params })
             }
             Rule::macro_def => {
                 let mut it = kids(pair).peekable();

@@ -14,7 +14,7 @@ use crate::distance::Shapes;
 use crate::feature::{EvalContext, Tape, TapeWork, TooManyArgs};
 use crate::geom::{pose_parts, pose_vector, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource};
-use crate::program::{ConstraintKind, DofLayout, Mode, ModeState, Pose, Program, mode_timeline};
+use crate::program::{Constraint, ConstraintKind, DofLayout, Mode, ModeState, Pose, Program, mode_timeline};
 
 /// A constraint prepared for evaluation.
 #[derive(Debug, Clone)]
@@ -28,6 +28,30 @@ struct Prepared {
 pub enum Kind {
     Waypoint,
     Running,
+}
+
+/// One constraint of the program: entry `index` of the `kind` list of program phase `phase`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConstraintRef {
+    pub phase: usize,
+    pub kind: Kind,
+    pub index: usize,
+}
+
+impl ConstraintRef {
+    /// The constraint in `program` (`None` if the reference does not fit it).
+    pub fn get<'a>(&self, program: &'a Program) -> Option<&'a Constraint> {
+        let phase = program.phases.get(self.phase)?;
+        match self.kind {
+            Kind::Waypoint => phase.waypoint.get(self.index),
+            Kind::Running => phase.running.get(self.index),
+        }
+    }
+
+    /// "`name` (text) at file:line" of the constraint, for messages.
+    pub fn describe(&self, program: &Program) -> String {
+        self.get(program).map_or_else(|| "?".to_string(), |c| format!("`{}` ({}) at {}", c.name, c.text, c.at))
+    }
 }
 
 /// Evaluates a program's frames and constraints at given states.

@@ -13,7 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Version of this format; bumped on every incompatible change.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// A compiled skeleton, ready to be executed by the controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -358,11 +358,57 @@ where
     out
 }
 
-/// An event the host acts on, e.g. `close(panda.hand)`.
+/// An event the host acts on when a phase's waypoint is reached, e.g. `close(panda.tcp)`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Event {
-    pub name: String,
+    pub kind: EventKind,
+    /// The frames it names (a gripper's for `close` and `open`).
     pub frames: Vec<usize>,
+}
+
+/// What an event means. The compiler checks every `emit` against these: `close` and `open`
+/// are built in (one frame, the gripper); other kinds are declared in the program with
+/// `event NAME(PARAM: frame, …)` and are the host's to interpret.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum EventKind {
+    /// Close the gripper at the frame (grasp what is between its fingers).
+    Close,
+    /// Open the gripper at the frame (release what it holds).
+    Open,
+    /// A host-defined event, by its declared name.
+    Host { name: String },
+}
+
+impl EventKind {
+    /// The names of the built-in kinds.
+    pub const BUILT_IN: [&'static str; 2] = ["close", "open"];
+
+    /// The kind's name as written in `emit NAME(...)`.
+    pub fn name(&self) -> &str {
+        match self {
+            EventKind::Close => "close",
+            EventKind::Open => "open",
+            EventKind::Host { name } => name,
+        }
+    }
+
+    /// How many frames a built-in kind names (`None`: host-defined, as declared).
+    pub fn frames(&self) -> Option<usize> {
+        match self {
+            EventKind::Close | EventKind::Open => Some(1),
+            EventKind::Host { .. } => None,
+        }
+    }
+
+    /// The built-in kind called `name`, if any.
+    pub fn built_in(name: &str) -> Option<EventKind> {
+        match name {
+            "close" => Some(EventKind::Close),
+            "open" => Some(EventKind::Open),
+            _ => None,
+        }
+    }
 }
 
 /// Controller options from the `options { }` block; each has a documented default.
@@ -932,6 +978,9 @@ impl Program {
             }
             if p.events.iter().any(|e| e.frames.iter().any(|&f| f >= nf)) {
                 return bad(format!("phase `{}` has an event with a missing frame", p.name));
+            }
+            if let Some(e) = p.events.iter().find(|e| e.kind.frames().is_some_and(|k| e.frames.len() != k)) {
+                return bad(format!("phase `{}`: event `{}` has the wrong number of frames", p.name, e.kind.name()));
             }
             if p.restart.is_some_and(|r| r >= self.phases.len()) {
                 return bad(format!("phase `{}` restarts at a missing phase", p.name));

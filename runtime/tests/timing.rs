@@ -446,3 +446,19 @@ fn robustness_sweep() {
     assert_eq!(free_ok, cases / 2);
     assert!(limited_ok * 100 >= 96 * limited_total, "{limited_ok}/{limited_total} converged");
 }
+
+#[test]
+fn a_time_budget_stops_the_solve_with_its_best_iterate() {
+    // The controller gives the timing problem a share of the cycle budget: a spent budget is
+    // a status (with a usable iterate), and lifting it solves to convergence again.
+    let mut t = solver(3, 1.0);
+    let (x0, v0, wps) = ([0.0; 3], [0.0; 3], [1.0, 0.5, -0.2, 0.3, 1.0, 0.4]);
+    t.set_time_budget(Some(std::time::Duration::from_nanos(1)));
+    let stats = t.solve(&x0, &v0, &wps).expect("solve");
+    assert_eq!(stats.status, Status::OutOfTime);
+    assert!(t.tau().iter().all(|d| d.is_finite() && *d > 0.0), "{:?}", t.tau());
+    t.set_time_budget(None);
+    t.reset();
+    let stats = t.solve(&x0, &v0, &wps).expect("solve");
+    assert_eq!(stats.status, Status::Converged);
+}

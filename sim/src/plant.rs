@@ -30,7 +30,7 @@ use rapier3d_f64::prelude::{
 use secmpc_runtime::controller::ShortPath;
 use secmpc_runtime::geom::{pose_parts, rot_z};
 use secmpc_runtime::kin::{FrameTable, Kinematics};
-use secmpc_runtime::program::{Geometry, Pose, Program, RobotModel, Shape};
+use secmpc_runtime::program::{EventKind, Geometry, Pose, Program, RobotModel, Shape};
 
 /// Tunables of the plant, with defaults.
 #[derive(Debug, Clone, PartialEq)]
@@ -468,11 +468,12 @@ impl Plant {
         self.commands.push((self.time, path.clone()));
     }
 
-    /// An event of the program: `close(F)` grasps, `open(F)` releases; others are ignored.
-    pub fn event(&mut self, name: &str, frames: &[usize]) {
+    /// An event of the program: `close(F)` grasps, `open(F)` releases; host-defined kinds mean
+    /// nothing to the plant.
+    pub fn event(&mut self, kind: &EventKind, frames: &[usize]) {
         let Some(&f) = frames.first() else { return };
-        match name {
-            "close" => {
+        match kind {
+            EventKind::Close => {
                 let p = *self.table.pos(f);
                 let best = (0..self.objects.len())
                     .filter(|&o| !self.removed[o] && matches!(self.objects[o], Body::Dynamic(_)) && !self.is_grasped(o))
@@ -486,14 +487,14 @@ impl Plant {
                     self.set_dynamic(o, false);
                 }
             }
-            "open" => {
+            EventKind::Open => {
                 let released: Vec<usize> = self.grasped.iter().filter(|g| g.1 == f).map(|g| g.0).collect();
                 self.grasped.retain(|g| g.1 != f);
                 for o in released {
                     self.set_dynamic(o, true);
                 }
             }
-            _ => {}
+            EventKind::Host { .. } => {}
         }
     }
 

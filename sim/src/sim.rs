@@ -248,8 +248,8 @@ impl Simulation {
         summary.holding_cycles += usize::from(cmd.holding);
         for e in &cmd.events {
             let ev = &self.program.phases[e.phase].events[e.event];
-            self.plant.event(&ev.name, &ev.frames);
-            summary.events.push(ev.name.clone());
+            self.plant.event(&ev.kind, &ev.frames);
+            summary.events.push(ev.kind.name().to_string());
         }
         if !self.entered[cmd.phase] {
             self.entered[cmd.phase] = true;
@@ -267,10 +267,7 @@ impl Simulation {
         self.plant.command(&cmd.path);
         let mut success = false;
         if let Some(repeat_from) = self.program.repeat_from {
-            // Laps from how far the sequence has got, so phases repeated after a backtrack
-            // do not count twice.
-            let lap_len = (self.program.phases.len() - repeat_from).max(1);
-            summary.laps = cmd.phase_index.saturating_sub(repeat_from) / lap_len;
+            summary.laps = laps_completed(cmd.phase_index, repeat_from, self.program.phases.len());
             success = summary.laps >= self.config.laps;
         } else if cmd.done {
             let v = final_violation(&self.program, &mut self.checks, &self.plant, &cmd.dofs)?;
@@ -317,6 +314,13 @@ impl Simulation {
     pub fn program(&self) -> &Program {
         &self.program
     }
+}
+
+/// Laps of a repeating skeleton completed at virtual phase index `phase_index` (the program's
+/// `phases` phases repeat from `repeat_from` on): counted from how far the sequence has got,
+/// not from the progressions, so phases repeated after a backtrack do not count twice.
+fn laps_completed(phase_index: usize, repeat_from: usize, phases: usize) -> usize {
+    phase_index.saturating_sub(repeat_from) / phases.saturating_sub(repeat_from).max(1)
 }
 
 /// The most cycles one run may take (a guard against absurd durations).
@@ -381,4 +385,23 @@ fn violation(
     let (q, qdot) = plant.joints();
     checks.set_state(&State { q, qdot, dofs, objects: plant.object_poses() }, Some(phase))?;
     Ok(checks.worst_violation(program, phase, kind).relative)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::laps_completed;
+
+    #[test]
+    fn laps_follow_the_phase_index_through_backtracks() {
+        // Two lead-in phases, a loop of three: index 2 starts the first lap.
+        assert_eq!(laps_completed(0, 2, 5), 0);
+        assert_eq!(laps_completed(4, 2, 5), 0);
+        assert_eq!(laps_completed(5, 2, 5), 1);
+        // Progressing 3 → 4, backtracking to 3 and progressing to 4 again is four
+        // progressions past the loop start, but the sequence has not gone round.
+        assert_eq!(laps_completed(4, 2, 5), 0);
+        assert_eq!(laps_completed(11, 2, 5), 3);
+        // A skeleton that is all loop.
+        assert_eq!(laps_completed(6, 0, 3), 2);
+    }
 }

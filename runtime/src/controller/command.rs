@@ -2,7 +2,9 @@
 
 use std::fmt;
 
+use crate::eval::{ConstraintRef, Kind};
 use crate::nlp::SolveStats;
+use crate::problems::assembly::RowOrigin;
 use crate::program::Program;
 use crate::spline::{CubicSpline, SplineError, hermite};
 
@@ -70,11 +72,11 @@ pub struct EmittedEvent {
 /// Something the controller did or noticed that the host should know about.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Warning {
-    /// The waypoint problem did not find a feasible solution; `worst` is the most violated
-    /// constraint (program phase, index, waypoint or running) or a mode tie (`None`).
-    WaypointInfeasible { worst: Option<(usize, usize, bool)>, violation: f64 },
-    /// The short path violates a running constraint (phase, index) at some step.
-    ShortPathInfeasible { phase: usize, index: usize, violation: f64 },
+    /// The waypoint problem did not find a feasible solution; `worst` is its most violated
+    /// row block (a constraint, or an object's mode tie).
+    WaypointInfeasible { worst: Option<RowOrigin>, violation: f64 },
+    /// The short path violates a running constraint at some step.
+    ShortPathInfeasible { constraint: ConstraintRef, violation: f64 },
     /// A sub-problem failed numerically; the previous solution is kept.
     SolverFailure { problem: SubProblem },
     /// A sub-problem ran out of its share of the cycle's time budget.
@@ -114,27 +116,25 @@ impl Warning {
     /// A message naming phases, constraints and their source locations.
     pub fn describe(&self, program: &Program) -> String {
         let phase = |p: usize| program.phases.get(p).map_or("?", |ph| ph.name.as_str()).to_string();
-        let constraint = |p: usize, i: usize, waypoint: bool| {
-            program
-                .phases
-                .get(p)
-                .and_then(|ph| if waypoint { ph.waypoint.get(i) } else { ph.running.get(i) })
-                .map_or_else(|| "?".to_string(), |c| format!("`{}` ({}) at {}", c.name, c.text, c.at))
-        };
+        let constraint = |c: ConstraintRef| c.describe(program);
         match *self {
-            Warning::WaypointInfeasible { worst: Some((p, i, w)), violation } => format!(
+            Warning::WaypointInfeasible { worst: Some(RowOrigin::Constraint(c)), violation } => format!(
                 "waypoint problem infeasible: phase {}, {} {}, violation {violation:.3}",
-                phase(p),
-                if w { "waypoint" } else { "running" },
-                constraint(p, i, w)
+                phase(c.phase),
+                if c.kind == Kind::Waypoint { "waypoint" } else { "running" },
+                constraint(c)
             ),
-            Warning::WaypointInfeasible { worst: None, violation } => {
-                format!("waypoint problem infeasible: an object's mode cannot be tied, violation {violation:.3}")
+            Warning::WaypointInfeasible { worst: Some(RowOrigin::Tie { object }), violation } => format!(
+                "waypoint problem infeasible: the mode of `{}` cannot be tied to its previous one, violation {violation:.3}",
+                program.objects.get(object).map_or("?", |o| o.name.as_str())
+            ),
+            Warning::WaypointInfeasible { worst: Some(RowOrigin::Cost { .. }) | None, violation } => {
+                format!("waypoint problem infeasible, violation {violation:.3}")
             }
-            Warning::ShortPathInfeasible { phase: p, index, violation } => format!(
+            Warning::ShortPathInfeasible { constraint: c, violation } => format!(
                 "short path violates running constraint {} of phase {}, violation {violation:.3}",
-                constraint(p, index, false),
-                phase(p)
+                constraint(c),
+                phase(c.phase)
             ),
             Warning::SolverFailure { problem } => {
                 format!("{problem} failed numerically; keeping the previous solution")
@@ -149,7 +149,7 @@ impl Warning {
                 "backtracking from phase {} to {}: running constraint {} violated by {violation:.3}",
                 phase(from),
                 phase(to),
-                constraint(from, index, false)
+                constraint(ConstraintRef { phase: from, kind: Kind::Running, index })
             ),
             Warning::Stalled { phase: p } => {
                 format!("the waypoint of phase {} keeps running away; committing to the current timing", phase(p))

@@ -42,7 +42,7 @@ use std::time::{Duration, Instant};
 
 pub use command::{Command, CycleStats, EmittedEvent, Reference, ShortPath, SubProblem, Warning};
 
-use crate::eval::{Evaluator, Kind, State, Violation, initial_dofs};
+use crate::eval::{ConstraintRef, Evaluator, Kind, State, Violation, initial_dofs};
 use crate::nlp::{self, NlpError, Solver, Status};
 use crate::problems::short_path::{PHASES_AHEAD, ShortPathInputs, ShortPathProblem};
 use crate::problems::timing::{TimingError, TimingSettings, TimingSolver};
@@ -245,7 +245,7 @@ pub struct Controller {
     scratch_a: Vec<f64>,
     scratch_b: Vec<f64>,
     reference: Vec<f64>,
-    active: Vec<usize>,
+    active: Vec<Option<usize>>,
     waypoints_flat: Vec<f64>,
     tau_scratch: Vec<f64>,
     vel_scratch: Vec<f64>,
@@ -357,7 +357,7 @@ impl Controller {
             scratch_a: vec![0.0; n],
             scratch_b: vec![0.0; n],
             reference: vec![0.0; steps * n],
-            active: vec![0; steps],
+            active: vec![None; steps],
             waypoints_flat: Vec::with_capacity(max_window * n),
             tau_scratch: Vec::with_capacity(max_window + 1),
             vel_scratch: Vec::with_capacity((max_window + 1) * n),
@@ -717,23 +717,17 @@ impl Controller {
     }
 
     /// The program constraint with the largest violation at the last waypoint solution.
-    fn worst_waypoint_row(&mut self, t: usize) -> Option<(usize, usize, bool)> {
+    fn worst_waypoint_row(&mut self, t: usize) -> Option<RowOrigin> {
         let tpl = &mut self.templates[t];
         if nlp::Problem::eval(&mut tpl.wp, &tpl.wp_x, &mut tpl.wp_values, &mut tpl.wp_jac).is_err() {
             return None;
         }
         let dims = nlp::Problem::dims(&tpl.wp);
-        let mut worst: (f64, Option<(usize, usize, bool)>) = (0.0, None);
-        for (k, origin) in tpl.wp.origins().iter().enumerate() {
+        let mut worst: (f64, Option<RowOrigin>) = (0.0, None);
+        for (k, origin) in tpl.wp.origins().enumerate() {
             let v = dims.violation(&tpl.wp_values, tpl.wp.rows_of(k));
             if v > worst.0 {
-                worst = (
-                    v,
-                    match *origin {
-                        RowOrigin::Constraint { phase, index, waypoint } => Some((phase, index, waypoint)),
-                        RowOrigin::Tie { .. } => None,
-                    },
-                );
+                worst = (v, Some(origin));
             }
         }
         worst.1
@@ -826,11 +820,13 @@ impl Controller {
         if !fresh && (self.committed || (tau0.is_some_and(|t0| t0 <= cutoff) && !moved)) {
             return;
         }
-        // The timing problem takes a few microseconds; it is not given a budget share.
-        let _ = budget;
+        self.timing.set_time_budget(budget);
         match self.timing.solve(&self.x_ref, &self.v_ref, &self.waypoints_flat) {
             Ok(stats) => {
                 self.cmd.stats.timing = Some(stats);
+                if stats.status == Status::OutOfTime {
+                    self.warn(Warning::OutOfTime { problem: SubProblem::Timing });
+                }
                 self.timed_first.clear();
                 self.timed_first.extend_from_slice(&self.waypoints_flat[..n.min(self.waypoints_flat.len())]);
                 self.reference_start = t;
@@ -897,7 +893,7 @@ impl Controller {
                     break;
                 }
             }
-            self.active[s] = if self.done { usize::MAX } else { k.min(PHASES_AHEAD - 1) };
+            self.active[s] = (!self.done).then_some(k.min(PHASES_AHEAD - 1));
         }
         if !have_reference
             || spline.eval(t - self.reference_start, &mut self.scratch_a, &mut self.scratch_b, &mut self.a_ref).is_err()
@@ -945,9 +941,9 @@ impl Controller {
                     self.warn(Warning::OutOfTime { problem: SubProblem::ShortPath });
                 }
                 if stats.max_violation > self.settings.feasibility_tol
-                    && let Some((phase, index)) = self.worst_short_path_row(tpl_index)
+                    && let Some(constraint) = self.worst_short_path_row(tpl_index)
                 {
-                    self.warn(Warning::ShortPathInfeasible { phase, index, violation: stats.max_violation });
+                    self.warn(Warning::ShortPathInfeasible { constraint, violation: stats.max_violation });
                 }
                 self.write_path(t, steps, dt);
             }
@@ -959,7 +955,7 @@ impl Controller {
     }
 
     /// The running constraint (program phase, index) most violated by the short path.
-    fn worst_short_path_row(&mut self, t: usize) -> Option<(usize, usize)> {
+    fn worst_short_path_row(&mut self, t: usize) -> Option<ConstraintRef> {
         let tpl = &mut self.templates[t];
         if nlp::Problem::eval(&mut tpl.sp, &tpl.sp_x, &mut tpl.sp_values, &mut tpl.sp_jac).is_err() {
             return None;
@@ -968,9 +964,11 @@ impl Controller {
         let mut worst = (0.0, None);
         for i in 0..tpl.sp.instances() {
             let v = dims.violation(&tpl.sp_values, tpl.sp.rows_of(i));
-            if tpl.sp.is_active(i) && v > worst.0 {
-                let (_, phase, index) = tpl.sp.instance_origin(i);
-                worst = (v, Some((phase, index)));
+            if tpl.sp.is_active(i)
+                && v > worst.0
+                && let (_, RowOrigin::Constraint(c)) = tpl.sp.instance_origin(i)
+            {
+                worst = (v, Some(c));
             }
         }
         worst.1

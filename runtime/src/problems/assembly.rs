@@ -14,6 +14,7 @@
 //! and its Jacobian entries are `factor · Σ (local column contributions)` over the
 //! structurally nonzero global columns, found once by a dependency analysis of the graph.
 
+use crate::eval::ConstraintRef;
 use crate::feature::{EvalContext, Tape, TapeWork};
 use crate::nlp::Dims;
 use crate::program::{Dof, FeatureGraph, Op};
@@ -48,8 +49,19 @@ pub struct Instance {
     jac_start: usize,
     /// An inactive instance contributes zeros (its rows stay in the structure).
     pub active: bool,
-    /// Which program constraint this is (phase, index in its list), for reports.
-    pub origin: (usize, usize, bool),
+    /// Which part of the program the rows come from.
+    pub origin: RowOrigin,
+}
+
+/// What a block of rows is, for reports and for carrying multipliers between windows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowOrigin {
+    /// A waypoint or running constraint of the program.
+    Constraint(ConstraintRef),
+    /// Cost `index` of program phase `phase`.
+    Cost { phase: usize, index: usize },
+    /// The no-jump tie of an object's new mode to its previous one.
+    Tie { object: usize },
 }
 
 /// A linear residual row `w (Σ a_k x_k − b)`.
@@ -82,7 +94,7 @@ pub struct InstanceSpec<'a> {
     pub local_to_global: &'a [Vec<(usize, f64)>],
     /// Local columns each leaf can depend on (see [`Dependencies`]).
     pub deps: &'a dyn Dependencies,
-    pub origin: (usize, usize, bool),
+    pub origin: RowOrigin,
 }
 
 /// The local columns a graph leaf can depend on in a context.

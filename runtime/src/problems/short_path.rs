@@ -17,8 +17,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind};
+use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind, RowOrigin};
 use crate::distance::Shapes;
+use crate::eval::{ConstraintRef, Kind};
 use crate::feature::{EvalContext, TooManyArgs};
 use crate::geom::{pose_parts, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource};
@@ -46,8 +47,9 @@ pub struct ShortPathInputs<'a> {
     pub q_measured: &'a [f64],
     /// Sensed object poses.
     pub objects: &'a [Pose],
-    /// Window offset of the phase active at each step (`usize::MAX`: none).
-    pub active_phase: &'a [usize],
+    /// Window offset of the phase active at each step (`None`: no running constraints, e.g.
+    /// once done).
+    pub active_phase: &'a [Option<usize>],
 }
 
 /// The short-path problem of one window template.
@@ -173,7 +175,7 @@ impl ShortPathProblem {
                         factor: c.scale,
                         local_to_global: &map,
                         deps: &deps,
-                        origin: (p, k, false),
+                        origin: RowOrigin::Constraint(ConstraintRef { phase: p, kind: Kind::Running, index: k }),
                     };
                     assembly.add_instance(&spec, &program.dofs, m, n)?;
                     instance_phase.push(offset);
@@ -259,14 +261,14 @@ impl ShortPathProblem {
         let per_step = self.instance_phase.len() / self.steps.max(1);
         for (i, inst) in self.assembly.instances.iter_mut().enumerate() {
             let t = i / per_step.max(1);
-            inst.active = active_phase.get(t).copied() == Some(self.instance_phase[i]);
+            inst.active = active_phase.get(t).copied().flatten() == Some(self.instance_phase[i]);
         }
     }
 
-    /// Which program constraint each instance is and at which step, for reports.
-    pub fn instance_origin(&self, i: usize) -> (usize, usize, usize) {
+    /// Which running constraint instance `i` is, and at which step.
+    pub fn instance_origin(&self, i: usize) -> (usize, RowOrigin) {
         let inst = &self.assembly.instances[i];
-        (inst.context, inst.origin.0, inst.origin.1)
+        (inst.context, inst.origin)
     }
 
     /// The rows of instance `i` in the stacked function.

@@ -853,6 +853,23 @@ impl TimingSolver {
         Ok(stats)
     }
 
+    /// Sets the wall-time budget of every later solve (`None`: iteration limits only); a solve
+    /// that runs out returns its best iterate with [`Status::OutOfTime`].
+    ///
+    /// # Memory
+    /// Allocation-free.
+    pub fn set_time_budget(&mut self, budget: Option<std::time::Duration>) {
+        if self.settings.nlp.time_budget == budget {
+            return;
+        }
+        self.settings.nlp.time_budget = budget;
+        for stage in self.stages.iter_mut().flatten() {
+            let settings = nlp::Settings { time_budget: budget, ..stage.solver.settings().clone() };
+            // The budget is the only change, and any budget is valid.
+            let _ = stage.solver.set_settings(settings);
+        }
+    }
+
     /// Advances time by `delta` [s] for the warm start: `τ_1 ← max(τ_1 − delta, tau_min)`.
     /// Returns the unclamped `τ_1 − delta` (≤ 0 means the first waypoint is due), or `None`
     /// without a stored result.

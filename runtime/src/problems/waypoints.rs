@@ -21,8 +21,10 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+pub use super::assembly::RowOrigin;
 use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind};
 use crate::distance::Shapes;
+use crate::eval::{ConstraintRef, Kind};
 use crate::feature::{EvalContext, TooManyArgs};
 use crate::geom::{pose_parts, pose_vector, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource};
@@ -54,9 +56,19 @@ pub enum VarId {
     Joint { v: usize, j: usize },
     /// Coordinate `k` of program DOF `d`.
     Dof { d: usize, k: usize },
-    /// Coordinate `k` of a mode variable of object `o` (kind: 0 rel, 1 slide, 2 released)
-    /// belonging to virtual phase `v`.
-    Mode { o: usize, kind: u8, v: usize, k: usize },
+    /// Coordinate `k` of a mode variable of object `o` belonging to virtual phase `v`.
+    Mode { o: usize, kind: ModeVar, v: usize, k: usize },
+}
+
+/// The kinds of mode variable (synthetic DOFs of the waypoint problem).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModeVar {
+    /// The pose of an attached object relative to its frame, for the whole attachment.
+    Grasp,
+    /// A sliding object's planar displacement `(dx, dy, ψ)` at one waypoint.
+    Slide,
+    /// Where a released object rests, for the whole release.
+    Rest,
 }
 
 /// Weights of the costs.
@@ -68,15 +80,6 @@ pub struct WaypointWeights {
     pub home: f64,
     /// w_s on the squared displacement `(dx, dy, ψ)` of a sliding object.
     pub slide: f64,
-}
-
-/// Which program constraint a row block is, for reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RowOrigin {
-    /// A waypoint (`true`) or running (`false`) constraint `index` of program phase `phase`.
-    Constraint { phase: usize, index: usize, waypoint: bool },
-    /// The no-jump tie of an object's mode.
-    Tie { object: usize },
 }
 
 /// What a constraint row (a Lagrange multiplier) is, for carrying dual warm starts between
@@ -102,7 +105,6 @@ pub struct WaypointProblem {
     placements: Vec<Vec<Placement>>,
     tables: Vec<FrameTable>,
     assembly: Assembly,
-    origins: Vec<RowOrigin>,
     /// Identity of every constraint row, in multiplier order (equalities, then inequalities).
     row_ids: Vec<RowId>,
     /// Rows of the motion cost of the first waypoint (their target is the start state).
@@ -122,6 +124,8 @@ pub enum BuildError {
     Graph(#[from] TooManyArgs),
     #[error("the window is empty")]
     EmptyWindow,
+    #[error("internal error: constraint row {0} belongs to no constraint")]
+    UnownedRow(usize),
 }
 
 struct Deps<'a> {
@@ -204,7 +208,7 @@ impl WaypointProblem {
         // Ties to add: (object, waypoint index of the switch, previous placement, new placement).
         let mut ties: Vec<(usize, usize, Placement, Placement)> = Vec::new();
         let new_dof =
-            |dofs: &mut Vec<Dof>, ids: &mut Vec<VarId>, name: String, kind: DofKind, o: usize, k: u8, v: usize| {
+            |dofs: &mut Vec<Dof>, ids: &mut Vec<VarId>, name: String, kind: DofKind, o: usize, k: ModeVar, v: usize| {
                 dofs.push(mode_dof(name, kind));
                 ids.extend((0..kind.dim()).map(|c| VarId::Mode { o, kind: k, v, k: c }));
                 dofs.len() - 1
@@ -212,7 +216,7 @@ impl WaypointProblem {
         for o in 0..n_obj {
             let oname = &program.objects[o].name;
             // The variable of the mode segment in progress: (its `since`, its placement).
-            let mut segment_var: Option<(usize, Placement)> = None;
+            let mut segment_var: Option<(Option<usize>, Placement)> = None;
             for i in 0..w {
                 let v = v0 + i;
                 let ModeState { mode, since } = seq.modes(v)[o];
@@ -220,7 +224,7 @@ impl WaypointProblem {
                 // started in the past.
                 let switch = since.map(|s| s as isize - 1 - v0 as isize);
                 let started_before = switch.is_none_or(|s| s < 0);
-                let segment = since.unwrap_or(usize::MAX);
+                let segment = since;
                 let placement = match mode {
                     None => Placement::Sensed,
                     Some(Mode::Released) if started_before => Placement::Sensed,
@@ -238,8 +242,15 @@ impl WaypointProblem {
                                 p
                             }
                         };
-                        let dof =
-                            new_dof(&mut dofs, &mut var_ids, format!("{oname}.slide@{i}"), DofKind::Vec3, o, 1, v);
+                        let dof = new_dof(
+                            &mut dofs,
+                            &mut var_ids,
+                            format!("{oname}.slide@{i}"),
+                            DofKind::Vec3,
+                            o,
+                            ModeVar::Slide,
+                            v,
+                        );
                         match start {
                             Placement::Released { dof: s } => Placement::SlidingFromVar { surface, start: s, dof },
                             _ => Placement::SlidingFromSensed { surface, dof },
@@ -262,7 +273,7 @@ impl WaypointProblem {
                                             format!("{oname}.grasp@{i}"),
                                             DofKind::Pose,
                                             o,
-                                            0,
+                                            ModeVar::Grasp,
                                             v,
                                         ),
                                     },
@@ -273,7 +284,7 @@ impl WaypointProblem {
                                             format!("{oname}.rest@{i}"),
                                             DofKind::Pose,
                                             o,
-                                            2,
+                                            ModeVar::Rest,
                                             v,
                                         ),
                                     },
@@ -297,7 +308,6 @@ impl WaypointProblem {
         ids.extend(var_ids);
 
         let mut assembly = Assembly::new(vars);
-        let mut origins = Vec::new();
         // Linear costs: motion from the previous waypoint (the start for i = 0), home pull.
         let (wm, wh) = (weights.motion.sqrt(), weights.home.sqrt());
         for i in 0..w {
@@ -322,7 +332,7 @@ impl WaypointProblem {
         // A sliding object moves as little as the constraints allow (a straight push, no
         // spin): without this its placement along a target's contour would be free.
         for (v, id) in ids.iter().enumerate() {
-            if let VarId::Mode { kind: 1, .. } = id {
+            if let VarId::Mode { kind: ModeVar::Slide, .. } = id {
                 assembly.add_linear(LinearRow { terms: vec![(v, 1.0)], weight: weights.slide.sqrt(), target: 0.0 });
             }
         }
@@ -344,12 +354,11 @@ impl WaypointProblem {
                     factor: c.scale,
                     local_to_global: &maps[i],
                     deps: &deps,
-                    origin: (p, k, true),
+                    origin: RowOrigin::Constraint(ConstraintRef { phase: p, kind: Kind::Waypoint, index: k }),
                 };
                 assembly.add_instance(&spec, &dofs, m, n)?;
-                origins.push(RowOrigin::Constraint { phase: p, index: k, waypoint: true });
             }
-            for cost in &phase.costs {
+            for (k, cost) in phase.costs.iter().enumerate() {
                 let spec = InstanceSpec {
                     graph: &cost.graph,
                     context: i,
@@ -357,10 +366,9 @@ impl WaypointProblem {
                     factor: cost.weight.sqrt(),
                     local_to_global: &maps[i],
                     deps: &deps,
-                    origin: (p, usize::MAX, true),
+                    origin: RowOrigin::Cost { phase: p, index: k },
                 };
                 assembly.add_instance(&spec, &dofs, m, n)?;
-                origins.push(RowOrigin::Constraint { phase: p, index: usize::MAX, waypoint: true });
             }
             // Running constraints at the end waypoint, and at the start waypoint when it is a
             // variable and the previous phase does not already hold the same constraint there.
@@ -380,10 +388,9 @@ impl WaypointProblem {
                         factor: c.scale,
                         local_to_global: &maps[ctx],
                         deps: &deps_c,
-                        origin: (p, k, false),
+                        origin: RowOrigin::Constraint(ConstraintRef { phase: p, kind: Kind::Running, index: k }),
                     };
                     assembly.add_instance(&spec, &dofs, m, n)?;
-                    origins.push(RowOrigin::Constraint { phase: p, index: k, waypoint: false });
                 }
             }
         }
@@ -424,25 +431,27 @@ impl WaypointProblem {
                 factor: 1.0,
                 local_to_global: &maps[sw],
                 deps: &deps,
-                origin: (usize::MAX, o, false),
+                origin: RowOrigin::Tie { object: o },
             };
             assembly.add_instance(&spec, &dofs, m, n)?;
-            origins.push(RowOrigin::Tie { object: o });
         }
         assembly.finish();
         let residuals = assembly.dims().residuals;
-        let mut row_ids =
-            vec![RowId { v: 0, origin: RowOrigin::Tie { object: usize::MAX }, row: 0 }; assembly.dims().constraints()];
-        for (k, origin) in origins.iter().enumerate() {
+        let mut row_ids: Vec<Option<RowId>> = vec![None; assembly.dims().constraints()];
+        for (k, inst) in assembly.instances.iter().enumerate() {
             let rows = assembly.rows_of(k);
             if rows.start < residuals {
                 continue;
             }
-            let v = v0 + assembly.instances[k].context;
             for (r, row) in rows.enumerate() {
-                row_ids[row - residuals] = RowId { v, origin: *origin, row: r };
+                row_ids[row - residuals] = Some(RowId { v: v0 + inst.context, origin: inst.origin, row: r });
             }
         }
+        let row_ids = row_ids
+            .into_iter()
+            .enumerate()
+            .map(|(row, id)| id.ok_or(BuildError::UnownedRow(row)))
+            .collect::<Result<Vec<RowId>, BuildError>>()?;
         let mut lower = vec![f64::NEG_INFINITY; vars];
         let mut upper = vec![f64::INFINITY; vars];
         for i in 0..w {
@@ -468,7 +477,6 @@ impl WaypointProblem {
             placements,
             tables: (0..w).map(|_| FrameTable::new(frames, m)).collect(),
             assembly,
-            origins,
             row_ids,
             start_rows,
             vars: ids,
@@ -557,8 +565,8 @@ impl WaypointProblem {
     }
 
     /// What a row block of the stacked function is (by instance, in order), for reports.
-    pub fn origins(&self) -> &[RowOrigin] {
-        &self.origins
+    pub fn origins(&self) -> impl Iterator<Item = RowOrigin> + '_ {
+        self.assembly.instances.iter().map(|inst| inst.origin)
     }
 
     /// The rows of instance `k` (same order as [`WaypointProblem::origins`]).
