@@ -398,21 +398,23 @@ impl<'a> Checker<'a> {
     // -----------------------------------------------------------------------------------------
     // Constants
 
-    /// Evaluates a constant expression of the given type; reports an error otherwise.
-    pub fn constant(&mut self, e: &ast::Expr, ty: Ty, what: &str) -> Option<Vec<f64>> {
+    /// Types an expression that must be of type `ty`; a mismatch is reported with
+    /// `mismatch(found)` as the message.
+    pub fn expr_of_type(&mut self, e: &ast::Expr, ty: Ty, mismatch: impl FnOnce(Ty) -> String) -> Option<TExpr> {
         let t = self.expr(e);
         if t.ty == Ty::Error {
             return None;
         }
         if t.ty != ty {
-            self.diags.push(Diagnostic::error(
-                "type-mismatch",
-                format!("{what} must be a {ty}, found {}", t.ty),
-                e.span,
-                format!("expected {ty}"),
-            ));
+            self.diags.push(Diagnostic::error("type-mismatch", mismatch(t.ty), e.span, format!("expected {ty}")));
             return None;
         }
+        Some(t)
+    }
+
+    /// Evaluates a constant expression of the given type; reports an error otherwise.
+    pub fn constant(&mut self, e: &ast::Expr, ty: Ty, what: &str) -> Option<Vec<f64>> {
+        let t = self.expr_of_type(e, ty, |found| format!("{what} must be a {ty}, found {found}"))?;
         match t.kind {
             TKind::Const(v) => Some(v),
             _ => {

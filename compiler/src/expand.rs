@@ -297,19 +297,7 @@ impl Checker<'_> {
             }
         }
         let init = d.init.as_ref().and_then(|e| {
-            let t = self.expr(e);
-            if t.ty == Ty::Error {
-                return None;
-            }
-            if t.ty != ty {
-                self.diags.push(Diagnostic::error(
-                    "type-mismatch",
-                    format!("the initial value of a {ty} dof is a {}", t.ty),
-                    e.span,
-                    format!("expected {ty}"),
-                ));
-                return None;
-            }
+            let t = self.expr_of_type(e, ty, |found| format!("the initial value of a {ty} dof is a {found}"))?;
             if t.reads_dof() {
                 self.diags.push(Diagnostic::error(
                     "invalid-init",
