@@ -13,7 +13,9 @@ use secmpc_dsl::ast::{self, Call, ClauseKind, ItemKind};
 use secmpc_dsl::diag::did_you_mean;
 use secmpc_dsl::{Diagnostic, FileId, Span};
 use secmpc_runtime::geom::matrix_to_quat;
-use secmpc_runtime::program::{EventKind, Geometry, Joint, JointKind, OptionError, Options, Pose, RobotModel, Shape};
+use secmpc_runtime::program::{
+    EventKind, Geometry, Joint, JointKind, MAX_SHORT_PATH_STEPS, OptionError, Options, Pose, RobotModel, Shape,
+};
 
 use crate::load::Loader;
 use crate::typed::{Checked, FrameIr, ObjectIr, RobotIr, TExpr, TKind, Ty};
@@ -1081,14 +1083,29 @@ impl<'a> Checker<'a> {
                 ));
             }
         }
+        let span = || seen.get("step").or(seen.get("horizon")).copied().unwrap_or_default();
         if o.step > o.horizon {
-            let span = seen.get("step").or(seen.get("horizon")).copied().unwrap_or_default();
             self.diags.push(Diagnostic::error(
                 "invalid-value",
                 format!("the step {} is longer than the horizon {}", o.step, o.horizon),
-                span,
+                span(),
                 "step > horizon",
             ));
+        } else if o.short_path_steps() > MAX_SHORT_PATH_STEPS {
+            self.diags.push(
+                Diagnostic::error(
+                    "invalid-value",
+                    format!(
+                        "the short path would have {} steps (horizon {} s / step {} s)",
+                        o.short_path_steps(),
+                        o.horizon,
+                        o.step
+                    ),
+                    span(),
+                    format!("at most {MAX_SHORT_PATH_STEPS} steps"),
+                )
+                .with_help("lengthen the step or shorten the horizon"),
+            );
         }
         self.out.options = o;
     }

@@ -443,6 +443,9 @@ pub struct Options {
     pub path_smoothness: f64,
     /// τ_init: the duration a re-initialised phase is given [s].
     pub tau_init: f64,
+    /// τ_max: the longest duration the timing problem gives one phase [s]. A phase timed at
+    /// this cap is reported (`Warning::DurationCapped`): its optimum is longer.
+    pub tau_max: f64,
     /// For a repeating skeleton: how many phases ahead the waypoint problem plans.
     pub lookahead: usize,
 }
@@ -462,43 +465,61 @@ impl Default for Options {
             slide_weight: 0.01,
             path_smoothness: 0.001,
             tau_init: 1.0,
+            tau_max: 100.0,
             lookahead: 4,
         }
     }
 }
 
-/// The values an option admits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OptionDomain {
-    /// A finite number > 0.
-    Positive,
-    /// A finite number ≥ 0.
-    NonNegative,
-    /// A whole number from 1 to 1000.
-    Count,
+/// The values an option admits: a range, open or closed at its lower end, of real or whole
+/// numbers. Every option has one, so no value can make the controller's problems unbounded
+/// (a horizon of 10¹² s would be 10¹³ short-path steps).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OptionDomain {
+    pub min: f64,
+    pub max: f64,
+    /// Whether `min` itself is excluded (`(min, max]`).
+    pub min_exclusive: bool,
+    /// Whole numbers only.
+    pub whole: bool,
 }
 
 impl OptionDomain {
+    /// `(0, max]`.
+    const fn positive(max: f64) -> Self {
+        Self { min: 0.0, max, min_exclusive: true, whole: false }
+    }
+
+    /// `[min, max]`.
+    const fn range(min: f64, max: f64) -> Self {
+        Self { min, max, min_exclusive: false, whole: false }
+    }
+
+    /// The whole numbers `1..=max`.
+    const fn count(max: f64) -> Self {
+        Self { min: 1.0, max, min_exclusive: false, whole: true }
+    }
+
     /// Whether `v` lies in the domain.
     #[must_use]
     pub fn admits(self, v: f64) -> bool {
-        match self {
-            Self::Positive => v.is_finite() && v > 0.0,
-            Self::NonNegative => v.is_finite() && v >= 0.0,
-            Self::Count => (1.0..=1000.0).contains(&v) && v.fract() == 0.0,
-        }
+        let above = if self.min_exclusive { v > self.min } else { v >= self.min };
+        v.is_finite() && above && v <= self.max && (!self.whole || v.fract() == 0.0)
     }
 
-    /// The domain in words, for messages.
+    /// The domain in words, for messages: "in (0, 10]", "a whole number from 1 to 256".
     #[must_use]
-    pub fn describe(self) -> &'static str {
-        match self {
-            Self::Positive => "positive",
-            Self::NonNegative => "zero or positive",
-            Self::Count => "a whole number from 1 to 1000",
+    pub fn describe(self) -> String {
+        if self.whole {
+            format!("a whole number from {} to {}", self.min, self.max)
+        } else {
+            format!("in {}{}, {}]", if self.min_exclusive { "(" } else { "[" }, self.min, self.max)
         }
     }
 }
+
+/// The most short-path steps (`horizon / step`) a program may ask for.
+pub const MAX_SHORT_PATH_STEPS: usize = 500;
 
 /// One option's value, by reference.
 enum OptionSlot<'o> {
@@ -510,24 +531,30 @@ enum OptionSlot<'o> {
 /// compiler (names, domains, diagnostics) and [`Program::validate`] read.
 type OptionField = (&'static str, OptionDomain, for<'o> fn(&'o mut Options) -> OptionSlot<'o>);
 
-const OPTION_FIELDS: [OptionField; 13] = [
-    ("alpha", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.alpha)),
-    ("horizon", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.horizon)),
-    ("step", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.step)),
-    ("cutoff", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.cutoff)),
-    ("waypoint_tol", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.waypoint_tol)),
-    ("running_tol", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.running_tol)),
-    ("filter_radius", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.filter_radius)),
-    ("home_weight", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.home_weight)),
-    ("motion_weight", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.motion_weight)),
-    ("slide_weight", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.slide_weight)),
-    ("path_smoothness", OptionDomain::NonNegative, |o| OptionSlot::Real(&mut o.path_smoothness)),
-    ("tau_init", OptionDomain::Positive, |o| OptionSlot::Real(&mut o.tau_init)),
-    ("lookahead", OptionDomain::Count, |o| OptionSlot::Count(&mut o.lookahead)),
+const OPTION_FIELDS: [OptionField; 14] = [
+    ("alpha", OptionDomain::positive(1e6), |o| OptionSlot::Real(&mut o.alpha)),
+    ("horizon", OptionDomain::positive(10.0), |o| OptionSlot::Real(&mut o.horizon)),
+    ("step", OptionDomain::range(1e-3, 1.0), |o| OptionSlot::Real(&mut o.step)),
+    ("cutoff", OptionDomain::range(0.0, 10.0), |o| OptionSlot::Real(&mut o.cutoff)),
+    ("waypoint_tol", OptionDomain::positive(10.0), |o| OptionSlot::Real(&mut o.waypoint_tol)),
+    ("running_tol", OptionDomain::positive(10.0), |o| OptionSlot::Real(&mut o.running_tol)),
+    ("filter_radius", OptionDomain::range(0.0, 10.0), |o| OptionSlot::Real(&mut o.filter_radius)),
+    ("home_weight", OptionDomain::range(0.0, 1e6), |o| OptionSlot::Real(&mut o.home_weight)),
+    ("motion_weight", OptionDomain::range(0.0, 1e6), |o| OptionSlot::Real(&mut o.motion_weight)),
+    ("slide_weight", OptionDomain::range(0.0, 1e6), |o| OptionSlot::Real(&mut o.slide_weight)),
+    ("path_smoothness", OptionDomain::range(0.0, 1e3), |o| OptionSlot::Real(&mut o.path_smoothness)),
+    ("tau_init", OptionDomain::range(0.01, 100.0), |o| OptionSlot::Real(&mut o.tau_init)),
+    ("tau_max", OptionDomain::range(0.1, 1e4), |o| OptionSlot::Real(&mut o.tau_max)),
+    ("lookahead", OptionDomain::count(256.0), |o| OptionSlot::Count(&mut o.lookahead)),
 ];
 
+/// Each option's domain, by name (for documentation and diagnostics).
+pub fn option_domain(name: &str) -> Option<OptionDomain> {
+    OPTION_FIELDS.iter().find(|f| f.0 == name).map(|f| f.1)
+}
+
 /// Why [`Options::set`] refused a value.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum OptionError {
     /// No option of that name.
     Unknown,
@@ -558,7 +585,8 @@ impl Options {
     }
 
     /// The name of the first option outside its domain, if any, or `horizon` if the horizon
-    /// is shorter than one step. (The compiler reports the same rules with source locations.)
+    /// is shorter than one step or longer than [`MAX_SHORT_PATH_STEPS`] steps. (The compiler
+    /// reports the same rules with source locations.)
     #[must_use]
     pub fn invalid(&self) -> Option<&'static str> {
         let mut copy = *self;
@@ -571,7 +599,13 @@ impl Options {
                 return Some(name);
             }
         }
-        (self.horizon < self.step).then_some("horizon")
+        (self.horizon < self.step || self.short_path_steps() > MAX_SHORT_PATH_STEPS).then_some("horizon")
+    }
+
+    /// Steps of the short path: `round(horizon / step)`, at least 1.
+    #[must_use]
+    pub fn short_path_steps(&self) -> usize {
+        ((self.horizon / self.step).round() as usize).max(1)
     }
 }
 

@@ -92,6 +92,9 @@ pub enum Warning {
     Stalled { phase: usize },
     /// No usable plan: executing the rest of the last short path, then holding.
     Holding,
+    /// The timing gives this phase the longest duration allowed (option `tau_max` [s]): its
+    /// timing optimum is longer, so the plan is slower than optimal there.
+    DurationCapped { phase: usize, tau_max: f64 },
 }
 
 /// The three sub-problems.
@@ -155,6 +158,10 @@ impl Warning {
                 format!("the waypoint of phase {} keeps running away; committing to the current timing", phase(p))
             }
             Warning::Holding => "no usable plan: finishing the last short path, then holding".to_string(),
+            Warning::DurationCapped { phase: p, tau_max } => format!(
+                "phase {} is timed at the longest duration allowed, tau_max = {tau_max} s: its optimum is longer (raise `tau_max` in `options`)",
+                phase(p)
+            ),
         }
     }
 }

@@ -300,7 +300,8 @@ impl Controller {
                 sp_x: vec![0.0; sv],
             });
         }
-        let mut timing = TimingSolver::new(n, TimingSettings { alpha: o.alpha, ..settings.timing.clone() })?;
+        let mut timing =
+            TimingSolver::new(n, TimingSettings { alpha: o.alpha, tau_max: o.tau_max, ..settings.timing.clone() })?;
         timing.prepare(max_window)?;
         let steps = templates.iter().map(|t| t.sp.steps()).max().unwrap_or(1);
         let max_rows = templates.iter().map(|t| t.wp.row_ids().len()).max().unwrap_or(0);
@@ -826,6 +827,10 @@ impl Controller {
                 self.cmd.stats.timing = Some(stats);
                 if stats.status == Status::OutOfTime {
                     self.warn(Warning::OutOfTime { problem: SubProblem::Timing });
+                }
+                if let Some(k) = self.timing.capped_segment() {
+                    let phase = self.seq.phase(self.kappa + k);
+                    self.warn(Warning::DurationCapped { phase, tau_max: self.program.options.tau_max });
                 }
                 self.timed_first.clear();
                 self.timed_first.extend_from_slice(&self.waypoints_flat[..n.min(self.waypoints_flat.len())]);

@@ -113,7 +113,7 @@ impl ShortPathProblem {
     pub fn new(program: &Program, seq: &Sequence, v0: usize, smoothness: f64) -> Result<Self, TooManyArgs> {
         let n = program.joints.len();
         let dt = program.options.step;
-        let steps = ((program.options.horizon / dt).round() as usize).max(1);
+        let steps = program.options.short_path_steps();
         let kin = Kinematics::new(program);
         let attached: Vec<Option<usize>> = seq
             .modes(v0)

@@ -121,7 +121,7 @@ impl Default for TimingSettings {
         Self {
             alpha: 1.0,
             tau_min: 0.01,
-            tau_max: 10.0,
+            tau_max: 100.0,
             vmax: None,
             amax: None,
             cold_start: ColdStart::RestToRest,
@@ -967,6 +967,15 @@ impl TimingSolver {
     #[must_use]
     pub fn velocities(&self) -> &[f64] {
         &self.velocities[..self.segments.saturating_sub(1) * self.dim]
+    }
+
+    /// The first segment of the stored solution whose duration sits on the upper bound
+    /// `tau_max` (within 10⁻⁶ relative): its optimum is longer than the cap allows, so the
+    /// solution is the best *capped* timing, not the timing optimum.
+    #[must_use]
+    pub fn capped_segment(&self) -> Option<usize> {
+        let cap = self.settings.tau_max * (1.0 - 1e-6);
+        self.tau().iter().position(|&t| t >= cap)
     }
 
     /// `Σ τ_k` of the stored solution [s].
