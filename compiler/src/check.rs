@@ -13,11 +13,10 @@ use secmpc_dsl::ast::{self, Call, ClauseKind, ItemKind};
 use secmpc_dsl::diag::did_you_mean;
 use secmpc_dsl::{Diagnostic, FileId, SourceMap, Span};
 use secmpc_runtime::geom::matrix_to_quat;
-use secmpc_runtime::program::{Geometry, Joint, JointKind, OptionError, Options, Pose, RobotModel, Shape};
+use secmpc_runtime::program::{Geometry, OptionError, Options, Pose, Shape};
 
 use crate::load::Loader;
-use crate::typed::{Checked, FrameIr, ObjectIr, RobotIr, TExpr, TKind, Ty};
-use crate::urdf::parse_urdf;
+use crate::typed::{Checked, FrameIr, ObjectIr, TExpr, TKind, Ty};
 
 /// What a name stands for.
 #[derive(Debug, Clone)]
@@ -353,7 +352,7 @@ impl<'a> Checker<'a> {
     }
 
     /// A pose from an `at` clause: a vec3 position and an optional rotation.
-    fn placement(&mut self, position: &ast::Expr, rotation: Option<&Call>) -> Option<Pose> {
+    pub(crate) fn placement(&mut self, position: &ast::Expr, rotation: Option<&Call>) -> Option<Pose> {
         let p = self.constant(position, Ty::VEC3, "a position")?;
         let rot = match rotation {
             Some(c) => {
@@ -473,294 +472,13 @@ impl<'a> Checker<'a> {
         self.out.scene.frames.len() - 1
     }
 
-    fn robot(&mut self, r: &'a ast::Robot, file: FileId) -> Option<usize> {
-        let mut base = Pose::IDENTITY;
-        let mut home: Option<(Vec<f64>, Span)> = None;
-        let mut limits: Option<(f64, f64)> = None;
-        for c in self.unique_clauses(&r.clauses, &["at", "home", "limits"], "a robot") {
-            match &c.kind {
-                ClauseKind::At { position, rotation } => base = self.placement(position, rotation.as_ref())?,
-                ClauseKind::Home(values) => {
-                    let mut v = Vec::new();
-                    for e in values {
-                        v.push(self.number(e, "a home joint position", false)?);
-                    }
-                    home = Some((v, c.span));
-                }
-                ClauseKind::Limits(lo, hi) => {
-                    let (l, h) = (self.number(lo, "a joint limit", false)?, self.number(hi, "a joint limit", false)?);
-                    if !(l < h) {
-                        self.diags.push(Diagnostic::error(
-                            "invalid-value",
-                            "joint limits must have lower < upper",
-                            c.span,
-                            "empty range",
-                        ));
-                        return None;
-                    }
-                    limits = Some((l, h));
-                }
-                ClauseKind::Shape(_) => {}
-            }
-        }
-        let robot_index = self.out.scene.robots.len();
-        let first_joint = self.out.scene.joints.len();
-        let span = r.name.span;
-        let prefix = &r.name.name;
-        let mut links: Vec<(String, usize)> = Vec::new();
-        let model = match r.model.func.name.as_str() {
-            "urdf" => {
-                let [arg] = r.model.args.as_slice() else {
-                    self.diags.push(Diagnostic::error(
-                        "wrong-arguments",
-                        "`urdf` takes one path",
-                        r.model.span,
-                        "expected urdf(\"path\")",
-                    ));
-                    return None;
-                };
-                let ast::ExprKind::Str(path) = &arg.value.kind else {
-                    self.diags.push(Diagnostic::error(
-                        "type-mismatch",
-                        "`urdf` takes a path in quotes",
-                        arg.span,
-                        "expected a string",
-                    ));
-                    return None;
-                };
-                let full = if path.value.starts_with(crate::load::STD_PREFIX) {
-                    PathBuf::from(&path.value)
-                } else {
-                    self.dirs.get(&file).cloned().unwrap_or_default().join(&path.value)
-                };
-                let text = match self.loader.read(&full) {
-                    Ok(b) => String::from_utf8_lossy(&b).into_owned(),
-                    Err(e) => {
-                        self.diags.push(Diagnostic::error(
-                            "missing-file",
-                            format!("cannot read `{}`: {e}", path.value),
-                            r.model.span,
-                            "URDF file",
-                        ));
-                        return None;
-                    }
-                };
-                let model = match parse_urdf(&text) {
-                    Ok(m) => m,
-                    Err(e) => {
-                        self.diags.push(Diagnostic::error(
-                            "bad-urdf",
-                            format!("cannot load `{}`: {e}", path.value),
-                            r.model.span,
-                            "malformed URDF",
-                        ));
-                        return None;
-                    }
-                };
-                if model.skipped_meshes > 0 {
-                    self.diags.push(Diagnostic::warning(
-                        "mesh-skipped",
-                        format!("{} mesh collision shape(s) in `{}` are ignored", model.skipped_meshes, path.value),
-                        r.model.span,
-                        "meshes are not used",
-                    ));
-                }
-                let mut frame_of_link = Vec::with_capacity(model.links.len());
-                for link in &model.links {
-                    let (parent, origin) = match link.parent {
-                        None => (0, base),
-                        Some(p) => (frame_of_link[p], link.origin),
-                    };
-                    let joint = link.joint.as_ref().map(|j| {
-                        self.out.scene.joints.push(Joint {
-                            name: format!("{prefix}.{}", j.name),
-                            kind: j.kind,
-                            axis: j.axis,
-                            lower: j.lower,
-                            upper: j.upper,
-                            max_velocity: j.max_velocity,
-                            home: 0.0,
-                            frame: 0,
-                        });
-                        self.out.scene.joints.len() - 1
-                    });
-                    let f = self.add_frame(FrameIr {
-                        name: format!("{prefix}.{}", link.name),
-                        parent: Some(parent),
-                        origin,
-                        joint,
-                        object: None,
-                        shapes: link.shapes.clone(),
-                        span,
-                    });
-                    if let Some(j) = joint {
-                        self.out.scene.joints[j].frame = f;
-                    }
-                    frame_of_link.push(f);
-                    links.push((link.name.clone(), f));
-                }
-                RobotModel::Urdf { path: path.value.clone() }
-            }
-            name @ ("point" | "quadrotor") => {
-                let dim = if name == "point" {
-                    let [arg] = r.model.args.as_slice() else {
-                        self.diags.push(Diagnostic::error(
-                            "wrong-arguments",
-                            "`point` takes its dimension",
-                            r.model.span,
-                            "expected point(1), point(2) or point(3)",
-                        ));
-                        return None;
-                    };
-                    let d = self.number(&arg.value, "the dimension of a point robot", true)?;
-                    if ![1.0, 2.0, 3.0].contains(&d) {
-                        self.diags.push(Diagnostic::error(
-                            "invalid-value",
-                            format!("a point robot has 1, 2 or 3 dimensions, not {d}"),
-                            arg.span,
-                            "expected 1, 2 or 3",
-                        ));
-                        return None;
-                    }
-                    d as u8
-                } else {
-                    if !r.model.args.is_empty() {
-                        self.diags.push(Diagnostic::error(
-                            "wrong-arguments",
-                            "`quadrotor` takes no arguments",
-                            r.model.span,
-                            "expected quadrotor()",
-                        ));
-                        return None;
-                    }
-                    3
-                };
-                let (lo, hi) = limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
-                let base_frame = self.add_frame(FrameIr {
-                    name: format!("{prefix}.base"),
-                    parent: Some(0),
-                    origin: base,
-                    joint: None,
-                    object: None,
-                    shapes: Vec::new(),
-                    span,
-                });
-                links.push(("base".into(), base_frame));
-                let mut parent = base_frame;
-                for (k, axis_name) in ["x", "y", "z"].iter().enumerate().take(dim as usize) {
-                    let mut axis = [0.0; 3];
-                    axis[k] = 1.0;
-                    let last = k + 1 == dim as usize;
-                    let link = if last { "body".to_string() } else { format!("{axis_name}_stage") };
-                    let shapes = if !last {
-                        Vec::new()
-                    } else if name == "quadrotor" {
-                        vec![Shape {
-                            geometry: Geometry::Box { half_extents: [0.15, 0.15, 0.03] },
-                            origin: Pose::IDENTITY,
-                        }]
-                    } else {
-                        vec![Shape { geometry: Geometry::Sphere { radius: 0.05 }, origin: Pose::IDENTITY }]
-                    };
-                    self.out.scene.joints.push(Joint {
-                        name: format!("{prefix}.{axis_name}"),
-                        kind: JointKind::Prismatic,
-                        axis,
-                        lower: lo,
-                        upper: hi,
-                        max_velocity: f64::INFINITY,
-                        home: 0.0,
-                        frame: 0,
-                    });
-                    let j = self.out.scene.joints.len() - 1;
-                    let f = self.add_frame(FrameIr {
-                        name: format!("{prefix}.{link}"),
-                        parent: Some(parent),
-                        origin: Pose::IDENTITY,
-                        joint: Some(j),
-                        object: None,
-                        shapes,
-                        span,
-                    });
-                    self.out.scene.joints[j].frame = f;
-                    links.push((link, f));
-                    parent = f;
-                }
-                if name == "point" { RobotModel::Point { dim } } else { RobotModel::Quadrotor }
-            }
-            other => {
-                let mut d = Diagnostic::error(
-                    "unknown-robot-model",
-                    format!("unknown robot model `{other}`"),
-                    r.model.func.span,
-                    "not a robot model",
-                );
-                d = match did_you_mean(other, ["urdf", "point", "quadrotor"]) {
-                    Some(s) => d.with_help(format!("did you mean `{s}`?")),
-                    None => d.with_help("robots are urdf(\"path\"), point(1|2|3) or quadrotor()"),
-                };
-                self.diags.push(d);
-                return None;
-            }
-        };
-        let joints: Vec<usize> = (first_joint..self.out.scene.joints.len()).collect();
-        self.set_home(&joints, home, r);
-        let base_frame = links.first().map_or(0, |(_, f)| *f);
-        self.out.scene.robots.push(RobotIr { name: prefix.clone(), model, base_frame, joints, links, span });
-        Some(robot_index)
-    }
-
-    /// Home positions: given (checked against count and limits), or 0 clamped into the limits.
-    fn set_home(&mut self, joints: &[usize], home: Option<(Vec<f64>, Span)>, r: &ast::Robot) {
-        match home {
-            Some((values, span)) => {
-                if values.len() != joints.len() {
-                    self.diags.push(
-                        Diagnostic::error(
-                            "wrong-arity",
-                            format!(
-                                "`{}` has {} joints but `home` gives {} values",
-                                r.name.name,
-                                joints.len(),
-                                values.len()
-                            ),
-                            span,
-                            format!("expected {} values", joints.len()),
-                        )
-                        .with_help(format!(
-                            "joints in order: {}",
-                            joints
-                                .iter()
-                                .map(|&j| self.out.scene.joints[j].name.clone())
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        )),
-                    );
-                    return;
-                }
-                for (&j, v) in joints.iter().zip(values) {
-                    let jt = &mut self.out.scene.joints[j];
-                    if v < jt.lower || v > jt.upper {
-                        let msg = format!(
-                            "home position {v} of `{}` is outside its limits [{}, {}]",
-                            jt.name, jt.lower, jt.upper
-                        );
-                        self.diags.push(Diagnostic::error("invalid-value", msg, span, "outside the joint limits"));
-                    }
-                    jt.home = v;
-                }
-            }
-            None => {
-                for &j in joints {
-                    let jt = &mut self.out.scene.joints[j];
-                    jt.home = 0.0_f64.clamp(jt.lower, jt.upper);
-                }
-            }
-        }
-    }
-
     /// The clauses, with unknown or repeated ones reported.
-    fn unique_clauses<'c>(&mut self, clauses: &'c [ast::Clause], allowed: &[&str], what: &str) -> Vec<&'c ast::Clause> {
+    pub(crate) fn unique_clauses<'c>(
+        &mut self,
+        clauses: &'c [ast::Clause],
+        allowed: &[&str],
+        what: &str,
+    ) -> Vec<&'c ast::Clause> {
         let mut seen: Vec<(&str, Span)> = Vec::new();
         let mut out = Vec::new();
         for c in clauses {

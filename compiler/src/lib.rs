@@ -3,7 +3,7 @@
 //! | stage | module | input → output |
 //! |---|---|---|
 //! | load | [`load`] | root path → parsed files (imports resolved, cycles reported) |
-//! | resolve | [`check`] | files → scene (robots, frames, objects), globals, options |
+//! | resolve | [`check`], [`robot`], [`urdf`] | files → scene (robots, frames, objects), globals, options |
 //! | expand | [`expand`], [`scenario`] | skeleton → phases with typed constraints ([`typed`]) |
 //! | lower | [`lower`] | typed program → [`Program`] |
 //!
@@ -15,6 +15,7 @@ pub mod expand;
 pub mod expr;
 pub mod load;
 pub mod lower;
+pub mod robot;
 pub mod scenario;
 pub mod typed;
 pub mod urdf;

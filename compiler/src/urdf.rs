@@ -10,44 +10,13 @@ use std::collections::HashMap;
 use secmpc_runtime::geom::{matrix_to_quat, rpy};
 use secmpc_runtime::program::{Geometry, JointKind, Pose, Shape};
 
-/// A robot model read from URDF, with links in tree order (parents first).
-#[derive(Debug, Clone)]
-pub struct UrdfModel {
-    pub name: String,
-    pub links: Vec<Link>,
-    /// Meshes that were skipped, for a warning.
-    pub skipped_meshes: usize,
-}
-
-/// One link: its name, the joint that connects it to its parent, and its shapes.
-#[derive(Debug, Clone)]
-pub struct Link {
-    pub name: String,
-    /// Index of the parent link (`None` for the root).
-    pub parent: Option<usize>,
-    /// Transform from the parent link to the joint frame.
-    pub origin: Pose,
-    /// The joint moving this link (`None`: fixed or root).
-    pub joint: Option<UrdfJoint>,
-    pub shapes: Vec<Shape>,
-}
-
-/// A movable URDF joint.
-#[derive(Debug, Clone)]
-pub struct UrdfJoint {
-    pub name: String,
-    pub kind: JointKind,
-    pub axis: [f64; 3],
-    pub lower: f64,
-    pub upper: f64,
-    pub max_velocity: f64,
-}
+use crate::robot::{Link, LinkTree, TreeJoint};
 
 /// Parses URDF text into a model.
 ///
 /// # Errors
 /// A message naming the offending joint or link.
-pub fn parse_urdf(text: &str) -> Result<UrdfModel, String> {
+pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
     let robot = urdf_rs::read_from_string(text).map_err(|e| {
         let msg = e.to_string();
         if msg.contains("velocity") { format!("{msg} (every <limit> needs a velocity attribute)") } else { msg }
@@ -125,7 +94,7 @@ pub fn parse_urdf(text: &str) -> Result<UrdfModel, String> {
         };
         links.push(Link { name: link.name.clone(), parent, origin, joint, shapes });
     }
-    Ok(UrdfModel { name: robot.name.clone(), links, skipped_meshes: skipped })
+    Ok(LinkTree { name: robot.name.clone(), links, skipped_meshes: skipped })
 }
 
 fn pose(p: &urdf_rs::Pose) -> Result<Pose, String> {
@@ -136,7 +105,7 @@ fn pose(p: &urdf_rs::Pose) -> Result<Pose, String> {
     Ok(Pose { translation: t, rotation: matrix_to_quat(&rpy(r[0], r[1], r[2])) })
 }
 
-fn joint(j: &urdf_rs::Joint) -> Result<Option<UrdfJoint>, String> {
+fn joint(j: &urdf_rs::Joint) -> Result<Option<TreeJoint>, String> {
     use urdf_rs::JointType as T;
     if j.mimic.is_some() {
         return Err(format!("joint `{}` is a mimic joint, which is not supported (make it fixed)", j.name));
@@ -164,7 +133,7 @@ fn joint(j: &urdf_rs::Joint) -> Result<Option<UrdfJoint>, String> {
         return Err(format!("joint `{}` has limits [{lower}, {upper}] with lower > upper", j.name));
     }
     let max_velocity = if j.limit.velocity > 0.0 { j.limit.velocity } else { f64::INFINITY };
-    Ok(Some(UrdfJoint { name: j.name.clone(), kind, axis, lower, upper, max_velocity }))
+    Ok(Some(TreeJoint { name: j.name.clone(), kind, axis, lower, upper, max_velocity }))
 }
 
 /// A collision element as a shape; `None` for meshes.

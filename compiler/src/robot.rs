@@ -1,0 +1,362 @@
+//! Robot declarations: `robot NAME = MODEL(...) [at ...] [home (...)] [limits [lo, hi]]`.
+//!
+//! Every model is first a [`LinkTree`] — links in tree order with the joint that moves each —
+//! whether it comes from a URDF file ([`crate::urdf::parse_urdf`]) or is built in
+//! ([`builtin`]: the point and quadrotor robots). One function then turns a tree into the
+//! scene's frames and joints, so both kinds of robot name their frames and joints alike
+//! (`NAME.link`, `NAME.joint`).
+
+use std::path::PathBuf;
+
+use secmpc_dsl::ast::{self, ClauseKind};
+use secmpc_dsl::diag::did_you_mean;
+use secmpc_dsl::{Diagnostic, FileId, Span};
+use secmpc_runtime::program::{Geometry, Joint, JointKind, Pose, RobotModel, Shape};
+
+use crate::check::Checker;
+use crate::typed::{FrameIr, RobotIr};
+use crate::urdf::parse_urdf;
+
+/// A robot model as a tree of links, parents first (`links[0]` is the root).
+#[derive(Debug, Clone)]
+pub struct LinkTree {
+    pub name: String,
+    pub links: Vec<Link>,
+    /// Mesh collision elements that were skipped, for a warning.
+    pub skipped_meshes: usize,
+}
+
+/// One link: its name, the joint that connects it to its parent, and its shapes.
+#[derive(Debug, Clone)]
+pub struct Link {
+    pub name: String,
+    /// Index of the parent link (`None` for the root).
+    pub parent: Option<usize>,
+    /// Transform from the parent link to the joint frame.
+    pub origin: Pose,
+    /// The joint moving this link (`None`: fixed or root).
+    pub joint: Option<TreeJoint>,
+    pub shapes: Vec<Shape>,
+}
+
+/// A movable joint of a [`LinkTree`].
+#[derive(Debug, Clone)]
+pub struct TreeJoint {
+    pub name: String,
+    pub kind: JointKind,
+    /// Unit axis in the joint frame.
+    pub axis: [f64; 3],
+    /// Position limits [rad or m]; infinite for continuous joints.
+    pub lower: f64,
+    pub upper: f64,
+    /// Speed limit [rad/s or m/s]; infinite when not given.
+    pub max_velocity: f64,
+}
+
+/// The built-in robot models.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Builtin {
+    /// A point on `dim` (1 to 3) prismatic joints along x, y, z; a sphere of radius 0.05 m.
+    Point { dim: u8 },
+    /// A point mass on three prismatic joints; a 0.30 × 0.30 × 0.06 m box.
+    Quadrotor,
+}
+
+/// The link tree of a built-in robot: `base`, then one stage per axis (`x_stage`,
+/// `y_stage`, …), the last one named `body` and carrying the shape. Joints are named `x`,
+/// `y`, `z` and share the position limits `[lo, hi]` [m].
+pub fn builtin(model: Builtin, (lo, hi): (f64, f64)) -> LinkTree {
+    let dim = match model {
+        Builtin::Point { dim } => dim as usize,
+        Builtin::Quadrotor => 3,
+    };
+    let mut links =
+        vec![Link { name: "base".into(), parent: None, origin: Pose::IDENTITY, joint: None, shapes: Vec::new() }];
+    for (k, axis_name) in ["x", "y", "z"].iter().enumerate().take(dim) {
+        let mut axis = [0.0; 3];
+        axis[k] = 1.0;
+        let last = k + 1 == dim;
+        let geometry = match model {
+            Builtin::Quadrotor => Geometry::Box { half_extents: [0.15, 0.15, 0.03] },
+            Builtin::Point { .. } => Geometry::Sphere { radius: 0.05 },
+        };
+        links.push(Link {
+            name: if last { "body".to_string() } else { format!("{axis_name}_stage") },
+            parent: Some(k),
+            origin: Pose::IDENTITY,
+            joint: Some(TreeJoint {
+                name: (*axis_name).to_string(),
+                kind: JointKind::Prismatic,
+                axis,
+                lower: lo,
+                upper: hi,
+                max_velocity: f64::INFINITY,
+            }),
+            shapes: if last { vec![Shape { geometry, origin: Pose::IDENTITY }] } else { Vec::new() },
+        });
+    }
+    let name = match model {
+        Builtin::Point { .. } => "point",
+        Builtin::Quadrotor => "quadrotor",
+    };
+    LinkTree { name: name.into(), links, skipped_meshes: 0 }
+}
+
+impl<'a> Checker<'a> {
+    /// Declares a robot: reads its clauses and model, adds its frames and joints to the scene.
+    pub(crate) fn robot(&mut self, r: &'a ast::Robot, file: FileId) -> Option<usize> {
+        let mut base = Pose::IDENTITY;
+        let mut home: Option<(Vec<f64>, Span)> = None;
+        let mut limits: Option<(f64, f64)> = None;
+        for c in self.unique_clauses(&r.clauses, &["at", "home", "limits"], "a robot") {
+            match &c.kind {
+                ClauseKind::At { position, rotation } => base = self.placement(position, rotation.as_ref())?,
+                ClauseKind::Home(values) => {
+                    let mut v = Vec::new();
+                    for e in values {
+                        v.push(self.number(e, "a home joint position", false)?);
+                    }
+                    home = Some((v, c.span));
+                }
+                ClauseKind::Limits(lo, hi) => {
+                    let (l, h) = (self.number(lo, "a joint limit", false)?, self.number(hi, "a joint limit", false)?);
+                    if !(l < h) {
+                        self.diags.push(Diagnostic::error(
+                            "invalid-value",
+                            "joint limits must have lower < upper",
+                            c.span,
+                            "empty range",
+                        ));
+                        return None;
+                    }
+                    limits = Some((l, h));
+                }
+                ClauseKind::Shape(_) => {}
+            }
+        }
+        let (tree, model) = self.robot_model(r, file, limits)?;
+        let robot_index = self.out.scene.robots.len();
+        let first_joint = self.out.scene.joints.len();
+        let links = self.add_link_tree(&tree, &r.name.name, base, r.name.span);
+        let joints: Vec<usize> = (first_joint..self.out.scene.joints.len()).collect();
+        self.set_home(&joints, home, r);
+        let base_frame = links.first().map_or(0, |(_, f)| *f);
+        let name = r.name.name.clone();
+        self.out.scene.robots.push(RobotIr { name, model, base_frame, joints, links, span: r.name.span });
+        Some(robot_index)
+    }
+
+    /// The link tree of `urdf("path")`, `point(dim)` or `quadrotor()`, with the arguments
+    /// checked. `limits` are the built-in robots' joint limits (infinite when not given).
+    fn robot_model(
+        &mut self,
+        r: &ast::Robot,
+        file: FileId,
+        limits: Option<(f64, f64)>,
+    ) -> Option<(LinkTree, RobotModel)> {
+        let call = &r.model;
+        let wrong_arguments = |message: &str, label: &str| {
+            Diagnostic::error("wrong-arguments", message.to_string(), call.span, label.to_string())
+        };
+        let limits = limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+        match call.func.name.as_str() {
+            "urdf" => {
+                let (path, text) = self.read_description(call, file)?;
+                let tree = match parse_urdf(&text) {
+                    Ok(t) => t,
+                    Err(e) => {
+                        self.diags.push(Diagnostic::error(
+                            "bad-urdf",
+                            format!("cannot load `{path}`: {e}"),
+                            call.span,
+                            "malformed URDF",
+                        ));
+                        return None;
+                    }
+                };
+                if tree.skipped_meshes > 0 {
+                    self.diags.push(Diagnostic::warning(
+                        "mesh-skipped",
+                        format!("{} mesh collision shape(s) in `{path}` are ignored", tree.skipped_meshes),
+                        call.span,
+                        "meshes are not used",
+                    ));
+                }
+                Some((tree, RobotModel::Urdf { path }))
+            }
+            "point" => {
+                let [arg] = call.args.as_slice() else {
+                    self.diags.push(wrong_arguments(
+                        "`point` takes its dimension",
+                        "expected point(1), point(2) or point(3)",
+                    ));
+                    return None;
+                };
+                let d = self.number(&arg.value, "the dimension of a point robot", true)?;
+                if ![1.0, 2.0, 3.0].contains(&d) {
+                    self.diags.push(Diagnostic::error(
+                        "invalid-value",
+                        format!("a point robot has 1, 2 or 3 dimensions, not {d}"),
+                        arg.span,
+                        "expected 1, 2 or 3",
+                    ));
+                    return None;
+                }
+                let dim = d as u8;
+                Some((builtin(Builtin::Point { dim }, limits), RobotModel::Point { dim }))
+            }
+            "quadrotor" => {
+                if !call.args.is_empty() {
+                    self.diags.push(wrong_arguments("`quadrotor` takes no arguments", "expected quadrotor()"));
+                    return None;
+                }
+                Some((builtin(Builtin::Quadrotor, limits), RobotModel::Quadrotor))
+            }
+            other => {
+                let mut d = Diagnostic::error(
+                    "unknown-robot-model",
+                    format!("unknown robot model `{other}`"),
+                    call.func.span,
+                    "not a robot model",
+                );
+                d = match did_you_mean(other, ["urdf", "point", "quadrotor"]) {
+                    Some(s) => d.with_help(format!("did you mean `{s}`?")),
+                    None => d.with_help("robots are urdf(\"path\"), point(1|2|3) or quadrotor()"),
+                };
+                self.diags.push(d);
+                None
+            }
+        }
+    }
+
+    /// The path as written and the text of `urdf("path")`'s file: `std/...` paths are the
+    /// stdlib's resources, others are relative to the declaring file's directory.
+    fn read_description(&mut self, call: &ast::Call, file: FileId) -> Option<(String, String)> {
+        let [arg] = call.args.as_slice() else {
+            self.diags.push(Diagnostic::error(
+                "wrong-arguments",
+                "`urdf` takes one path",
+                call.span,
+                "expected urdf(\"path\")",
+            ));
+            return None;
+        };
+        let ast::ExprKind::Str(path) = &arg.value.kind else {
+            self.diags.push(Diagnostic::error(
+                "type-mismatch",
+                "`urdf` takes a path in quotes",
+                arg.span,
+                "expected a string",
+            ));
+            return None;
+        };
+        let full = if path.value.starts_with(crate::load::STD_PREFIX) {
+            PathBuf::from(&path.value)
+        } else {
+            self.dirs.get(&file).cloned().unwrap_or_default().join(&path.value)
+        };
+        match self.loader.read(&full) {
+            Ok(b) => Some((path.value.clone(), String::from_utf8_lossy(&b).into_owned())),
+            Err(e) => {
+                self.diags.push(Diagnostic::error(
+                    "missing-file",
+                    format!("cannot read `{}`: {e}", path.value),
+                    call.span,
+                    "URDF file",
+                ));
+                None
+            }
+        }
+    }
+
+    /// Adds a tree's links as frames (`prefix.link`, the root at `base` in the world) and its
+    /// joints as configuration joints (`prefix.joint`). Returns link name → frame.
+    fn add_link_tree(&mut self, tree: &LinkTree, prefix: &str, base: Pose, span: Span) -> Vec<(String, usize)> {
+        let mut links = Vec::with_capacity(tree.links.len());
+        let mut frame_of_link: Vec<usize> = Vec::with_capacity(tree.links.len());
+        for link in &tree.links {
+            let (parent, origin) = match link.parent {
+                None => (0, base),
+                Some(p) => (frame_of_link[p], link.origin),
+            };
+            let joint = link.joint.as_ref().map(|j| {
+                self.out.scene.joints.push(Joint {
+                    name: format!("{prefix}.{}", j.name),
+                    kind: j.kind,
+                    axis: j.axis,
+                    lower: j.lower,
+                    upper: j.upper,
+                    max_velocity: j.max_velocity,
+                    home: 0.0,
+                    frame: 0,
+                });
+                self.out.scene.joints.len() - 1
+            });
+            self.out.scene.frames.push(FrameIr {
+                name: format!("{prefix}.{}", link.name),
+                parent: Some(parent),
+                origin,
+                joint,
+                object: None,
+                shapes: link.shapes.clone(),
+                span,
+            });
+            let f = self.out.scene.frames.len() - 1;
+            if let Some(j) = joint {
+                self.out.scene.joints[j].frame = f;
+            }
+            frame_of_link.push(f);
+            links.push((link.name.clone(), f));
+        }
+        links
+    }
+
+    /// Home positions: given (checked against count and limits), or 0 clamped into the limits.
+    fn set_home(&mut self, joints: &[usize], home: Option<(Vec<f64>, Span)>, r: &ast::Robot) {
+        match home {
+            Some((values, span)) => {
+                if values.len() != joints.len() {
+                    self.diags.push(
+                        Diagnostic::error(
+                            "wrong-arity",
+                            format!(
+                                "`{}` has {} joints but `home` gives {} values",
+                                r.name.name,
+                                joints.len(),
+                                values.len()
+                            ),
+                            span,
+                            format!("expected {} values", joints.len()),
+                        )
+                        .with_help(format!(
+                            "joints in order: {}",
+                            joints
+                                .iter()
+                                .map(|&j| self.out.scene.joints[j].name.clone())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        )),
+                    );
+                    return;
+                }
+                for (&j, v) in joints.iter().zip(values) {
+                    let jt = &mut self.out.scene.joints[j];
+                    if v < jt.lower || v > jt.upper {
+                        let msg = format!(
+                            "home position {v} of `{}` is outside its limits [{}, {}]",
+                            jt.name, jt.lower, jt.upper
+                        );
+                        self.diags.push(Diagnostic::error("invalid-value", msg, span, "outside the joint limits"));
+                    }
+                    jt.home = v;
+                }
+            }
+            None => {
+                for &j in joints {
+                    let jt = &mut self.out.scene.joints[j];
+                    jt.home = 0.0_f64.clamp(jt.lower, jt.upper);
+                }
+            }
+        }
+    }
+}
