@@ -27,7 +27,7 @@ fn parse_push(bencher: divan::Bencher) {
     bencher.bench(|| secmpc::dsl::parse(secmpc::dsl::FileId(0), divan::black_box(&text)));
 }
 
-/// Loading the panda URDF alone (urdf-rs and the tree conversion).
+/// Loading the panda URDF alone (XML parsing and the tree conversion).
 #[divan::bench]
 fn urdf_panda(bencher: divan::Bencher) {
     let text = secmpc::stdlib::FILES[0].1;

@@ -1,162 +1,259 @@
-//! URDF import: links become frames, joints become configuration coordinates.
+//! URDF import: URDF text → a [`LinkTree`] (links become frames, joints configuration
+//! coordinates).
 //!
-//! Revolute, continuous, prismatic and fixed joints are supported; origins with rpy; collision
-//! boxes, spheres, cylinders and capsules become shapes (meshes are skipped with a warning:
-//! kinematics do not need them). Mimic, floating and planar joints, joint loops, missing links
-//! and zero-length axes are reported as errors naming the joint.
+//! The XML is read with roxmltree and only what kinematics and collision need is looked at:
+//! `<robot>`'s direct `<link>` and `<joint>` children; of a link its `<collision>` elements
+//! (box, sphere, cylinder, capsule; meshes are counted and skipped: kinematics do not need
+//! them); of a joint its `type`, `<origin xyz rpy>`, `<parent>`, `<child>`, `<axis>`,
+//! `<limit>` and `<mimic>`. Everything else — `<visual>`, materials and textures,
+//! `<inertial>`, `<gazebo>`, `<transmission>`, unknown elements — is ignored, so a description
+//! that carries more than we use still loads.
+//!
+//! Revolute, continuous, prismatic and fixed joints are supported; defaults follow the URDF
+//! specification (origin identity, axis `1 0 0`, a missing `velocity` means no speed limit).
+//! Mimic, floating and planar joints, joint loops, missing links, zero-length axes and
+//! malformed numbers are errors naming the element and its line.
 
 use std::collections::HashMap;
 
+use roxmltree::{Document, Node, ParsingOptions};
 use secmpc_runtime::geom::{matrix_to_quat, rpy};
 use secmpc_runtime::program::{Geometry, JointKind, Pose, Shape};
 
 use crate::robot::{Link, LinkTree, TreeJoint};
 
-/// Parses URDF text into a model.
+/// Parses URDF text into a link tree.
 ///
 /// # Errors
-/// A message naming the offending joint or link.
+/// A message naming the offending joint or link and its line.
 pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
-    let robot = urdf_rs::read_from_string(text).map_err(|e| {
-        let msg = e.to_string();
-        if msg.contains("velocity") { format!("{msg} (every <limit> needs a velocity attribute)") } else { msg }
-    })?;
-    let link_index: HashMap<&str, usize> = robot.links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
-    if link_index.len() != robot.links.len() {
-        return Err("two links have the same name".into());
+    let options = ParsingOptions { allow_dtd: true, ..ParsingOptions::default() };
+    let doc = Document::parse_with_options(text, options).map_err(|e| format!("not well-formed XML: {e}"))?;
+    let root = doc.root_element();
+    if root.tag_name().name() != "robot" {
+        return Err(format!("the root element is <{}>, not <robot>", root.tag_name().name()));
     }
-    // The joint that has each link as its child.
-    let mut parent_joint: Vec<Option<usize>> = vec![None; robot.links.len()];
-    for (ji, j) in robot.joints.iter().enumerate() {
-        let Some(&child) = link_index.get(j.child.link.as_str()) else {
-            return Err(format!("joint `{}` has a child link `{}` that does not exist", j.name, j.child.link));
-        };
-        if !link_index.contains_key(j.parent.link.as_str()) {
-            return Err(format!("joint `{}` has a parent link `{}` that does not exist", j.name, j.parent.link));
-        }
-        if let Some(other) = parent_joint[child] {
+    let at = |n: Node<'_, '_>| doc.text_pos_at(n.range().start).row;
+    let link_nodes = children(root, "link").collect::<Vec<_>>();
+    let mut names = Vec::with_capacity(link_nodes.len());
+    for &l in &link_nodes {
+        let name = l.attribute("name").ok_or_else(|| format!("a <link> on line {} has no name", at(l)))?;
+        names.push(name);
+    }
+    let link_index: HashMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (*n, i)).collect();
+    if link_index.len() != names.len() {
+        let dup = names.iter().enumerate().find(|(i, n)| link_index[*n] != *i).map_or("", |(_, n)| n);
+        return Err(format!("two links are named `{dup}`"));
+    }
+    // Every joint, read; and the joint that has each link as its child.
+    let mut joints = Vec::new();
+    let mut parent_joint: Vec<Option<usize>> = vec![None; names.len()];
+    for j in children(root, "joint") {
+        let joint = read_joint(j, &link_index, at(j))?;
+        if let Some(other) = parent_joint[joint.child] {
+            let other: &JointXml = &joints[other];
             return Err(format!(
                 "link `{}` is the child of two joints (`{}` and `{}`): a joint loop",
-                j.child.link, robot.joints[other].name, j.name
+                names[joint.child], other.name, joint.name
             ));
         }
-        parent_joint[child] = Some(ji);
+        parent_joint[joint.child] = Some(joints.len());
+        joints.push(joint);
     }
-    let roots: Vec<usize> = (0..robot.links.len()).filter(|&l| parent_joint[l].is_none()).collect();
-    let root = match roots.as_slice() {
+    let roots: Vec<usize> = (0..names.len()).filter(|&l| parent_joint[l].is_none()).collect();
+    let root_link = match roots.as_slice() {
         [r] => *r,
+        [] if names.is_empty() => return Err("the robot has no links".into()),
         [] => return Err("the joints form a loop: no link is the root".into()),
         many => {
-            let names: Vec<&str> = many.iter().map(|&l| robot.links[l].name.as_str()).collect();
-            return Err(format!("the URDF has {} root links ({}); it must be one tree", many.len(), names.join(", ")));
+            let list: Vec<&str> = many.iter().map(|&l| names[l]).collect();
+            return Err(format!("the URDF has {} root links ({}); it must be one tree", many.len(), list.join(", ")));
         }
     };
     // Breadth-first from the root, so parents precede children; links not reached are in a loop.
-    let mut order = vec![root];
-    let mut new_index = vec![usize::MAX; robot.links.len()];
-    new_index[root] = 0;
+    let mut order = vec![root_link];
+    let mut new_index = vec![usize::MAX; names.len()];
+    new_index[root_link] = 0;
     let mut i = 0;
     while i < order.len() {
         let l = order[i];
-        for (ji, j) in robot.joints.iter().enumerate() {
-            if link_index.get(j.parent.link.as_str()) == Some(&l) {
-                let c = link_index[j.child.link.as_str()];
-                if new_index[c] == usize::MAX && parent_joint[c] == Some(ji) {
-                    new_index[c] = order.len();
-                    order.push(c);
-                }
+        for (ji, j) in joints.iter().enumerate() {
+            if j.parent == l && new_index[j.child] == usize::MAX && parent_joint[j.child] == Some(ji) {
+                new_index[j.child] = order.len();
+                order.push(j.child);
             }
         }
         i += 1;
     }
-    if order.len() != robot.links.len() {
+    if order.len() != names.len() {
         return Err("the joints form a loop".into());
     }
-    let mut skipped = 0;
+    let mut skipped_meshes = 0;
     let mut links = Vec::with_capacity(order.len());
     for &l in &order {
-        let link = &robot.links[l];
         let mut shapes = Vec::new();
-        for c in &link.collision {
-            match collision_shape(c) {
-                Some(Ok(s)) => shapes.push(s),
-                Some(Err(e)) => return Err(format!("link `{}`: {e}", link.name)),
-                None => skipped += 1,
+        for c in children(link_nodes[l], "collision") {
+            let what = format!("link `{}` (line {})", names[l], at(c));
+            match collision_shape(c).map_err(|e| format!("{what}: {e}"))? {
+                Some(s) => shapes.push(s),
+                None => skipped_meshes += 1,
             }
         }
         let (parent, origin, joint) = match parent_joint[l] {
             None => (None, Pose::IDENTITY, None),
             Some(ji) => {
-                let j = &robot.joints[ji];
-                let parent = new_index[link_index[j.parent.link.as_str()]];
-                (Some(parent), pose(&j.origin)?, joint(j)?)
+                let j = &joints[ji];
+                if j.mimic.is_some() {
+                    return Err(format!(
+                        "joint `{}` (line {}) is a mimic joint, which is not supported (make it fixed)",
+                        j.name, j.line
+                    ));
+                }
+                (Some(new_index[j.parent]), j.origin, j.joint.clone())
             }
         };
-        links.push(Link { name: link.name.clone(), parent, origin, joint, shapes });
+        links.push(Link { name: names[l].to_string(), parent, origin, joint, shapes });
     }
-    Ok(LinkTree { name: robot.name.clone(), links, skipped_meshes: skipped })
+    let name = root.attribute("name").unwrap_or_default().to_string();
+    Ok(LinkTree { name, links, skipped_meshes })
 }
 
-fn pose(p: &urdf_rs::Pose) -> Result<Pose, String> {
-    let (t, r) = (*p.xyz, *p.rpy);
-    if t.iter().chain(&r).any(|v| !v.is_finite()) {
-        return Err("an origin has a non-finite value".into());
+/// A `<joint>` as read, with its links as indices.
+#[derive(Debug)]
+struct JointXml {
+    name: String,
+    line: u32,
+    parent: usize,
+    child: usize,
+    origin: Pose,
+    /// `None` for a fixed joint.
+    joint: Option<TreeJoint>,
+    /// `<mimic joint multiplier offset>`.
+    mimic: Option<(String, f64, f64)>,
+}
+
+fn read_joint(j: Node<'_, '_>, link_index: &HashMap<&str, usize>, line: u32) -> Result<JointXml, String> {
+    let name = j.attribute("name").ok_or_else(|| format!("a <joint> on line {line} has no name"))?;
+    let err = |e: String| format!("joint `{name}` (line {line}): {e}");
+    let element = |tag: &str| child(j, tag);
+    let link_of = |tag: &str| -> Result<usize, String> {
+        let l = element(tag).and_then(|e| e.attribute("link")).ok_or_else(|| err(format!("no <{tag} link=...>")))?;
+        link_index.get(l).copied().ok_or_else(|| err(format!("its {tag} link `{l}` does not exist")))
+    };
+    let (parent, child) = (link_of("parent")?, link_of("child")?);
+    let origin = element("origin").map_or(Ok(Pose::IDENTITY), origin).map_err(err)?;
+    let ty = j.attribute("type").ok_or_else(|| err("no type".into()))?;
+    let kind = match ty {
+        "fixed" => None,
+        "revolute" => Some(JointKind::Revolute),
+        "continuous" => Some(JointKind::Continuous),
+        "prismatic" => Some(JointKind::Prismatic),
+        "floating" | "planar" | "spherical" => {
+            return Err(format!("joint `{name}` (line {line}) has type {ty}, which is not supported"));
+        }
+        other => return Err(err(format!("unknown joint type `{other}`"))),
+    };
+    let mimic = match element("mimic") {
+        None => None,
+        Some(m) => {
+            let driver = m.attribute("joint").ok_or_else(|| err("<mimic> has no joint".into()))?;
+            let multiplier = number_attr(m, "multiplier", 1.0).map_err(err)?;
+            let offset = number_attr(m, "offset", 0.0).map_err(err)?;
+            Some((driver.to_string(), multiplier, offset))
+        }
+    };
+    let joint = match kind {
+        None => None,
+        Some(kind) => {
+            let a = match element("axis") {
+                Some(a) => vec3(a, "xyz", [0.0; 3]).map_err(err)?,
+                None => [1.0, 0.0, 0.0],
+            };
+            let norm = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+            if !(norm > 1e-9) {
+                return Err(format!("joint `{name}` has a zero-length axis"));
+            }
+            let axis = [a[0] / norm, a[1] / norm, a[2] / norm];
+            let limit = element("limit");
+            let (lower, upper) = match (kind, limit) {
+                (JointKind::Continuous, _) => (f64::NEG_INFINITY, f64::INFINITY),
+                (_, None) => return Err(err(format!("a {ty} joint needs a <limit lower upper>"))),
+                (_, Some(l)) => {
+                    (number_attr(l, "lower", 0.0).map_err(err)?, number_attr(l, "upper", 0.0).map_err(err)?)
+                }
+            };
+            if !(lower <= upper) {
+                return Err(format!("joint `{name}` has limits [{lower}, {upper}] with lower > upper"));
+            }
+            let velocity = limit.map_or(Ok(0.0), |l| number_attr(l, "velocity", 0.0)).map_err(err)?;
+            let max_velocity = if velocity > 0.0 { velocity } else { f64::INFINITY };
+            Some(TreeJoint { name: name.to_string(), kind, axis, lower, upper, max_velocity })
+        }
+    };
+    Ok(JointXml { name: name.to_string(), line, parent, child, origin, joint, mimic })
+}
+
+/// The element children of `n` named `tag`.
+fn children<'a, 'i>(n: Node<'a, 'i>, tag: &'static str) -> impl Iterator<Item = Node<'a, 'i>> {
+    n.children().filter(move |c| c.is_element() && c.tag_name().name() == tag)
+}
+
+/// The first element child of `n` named `tag`.
+fn child<'a, 'i>(n: Node<'a, 'i>, tag: &str) -> Option<Node<'a, 'i>> {
+    n.children().find(|c| c.is_element() && c.tag_name().name() == tag)
+}
+
+/// A finite number attribute, or `default` when it is absent.
+fn number_attr(n: Node<'_, '_>, attr: &str, default: f64) -> Result<f64, String> {
+    let Some(text) = n.attribute(attr) else { return Ok(default) };
+    match text.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(format!("<{} {attr}=\"{text}\"> is not a finite number", n.tag_name().name())),
     }
+}
+
+/// Three finite numbers separated by white space, or `default` when the attribute is absent.
+fn vec3(n: Node<'_, '_>, attr: &str, default: [f64; 3]) -> Result<[f64; 3], String> {
+    let Some(text) = n.attribute(attr) else { return Ok(default) };
+    let v: Vec<f64> = text.split_whitespace().filter_map(|s| s.parse::<f64>().ok()).filter(|v| v.is_finite()).collect();
+    match (v.as_slice(), text.split_whitespace().count()) {
+        (&[x, y, z], 3) => Ok([x, y, z]),
+        _ => Err(format!("<{} {attr}=\"{text}\"> is not three finite numbers", n.tag_name().name())),
+    }
+}
+
+/// `<origin xyz rpy>` as a pose (rpy: fixed-axis roll, pitch, yaw [rad]).
+fn origin(o: Node<'_, '_>) -> Result<Pose, String> {
+    let t = vec3(o, "xyz", [0.0; 3])?;
+    let r = vec3(o, "rpy", [0.0; 3])?;
     Ok(Pose { translation: t, rotation: matrix_to_quat(&rpy(r[0], r[1], r[2])) })
 }
 
-fn joint(j: &urdf_rs::Joint) -> Result<Option<TreeJoint>, String> {
-    use urdf_rs::JointType as T;
-    if j.mimic.is_some() {
-        return Err(format!("joint `{}` is a mimic joint, which is not supported (make it fixed)", j.name));
-    }
-    let kind = match j.joint_type {
-        T::Fixed => return Ok(None),
-        T::Revolute => JointKind::Revolute,
-        T::Continuous => JointKind::Continuous,
-        T::Prismatic => JointKind::Prismatic,
-        T::Floating | T::Planar | T::Spherical => {
-            return Err(format!("joint `{}` has type {:?}, which is not supported", j.name, j.joint_type));
+/// A `<collision>` element as a shape; `Ok(None)` for a mesh (skipped).
+fn collision_shape(c: Node<'_, '_>) -> Result<Option<Shape>, String> {
+    let g = child(c, "geometry")
+        .and_then(|g| g.children().find(Node::is_element))
+        .ok_or("a <collision> has no <geometry>")?;
+    let positive = |attr: &str| -> Result<f64, String> {
+        let v = number_attr(g, attr, f64::NAN)?;
+        if v > 0.0 { Ok(v) } else { Err(format!("<{}> needs a positive {attr}", g.tag_name().name())) }
+    };
+    let geometry = match g.tag_name().name() {
+        "box" => {
+            let s = vec3(g, "size", [f64::NAN; 3])?;
+            if !s.iter().all(|v| *v > 0.0) {
+                return Err("a collision shape has a non-positive size".into());
+            }
+            Geometry::Box { half_extents: [s[0] / 2.0, s[1] / 2.0, s[2] / 2.0] }
         }
+        "sphere" => Geometry::Sphere { radius: positive("radius")? },
+        "cylinder" => Geometry::Cylinder { radius: positive("radius")?, half_length: positive("length")? / 2.0 },
+        "capsule" => Geometry::Capsule { radius: positive("radius")?, half_length: positive("length")? / 2.0 },
+        "mesh" => return Ok(None),
+        other => return Err(format!("unknown collision geometry <{other}>")),
     };
-    let a = *j.axis.xyz;
-    let norm = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-    if !(norm > 1e-9) || !norm.is_finite() {
-        return Err(format!("joint `{}` has a zero-length axis", j.name));
-    }
-    let axis = [a[0] / norm, a[1] / norm, a[2] / norm];
-    let (lower, upper) = match kind {
-        JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
-        _ => (j.limit.lower, j.limit.upper),
-    };
-    if kind != JointKind::Continuous && !(lower <= upper) {
-        return Err(format!("joint `{}` has limits [{lower}, {upper}] with lower > upper", j.name));
-    }
-    let max_velocity = if j.limit.velocity > 0.0 { j.limit.velocity } else { f64::INFINITY };
-    Ok(Some(TreeJoint { name: j.name.clone(), kind, axis, lower, upper, max_velocity }))
-}
-
-/// A collision element as a shape; `None` for meshes.
-fn collision_shape(c: &urdf_rs::Collision) -> Option<Result<Shape, String>> {
-    use urdf_rs::Geometry as G;
-    let geometry = match &c.geometry {
-        G::Box { size } => Geometry::Box { half_extents: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0] },
-        G::Sphere { radius } => Geometry::Sphere { radius: *radius },
-        G::Cylinder { radius, length } => Geometry::Cylinder { radius: *radius, half_length: length / 2.0 },
-        G::Capsule { radius, length } => Geometry::Capsule { radius: *radius, half_length: length / 2.0 },
-        G::Mesh { .. } => return None,
-    };
-    let valid = match geometry {
-        Geometry::Box { half_extents: h } => h.iter().all(|v| *v > 0.0 && v.is_finite()),
-        Geometry::Sphere { radius } => radius > 0.0 && radius.is_finite(),
-        Geometry::Cylinder { radius, half_length } | Geometry::Capsule { radius, half_length } => {
-            radius > 0.0 && half_length >= 0.0 && radius.is_finite() && half_length.is_finite()
-        }
-    };
-    if !valid {
-        return Some(Err("a collision shape has a non-positive size".into()));
-    }
-    Some(pose(&c.origin).map(|origin| Shape { geometry, origin }))
+    let origin = child(c, "origin").map_or(Ok(Pose::IDENTITY), origin)?;
+    Ok(Some(Shape { geometry, origin }))
 }
 
 #[cfg(test)]
@@ -167,13 +264,17 @@ mod tests {
         format!("<robot name=\"r\">{links}{joints}</robot>")
     }
 
+    fn error(text: &str) -> String {
+        parse_urdf(text).err().unwrap_or_default()
+    }
+
     #[test]
     fn a_joint_loop_is_an_error() {
         let links = "<link name=\"a\"/><link name=\"b\"/><link name=\"c\"/>";
         let joints = "<joint name=\"j1\" type=\"fixed\"><parent link=\"a\"/><child link=\"b\"/></joint>\
                       <joint name=\"j2\" type=\"fixed\"><parent link=\"b\"/><child link=\"c\"/></joint>\
                       <joint name=\"j3\" type=\"fixed\"><parent link=\"c\"/><child link=\"b\"/></joint>";
-        let e = parse_urdf(&urdf(joints, links)).err().unwrap_or_default();
+        let e = error(&urdf(joints, links));
         assert!(e.contains("loop"), "{e}");
     }
 
@@ -181,8 +282,8 @@ mod tests {
     fn a_missing_parent_link_is_named() {
         let links = "<link name=\"a\"/><link name=\"b\"/>";
         let joints = "<joint name=\"j1\" type=\"fixed\"><parent link=\"zz\"/><child link=\"b\"/></joint>";
-        let e = parse_urdf(&urdf(joints, links)).err().unwrap_or_default();
-        assert!(e.contains("parent link `zz`"), "{e}");
+        let e = error(&urdf(joints, links));
+        assert!(e.contains("joint `j1` (line 1): its parent link `zz` does not exist"), "{e}");
     }
 
     #[test]
@@ -190,7 +291,7 @@ mod tests {
         let links = "<link name=\"a\"/><link name=\"b\"/>";
         let joints = "<joint name=\"j1\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 0 0\"/>\
                       <limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint>";
-        let e = parse_urdf(&urdf(joints, links)).err().unwrap_or_default();
+        let e = error(&urdf(joints, links));
         assert!(e.contains("zero-length axis"), "{e}");
     }
 
@@ -199,7 +300,66 @@ mod tests {
         let links = "<link name=\"a\"/><link name=\"b\"/>";
         let joints = "<joint name=\"j1\" type=\"prismatic\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 1 0\"/>\
                       <limit lower=\"0\" upper=\"1\" effort=\"1\" velocity=\"1\"/><mimic joint=\"j0\"/></joint>";
-        let e = parse_urdf(&urdf(joints, links)).err().unwrap_or_default();
+        let e = error(&urdf(joints, links));
         assert!(e.contains("mimic"), "{e}");
+    }
+
+    /// Parts that kinematics do not use — visuals with materials and an empty texture,
+    /// inertials, `<gazebo>`, `<transmission>`, unknown elements and attributes — are ignored.
+    #[test]
+    fn parts_we_do_not_use_do_not_stop_loading() {
+        let text = r#"<?xml version="1.0"?>
+            <robot name="r" xmlns:xacro="http://ros.org/wiki/xacro">
+              <material name="grey"><color rgba="0.5 0.5 0.5 1"/><texture/></material>
+              <link name="a">
+                <visual><geometry><mesh filename="package://x/a.dae"/></geometry>
+                  <material name="m"><texture /></material></visual>
+                <inertial><mass value="1"/></inertial>
+                <collision><origin xyz="0 0 0.1"/><geometry><sphere radius="0.2"/></geometry></collision>
+                <collision><geometry><mesh filename="package://x/a.stl" scale="1 1 1"/></geometry></collision>
+              </link>
+              <link name="b"><sensor_thing foo="bar"/></link>
+              <joint name="j" type="revolute" unknown_attr="1">
+                <parent link="a"/><child link="b"/><axis xyz="0 0 2"/>
+                <limit lower="-1" upper="1" effort="10"/>
+                <dynamics damping="0.1"/><safety_controller k_velocity="1"/><calibration rising="0"/>
+              </joint>
+              <gazebo reference="a"><material>Gazebo/Grey</material><mu1>0.2</mu1></gazebo>
+              <transmission name="t"><type>transmission_interface/SimpleTransmission</type>
+                <joint name="j"><hardwareInterface>EffortJointInterface</hardwareInterface></joint>
+                <actuator name="m"><mechanicalReduction>1</mechanicalReduction></actuator></transmission>
+              <xacro:property name="p" value="1"/>
+            </robot>"#;
+        let tree = parse_urdf(text).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(tree.links.len(), 2);
+        assert_eq!(tree.skipped_meshes, 1);
+        assert_eq!(tree.links[0].shapes.len(), 1);
+        let j = tree.links[1].joint.as_ref().expect("joint");
+        assert_eq!((j.axis, j.lower, j.upper, j.max_velocity), ([0.0, 0.0, 1.0], -1.0, 1.0, f64::INFINITY));
+    }
+
+    #[test]
+    fn malformed_numbers_name_the_joint_and_line() {
+        let links = "<link name=\"a\"/><link name=\"b\"/>";
+        let joints =
+            "<joint name=\"j1\" type=\"fixed\">\n<origin xyz=\"0 0\"/><parent link=\"a\"/><child link=\"b\"/></joint>";
+        let e = error(&urdf(joints, links));
+        assert!(e.contains("joint `j1` (line 1): <origin xyz=\"0 0\"> is not three finite numbers"), "{e}");
+        let joints = "<joint name=\"j2\" type=\"prismatic\"><parent link=\"a\"/><child link=\"b\"/>\
+                      <limit lower=\"zero\" upper=\"1\"/></joint>";
+        let e = error(&urdf(joints, links));
+        assert!(e.contains("joint `j2` (line 1): <limit lower=\"zero\"> is not a finite number"), "{e}");
+    }
+
+    #[test]
+    fn broken_xml_and_unsupported_joints_are_errors() {
+        assert!(error("<robot name=\"r\"><link name=\"a\"></robot>").contains("not well-formed XML"));
+        assert!(error("<model/>").contains("not <robot>"));
+        let links = "<link name=\"a\"/><link name=\"b\"/>";
+        let joints = "<joint name=\"base\" type=\"floating\"><parent link=\"a\"/><child link=\"b\"/></joint>";
+        let e = error(&urdf(joints, links));
+        assert!(e.contains("joint `base` (line 1) has type floating, which is not supported"), "{e}");
+        let joints = "<joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/></joint>";
+        assert!(error(&urdf(joints, links)).contains("needs a <limit"));
     }
 }
