@@ -95,7 +95,12 @@ fn panda_forward_kinematics_matches_the_dh_table() {
 #[test]
 fn frame_jacobians_match_finite_differences() {
     let p = panda_program("frame tool on panda.hand at (0.02, -0.01, 0.3) rpy(0.3, 0.2, 0.1)");
-    let kin = Kinematics::new(&p);
+    check_frame_jacobians(&p, 4, 1000);
+}
+
+/// Every frame's J_p and J_ω against central differences at `samples` random configurations.
+fn check_frame_jacobians(p: &Program, seed: u64, samples: usize) {
+    let kin = Kinematics::new(p);
     let n = p.joints.len();
     let (mut t0, mut tp, mut tm) = (
         FrameTable::new(p.scene.frames.len(), n),
@@ -103,9 +108,9 @@ fn frame_jacobians_match_finite_differences() {
         FrameTable::new(p.scene.frames.len(), n),
     );
     let h = 1e-6;
-    let mut rng = StdRng::seed_from_u64(4);
-    for _ in 0..1000 {
-        let q = random_q(&p, &mut rng);
+    let mut rng = StdRng::seed_from_u64(seed);
+    for _ in 0..samples {
+        let q = random_q(p, &mut rng);
         kin.update_robot(&q, &mut t0);
         for j in 0..n {
             let (mut qp, mut qm) = (q.clone(), q.clone());
@@ -166,21 +171,26 @@ fn eval_leaf(p: &Program, op: Op, q: &[f64], qdot: &[f64]) -> (Vec<f64>, Vec<f64
 #[test]
 fn velocity_jacobians_match_finite_differences() {
     let p = panda_program("");
+    check_velocity_jacobians(&p, &["panda.link4", "panda.tcp"], 5, 1000);
+}
+
+/// A frame velocity and its Jacobian in [q | q̇] against central differences.
+fn check_velocity_jacobians(p: &Program, frames: &[&str], seed: u64, samples: usize) {
     let n = p.joints.len();
     let h = 1e-6;
-    let mut rng = StdRng::seed_from_u64(5);
-    for name in ["panda.link4", "panda.tcp"] {
-        let f = frame(&p, name);
-        for _ in 0..1000 {
-            let q = random_q(&p, &mut rng);
+    let mut rng = StdRng::seed_from_u64(seed);
+    for &name in frames {
+        let f = frame(p, name);
+        for _ in 0..samples {
+            let q = random_q(p, &mut rng);
             let qdot: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..2.0)).collect();
-            let (v, jac) = eval_leaf(&p, Op::FrameVel { frame: f }, &q, &qdot);
+            let (v, jac) = eval_leaf(p, Op::FrameVel { frame: f }, &q, &qdot);
             // The velocity itself is the position's directional derivative.
             let step: Vec<f64> = q.iter().zip(&qdot).map(|(a, b)| a + h * b).collect();
             let back: Vec<f64> = q.iter().zip(&qdot).map(|(a, b)| a - h * b).collect();
             let (pp, pm) = (
-                eval_leaf(&p, Op::FramePos { frame: f }, &step, &qdot).0,
-                eval_leaf(&p, Op::FramePos { frame: f }, &back, &qdot).0,
+                eval_leaf(p, Op::FramePos { frame: f }, &step, &qdot).0,
+                eval_leaf(p, Op::FramePos { frame: f }, &back, &qdot).0,
             );
             for k in 0..3 {
                 let fd = (pp[k] - pm[k]) / (2.0 * h);
@@ -196,8 +206,8 @@ fn velocity_jacobians_match_finite_differences() {
                     dm[c - n] -= h;
                 }
                 let (vp, vm) = (
-                    eval_leaf(&p, Op::FrameVel { frame: f }, &qp, &dp).0,
-                    eval_leaf(&p, Op::FrameVel { frame: f }, &qm, &dm).0,
+                    eval_leaf(p, Op::FrameVel { frame: f }, &qp, &dp).0,
+                    eval_leaf(p, Op::FrameVel { frame: f }, &qm, &dm).0,
                 );
                 for k in 0..3 {
                     let (j, fd) = (jac[k * 2 * n + c], (vp[k] - vm[k]) / (2.0 * h));
@@ -271,4 +281,115 @@ fn distance_jacobians_match_finite_differences() {
     eprintln!("distance samples: {total}, penetrating {penetrating}, on feature switches (skipped) {skipped}");
     assert!(penetrating > 50, "penetrating samples: {penetrating} of {total}");
     assert!(skipped * 50 < total, "{skipped} of {total} samples were on feature switches");
+}
+
+/// A robot with mimic joints: `m2 = 1.5 j1 + 0.2` (revolute), `m4 = −0.7 m2 + 0.1` (a mimic of
+/// a mimic, revolute, downstream of the prismatic j3 and of m2, so column j1 enters the tool's
+/// chain twice), and `m5 = 0.3 j3 − 0.05` (prismatic) on a branch of its own. With
+/// `mimic = false` the same tree has the mimic joints as independent joints.
+fn mimic_urdf(mimic: bool) -> String {
+    let tag = |driver: &str, m: f64, o: f64| {
+        if mimic { format!("<mimic joint=\"{driver}\" multiplier=\"{m}\" offset=\"{o}\"/>") } else { String::new() }
+    };
+    let joint = |name: &str, ty: &str, parent: &str, child: &str, origin: &str, axis: &str, extra: String| {
+        format!(
+            "<joint name=\"{name}\" type=\"{ty}\"><parent link=\"{parent}\"/><child link=\"{child}\"/>\
+             <origin {origin}/><axis xyz=\"{axis}\"/><limit lower=\"-2\" upper=\"2\" velocity=\"1\"/>{extra}</joint>"
+        )
+    };
+    let links: String =
+        ["base", "l1", "l2", "l3", "l4", "l5"].iter().map(|l| format!("<link name=\"{l}\"/>")).collect();
+    [
+        "<robot name=\"mimics\">".to_string(),
+        links,
+        joint("j1", "revolute", "base", "l1", "xyz=\"0 0 0.3\" rpy=\"0.1 0 0\"", "0 0 1", String::new()),
+        joint("m2", "revolute", "l1", "l2", "xyz=\"0.2 0 0.1\" rpy=\"0 0.3 0\"", "0 1 0", tag("j1", 1.5, 0.2)),
+        joint("j3", "prismatic", "l2", "l3", "xyz=\"0 0.1 0.25\"", "0.6 0 0.8", String::new()),
+        joint("m4", "revolute", "l3", "l4", "xyz=\"0.15 0 0\" rpy=\"0 0 0.4\"", "1 0 0", tag("m2", -0.7, 0.1)),
+        joint("m5", "prismatic", "l1", "l5", "xyz=\"0 -0.1 0\"", "0 1 0", tag("j3", 0.3, -0.05)),
+        "</robot>".to_string(),
+    ]
+    .concat()
+}
+
+fn mimic_program(mimic: bool) -> Program {
+    let src = "robot r = urdf(\"m.urdf\")\nframe tool on r.l4 at (0.1, 0.05, 0.2)\n";
+    let loader = secmpc::loader()
+        .with_file("k.seq", src.as_bytes().to_vec())
+        .with_file("m.urdf", mimic_urdf(mimic).into_bytes());
+    let c = secmpc::compiler::compile(std::path::Path::new("k.seq"), &loader);
+    assert!(!c.has_errors(), "{:?}", c.diagnostics);
+    c.program.expect("program")
+}
+
+#[test]
+fn mimic_joints_follow_their_drivers() {
+    let (p, free) = (mimic_program(true), mimic_program(false));
+    let names: Vec<&str> = p.joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(names, ["r.j1", "r.j3"], "mimic joints are no configuration coordinates");
+    assert_eq!(p.mimics.len(), 3);
+    let m4 = p.mimics.iter().find(|m| m.name == "r.m4").expect("m4");
+    // m4 = −0.7 (1.5 j1 + 0.2) + 0.1 = −1.05 j1 − 0.04.
+    assert_eq!(p.joints[m4.driver].name, "r.j1");
+    assert!((m4.multiplier + 1.05).abs() < 1e-15 && (m4.offset + 0.04).abs() < 1e-15, "{m4:?}");
+    // Every mimic lies in its own limits [−2, 2] over the driver's narrowed range:
+    // m2 ⇒ j1 ∈ [−1.4667, 1.2]; m4 ⇒ j1 ∈ [−1.8667, 1.9429]; m5 ⇒ j3 ∈ [−2, 2].
+    assert!((p.joints[0].lower + 2.2 / 1.5).abs() < 1e-12 && (p.joints[0].upper - 1.2).abs() < 1e-12);
+    assert_eq!((p.joints[1].lower, p.joints[1].upper), (-2.0, 2.0));
+    // FK against the same tree with the mimic joints set by hand.
+    let (kin, kin_free) = (Kinematics::new(&p), Kinematics::new(&free));
+    let mut table = FrameTable::new(p.scene.frames.len(), 2);
+    let mut table_free = FrameTable::new(free.scene.frames.len(), 5);
+    let mut rng = StdRng::seed_from_u64(11);
+    for _ in 0..1000 {
+        let q = random_q(&p, &mut rng);
+        let m2 = 1.5 * q[0] + 0.2;
+        let value = |name: &str| match name {
+            "r.j1" => q[0],
+            "r.m2" => m2,
+            "r.j3" => q[1],
+            "r.m4" => -0.7 * m2 + 0.1,
+            _ => 0.3 * q[1] - 0.05,
+        };
+        let by_hand: Vec<f64> = free.joints.iter().map(|j| value(&j.name)).collect();
+        kin.update_robot(&q, &mut table);
+        kin_free.update_robot(&by_hand, &mut table_free);
+        for (f, fr) in p.scene.frames.iter().enumerate() {
+            let g = frame(&free, &fr.name);
+            assert!((table.pos(f) - table_free.pos(g)).norm() < 1e-14, "{} at {q:?}", fr.name);
+            assert!((table.rot(f) - table_free.rot(g)).norm() < 1e-14, "{} at {q:?}", fr.name);
+        }
+    }
+}
+
+#[test]
+fn mimic_jacobians_match_finite_differences() {
+    let p = mimic_program(true);
+    check_frame_jacobians(&p, 12, 500);
+    check_velocity_jacobians(&p, &["r.l2", "r.l4", "r.l5", "tool"], 13, 300);
+}
+
+#[test]
+fn mimic_joints_survive_the_program_format_and_bad_indices_are_rejected() {
+    let p = mimic_program(true);
+    let back = Program::from_json(&p.to_json()).expect("round trip");
+    assert_eq!(back.mimics.len(), p.mimics.len());
+    for (a, b) in back.mimics.iter().zip(&p.mimics) {
+        assert_eq!((&a.name, a.kind, a.driver, a.frame), (&b.name, b.kind, b.driver, b.frame));
+        assert!((a.multiplier - b.multiplier).abs() < 1e-15 && (a.offset - b.offset).abs() < 1e-15);
+    }
+    for corrupt in [
+        |p: &mut Program| p.mimics[0].driver = 7,
+        |p: &mut Program| p.mimics[0].frame = p.joints[0].frame,
+        |p: &mut Program| p.mimics[1].frame = p.mimics[0].frame,
+        |p: &mut Program| p.mimics[0].multiplier = f64::NAN,
+    ] {
+        let mut bad = p.clone();
+        corrupt(&mut bad);
+        assert!(bad.validate().is_err(), "{:?}", bad.mimics);
+    }
+    // A version-1 program (no mimics) still loads.
+    let old = panda_program("").to_json().replace("\"format_version\": 2", "\"format_version\": 1");
+    assert!(old.contains("\"format_version\": 1") && !old.contains("mimics"));
+    assert!(Program::from_json(&old).is_ok());
 }

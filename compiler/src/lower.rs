@@ -92,6 +92,7 @@ pub fn lower(c: &Checked, sources: &SourceMap, root: &str) -> Program {
         scene: Scene { frames },
         robots,
         joints: c.scene.joints.clone(),
+        mimics: c.scene.mimics.clone(),
         dofs,
         objects,
         phases,

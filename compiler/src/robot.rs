@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use secmpc_dsl::ast::{self, ClauseKind};
 use secmpc_dsl::diag::did_you_mean;
 use secmpc_dsl::{Diagnostic, FileId, Span};
-use secmpc_runtime::program::{Geometry, Joint, JointKind, Pose, RobotModel, Shape};
+use secmpc_runtime::program::{Geometry, Joint, JointKind, MimicJoint, Pose, RobotModel, Shape};
 
 use crate::check::Checker;
 use crate::typed::{FrameIr, RobotIr};
@@ -51,6 +51,19 @@ pub struct TreeJoint {
     pub upper: f64,
     /// Speed limit [rad/s or m/s]; infinite when not given.
     pub max_velocity: f64,
+    /// `Some`: the joint follows another and is no configuration coordinate.
+    pub mimic: Option<TreeMimic>,
+}
+
+/// A mimic joint's law `θ = multiplier · θ_driver + offset`, resolved through chains of
+/// mimics so that the driver is never itself a mimic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TreeMimic {
+    /// The link whose joint drives this one (an index into [`LinkTree::links`]).
+    pub driver_link: usize,
+    pub multiplier: f64,
+    /// [rad or m]
+    pub offset: f64,
 }
 
 /// The built-in robot models.
@@ -91,6 +104,7 @@ pub fn builtin(model: Builtin, (lo, hi): (f64, f64)) -> LinkTree {
                 lower: lo,
                 upper: hi,
                 max_velocity: f64::INFINITY,
+                mimic: None,
             }),
             shapes: if last { vec![Shape { geometry, origin: Pose::IDENTITY }] } else { Vec::new() },
         });
@@ -269,17 +283,19 @@ impl<'a> Checker<'a> {
         }
     }
 
-    /// Adds a tree's links as frames (`prefix.link`, the root at `base` in the world) and its
-    /// joints as configuration joints (`prefix.joint`). Returns link name → frame.
+    /// Adds a tree's links as frames (`prefix.link`, the root at `base` in the world), its
+    /// joints as configuration joints and its mimic joints as mimics (`prefix.joint`).
+    /// Returns link name → frame.
     fn add_link_tree(&mut self, tree: &LinkTree, prefix: &str, base: Pose, span: Span) -> Vec<(String, usize)> {
         let mut links = Vec::with_capacity(tree.links.len());
         let mut frame_of_link: Vec<usize> = Vec::with_capacity(tree.links.len());
+        let mut joint_of_link: Vec<Option<usize>> = Vec::with_capacity(tree.links.len());
         for link in &tree.links {
             let (parent, origin) = match link.parent {
                 None => (0, base),
                 Some(p) => (frame_of_link[p], link.origin),
             };
-            let joint = link.joint.as_ref().map(|j| {
+            let joint = link.joint.as_ref().filter(|j| j.mimic.is_none()).map(|j| {
                 self.out.scene.joints.push(Joint {
                     name: format!("{prefix}.{}", j.name),
                     kind: j.kind,
@@ -306,7 +322,22 @@ impl<'a> Checker<'a> {
                 self.out.scene.joints[j].frame = f;
             }
             frame_of_link.push(f);
+            joint_of_link.push(joint);
             links.push((link.name.clone(), f));
+        }
+        for (l, link) in tree.links.iter().enumerate() {
+            let Some((j, m)) = link.joint.as_ref().and_then(|j| j.mimic.map(|m| (j, m))) else { continue };
+            // The tree resolves mimics to a driver with a configuration joint.
+            let Some(driver) = joint_of_link[m.driver_link] else { continue };
+            self.out.scene.mimics.push(MimicJoint {
+                name: format!("{prefix}.{}", j.name),
+                kind: j.kind,
+                axis: j.axis,
+                driver,
+                multiplier: m.multiplier,
+                offset: m.offset,
+                frame: frame_of_link[l],
+            });
         }
         links
     }

@@ -5,7 +5,9 @@ use std::fmt::{self, Write as _};
 
 use secmpc_dsl::Span;
 use secmpc_dsl::ast::CmpOp;
-use secmpc_runtime::program::{DofKind, Joint, Mode, Op, Options, Pose, RobotModel, Shape, Trigger, ValueType};
+use secmpc_runtime::program::{
+    DofKind, Joint, MimicJoint, Mode, Op, Options, Pose, RobotModel, Shape, Trigger, ValueType,
+};
 
 /// The type of an expression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -123,6 +125,8 @@ pub struct Scene {
     /// `frames[0]` is the world; parents precede children.
     pub frames: Vec<FrameIr>,
     pub joints: Vec<Joint>,
+    /// Joints that follow a configuration joint (each moves one frame).
+    pub mimics: Vec<MimicJoint>,
     pub robots: Vec<RobotIr>,
     pub objects: Vec<ObjectIr>,
 }
@@ -159,11 +163,11 @@ pub struct ObjectIr {
 }
 
 impl Scene {
-    /// Whether a frame moves with the robot joints (a joint among its ancestors).
+    /// Whether a frame moves with the robot joints (a joint or mimic joint among its ancestors).
     pub fn driven_by_joints(&self, mut f: usize) -> bool {
         loop {
             let fr = &self.frames[f];
-            if fr.joint.is_some() {
+            if fr.joint.is_some() || self.mimics.iter().any(|m| m.frame == f) {
                 return true;
             }
             match fr.parent {
@@ -252,9 +256,13 @@ impl Checked {
         let mut s = String::new();
         let frame = |f: usize| self.scene.frames.get(f).map_or("?", |fr| fr.name.as_str()).to_string();
         let _ = writeln!(s, "frames:");
-        for fr in &self.scene.frames {
+        for (f, fr) in self.scene.frames.iter().enumerate() {
             let parent = fr.parent.map(frame).unwrap_or_else(|| "-".into());
-            let joint = fr.joint.map(|j| format!(" joint {}", self.scene.joints[j].name)).unwrap_or_default();
+            let mimic = self.scene.mimics.iter().find(|m| m.frame == f).map(|m| {
+                let driver = &self.scene.joints[m.driver].name;
+                format!(" joint {} = {} * {driver} + {}", m.name, m.multiplier, m.offset)
+            });
+            let joint = fr.joint.map(|j| format!(" joint {}", self.scene.joints[j].name)).or(mimic).unwrap_or_default();
             let object = fr.object.map(|_| " (sensed)".to_string()).unwrap_or_default();
             let _ = writeln!(s, "  {} on {}{}{}{}", fr.name, parent, joint, object, shapes(&fr.shapes));
         }

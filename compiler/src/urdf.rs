@@ -9,10 +9,10 @@
 //! `<inertial>`, `<gazebo>`, `<transmission>`, unknown elements — is ignored, so a description
 //! that carries more than we use still loads.
 //!
-//! Revolute, continuous, prismatic and fixed joints are supported; defaults follow the URDF
-//! specification (origin identity, axis `1 0 0`, a missing `velocity` means no speed limit).
-//! Mimic, floating and planar joints, joint loops, missing links, zero-length axes and
-//! malformed numbers are errors naming the element and its line.
+//! Revolute, continuous, prismatic, fixed and mimic joints are supported; defaults follow the
+//! URDF specification (origin identity, axis `1 0 0`, mimic multiplier 1 and offset 0, a
+//! missing `velocity` means no speed limit). Floating and planar joints, joint loops, missing
+//! links, zero-length axes and malformed numbers are errors naming the element and its line.
 
 use std::collections::HashMap;
 
@@ -20,7 +20,7 @@ use roxmltree::{Document, Node, ParsingOptions};
 use secmpc_runtime::geom::{matrix_to_quat, rpy};
 use secmpc_runtime::program::{Geometry, JointKind, Pose, Shape};
 
-use crate::robot::{Link, LinkTree, TreeJoint};
+use crate::robot::{Link, LinkTree, TreeJoint, TreeMimic};
 
 /// Parses URDF text into a link tree.
 ///
@@ -103,19 +103,74 @@ pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
             None => (None, Pose::IDENTITY, None),
             Some(ji) => {
                 let j = &joints[ji];
-                if j.mimic.is_some() {
-                    return Err(format!(
-                        "joint `{}` (line {}) is a mimic joint, which is not supported (make it fixed)",
-                        j.name, j.line
-                    ));
-                }
                 (Some(new_index[j.parent]), j.origin, j.joint.clone())
             }
         };
         links.push(Link { name: names[l].to_string(), parent, origin, joint, shapes });
     }
+    let xml_of_link: Vec<Option<&JointXml>> = order.iter().map(|&l| parent_joint[l].map(|ji| &joints[ji])).collect();
+    resolve_mimics(&mut links, &xml_of_link)?;
     let name = root.attribute("name").unwrap_or_default().to_string();
     Ok(LinkTree { name, links, skipped_meshes })
+}
+
+/// Resolves every movable joint's `<mimic>` to the configuration joint at the end of its chain
+/// (`θ = m₁ θ₁ + o₁`, `θ₁ = m₂ θ₂ + o₂` give `θ = m₁m₂ θ₂ + (m₁o₂ + o₁)`) and folds the mimic's
+/// own limits into its driver's: `lo ≤ m θ_d + o ≤ hi` bounds `θ_d` by `(lo − o)/m` and
+/// `(hi − o)/m` (swapped for m < 0), and its speed limit gives `|θ̇_d| ≤ v_max/|m|`.
+/// `xml_of_link[l]` is the joint that has link `l` as its child.
+fn resolve_mimics(links: &mut [Link], xml_of_link: &[Option<&JointXml>]) -> Result<(), String> {
+    let link_of_joint: HashMap<&str, usize> =
+        xml_of_link.iter().enumerate().filter_map(|(l, j)| j.map(|j| (j.name.as_str(), l))).collect();
+    let mut resolved = Vec::new();
+    for (l, xml) in xml_of_link.iter().enumerate() {
+        let Some(xml) = xml.filter(|x| x.joint.is_some()) else { continue };
+        let Some((first, m0, o0)) = &xml.mimic else { continue };
+        let what = format!("mimic joint `{}` (line {})", xml.name, xml.line);
+        let (mut multiplier, mut offset, mut driver) = (*m0, *o0, first.as_str());
+        let mut steps = 0;
+        let mimic = loop {
+            let Some(&dl) = link_of_joint.get(driver) else {
+                return Err(format!("{what} follows `{driver}`, which is not a joint"));
+            };
+            let Some(dx) = xml_of_link[dl].filter(|d| d.joint.is_some()) else {
+                return Err(format!("{what} follows `{driver}`, a fixed joint"));
+            };
+            match &dx.mimic {
+                None => break TreeMimic { driver_link: dl, multiplier, offset },
+                Some((next, m, o)) => {
+                    (multiplier, offset, driver) = (multiplier * m, multiplier * o + offset, next.as_str());
+                }
+            }
+            steps += 1;
+            if steps > xml_of_link.len() {
+                return Err(format!("{what} is on a cycle of mimic joints"));
+            }
+        };
+        resolved.push((l, mimic));
+    }
+    for (l, m) in resolved {
+        let Some(j) = links[l].joint.as_mut() else { continue };
+        j.mimic = Some(m);
+        let (lo, hi, v) = (j.lower, j.upper, j.max_velocity);
+        let name = j.name.clone();
+        let Some(d) = links[m.driver_link].joint.as_mut() else { continue };
+        if m.multiplier == 0.0 {
+            if !(lo <= m.offset && m.offset <= hi) {
+                return Err(format!("mimic joint `{name}` is held at {} outside its limits [{lo}, {hi}]", m.offset));
+            }
+            continue;
+        }
+        let (a, b) = ((lo - m.offset) / m.multiplier, (hi - m.offset) / m.multiplier);
+        let (a, b) = if m.multiplier > 0.0 { (a, b) } else { (b, a) };
+        d.lower = d.lower.max(a);
+        d.upper = d.upper.min(b);
+        d.max_velocity = d.max_velocity.min(v / m.multiplier.abs());
+        if !(d.lower <= d.upper) {
+            return Err(format!("the limits of mimic joint `{name}` leave its driver `{}` no range", d.name));
+        }
+    }
+    Ok(())
 }
 
 /// A `<joint>` as read, with its links as indices.
@@ -187,7 +242,7 @@ fn read_joint(j: Node<'_, '_>, link_index: &HashMap<&str, usize>, line: u32) -> 
             }
             let velocity = limit.map_or(Ok(0.0), |l| number_attr(l, "velocity", 0.0)).map_err(err)?;
             let max_velocity = if velocity > 0.0 { velocity } else { f64::INFINITY };
-            Some(TreeJoint { name: name.to_string(), kind, axis, lower, upper, max_velocity })
+            Some(TreeJoint { name: name.to_string(), kind, axis, lower, upper, max_velocity, mimic: None })
         }
     };
     Ok(JointXml { name: name.to_string(), line, parent, child, origin, joint, mimic })
@@ -295,13 +350,57 @@ mod tests {
         assert!(e.contains("zero-length axis"), "{e}");
     }
 
+    /// A chain `j1 → j2 = 2 j1 + 0.1 → j3 = −0.5 j2 + 0.2` resolves to `j3 = −j1 + 0.15`, and
+    /// the mimics' limits narrow the driver's range.
     #[test]
-    fn mimic_joints_are_rejected() {
-        let links = "<link name=\"a\"/><link name=\"b\"/>";
-        let joints = "<joint name=\"j1\" type=\"prismatic\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 1 0\"/>\
-                      <limit lower=\"0\" upper=\"1\" effort=\"1\" velocity=\"1\"/><mimic joint=\"j0\"/></joint>";
-        let e = error(&urdf(joints, links));
-        assert!(e.contains("mimic"), "{e}");
+    fn mimic_chains_resolve_to_the_driver_and_narrow_its_limits() {
+        let links = "<link name=\"a\"/><link name=\"b\"/><link name=\"c\"/><link name=\"d\"/>";
+        let joint = |name: &str, child: &str, limit: &str, mimic: &str| {
+            format!(
+                "<joint name=\"{name}\" type=\"revolute\"><parent link=\"a\"/><child link=\"{child}\"/>\
+                 <limit {limit} effort=\"1\" velocity=\"2\"/>{mimic}</joint>"
+            )
+        };
+        let joints = [
+            joint("j3", "d", "lower=\"-1\" upper=\"1\"", "<mimic joint=\"j2\" multiplier=\"-0.5\" offset=\"0.2\"/>"),
+            joint("j1", "b", "lower=\"-3\" upper=\"3\"", ""),
+            joint("j2", "c", "lower=\"-1.9\" upper=\"5\"", "<mimic joint=\"j1\" multiplier=\"2\" offset=\"0.1\"/>"),
+        ]
+        .concat();
+        let tree = parse_urdf(&urdf(&joints, links)).unwrap_or_else(|e| panic!("{e}"));
+        let by_name = |n: &str| tree.links.iter().find(|l| l.name == n).and_then(|l| l.joint.clone()).expect(n);
+        let b = tree.links.iter().position(|l| l.name == "b").expect("b");
+        let (j1, j2, j3) = (by_name("b"), by_name("c"), by_name("d"));
+        assert_eq!(j1.mimic, None);
+        assert_eq!(j2.mimic, Some(TreeMimic { driver_link: b, multiplier: 2.0, offset: 0.1 }));
+        let m3 = j3.mimic.expect("j3 is a mimic");
+        assert_eq!((m3.driver_link, m3.multiplier), (b, -1.0));
+        assert!((m3.offset - 0.15).abs() < 1e-15);
+        // j2 ∈ [−1.9, 5] ⇒ j1 ∈ [−1, 2.45]; j3 = −j1 + 0.15 ∈ [−1, 1] ⇒ j1 ∈ [−0.85, 1.15].
+        assert!((j1.lower + 0.85).abs() < 1e-12 && (j1.upper - 1.15).abs() < 1e-12, "{j1:?}");
+        // |j̇2| ≤ 2 ⇒ |j̇1| ≤ 1.
+        assert_eq!(j1.max_velocity, 1.0);
+    }
+
+    #[test]
+    fn broken_mimics_are_named() {
+        let links = "<link name=\"a\"/><link name=\"b\"/><link name=\"c\"/>";
+        let joint = |name: &str, child: &str, mimic: &str| {
+            format!(
+                "<joint name=\"{name}\" type=\"prismatic\"><parent link=\"a\"/><child link=\"{child}\"/>\
+                 <limit lower=\"0\" upper=\"1\" velocity=\"1\"/><mimic joint=\"{mimic}\"/></joint>"
+            )
+        };
+        let e = error(&urdf(&joint("j1", "b", "j0"), "<link name=\"a\"/><link name=\"b\"/>"));
+        assert!(e.contains("mimic joint `j1` (line 1) follows `j0`, which is not a joint"), "{e}");
+        let e = error(&urdf(&(joint("j1", "b", "j2") + &joint("j2", "c", "j1")), links));
+        assert!(e.contains("cycle of mimic joints"), "{e}");
+        let offset = "<joint name=\"j2\" type=\"prismatic\"><parent link=\"a\"/><child link=\"c\"/>\
+                      <limit lower=\"0\" upper=\"1\"/><mimic joint=\"j1\" offset=\"5\"/></joint>";
+        let j1 = "<joint name=\"j1\" type=\"prismatic\"><parent link=\"a\"/><child link=\"b\"/>\
+                  <limit lower=\"0\" upper=\"1\"/></joint>";
+        let e = error(&urdf(&format!("{j1}{offset}"), links));
+        assert!(e.contains("the limits of mimic joint `j2` leave its driver `j1` no range"), "{e}");
     }
 
     /// Parts that kinematics do not use — visuals with materials and an empty texture,

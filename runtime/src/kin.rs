@@ -1,23 +1,27 @@
 //! Forward kinematics of the frame tree with geometric Jacobians.
 //!
-//! A frame's pose is `parent ∘ origin ∘ joint(q)`. Jacobians are kept in a *local* column
+//! A frame's pose is `parent ∘ origin ∘ joint(θ)`. Jacobians are kept in a *local* column
 //! space of `m` columns chosen by the caller (the robot joints occupy columns `0..n_joints`;
-//! further columns belong to DOFs and mode variables). For frame f with parent p and lever
-//! `r = p_f − p_p`:
+//! further columns belong to DOFs and mode variables). A frame is moved by a configuration
+//! joint j (`θ = q_j`) or by a mimic joint following j (`θ = s q_j + o`); either way its
+//! *motion* has a column j and a scale s (1 for a configuration joint). For frame f with
+//! parent p and lever `r = p_f − p_p`, by the chain rule through θ:
 //!
 //! ```text
-//! J_ω(f) = J_ω(p) + [revolute] a_f e_j          (a_f: the joint axis in world coordinates)
-//! J_p(f) = J_p(p) − [r]× J_ω(p) + [prismatic] a_f e_j
+//! J_ω(f) = J_ω(p) + [revolute] s a_f e_j          (a_f: the joint axis in world coordinates)
+//! J_p(f) = J_p(p) − [r]× J_ω(p) + [prismatic] s a_f e_j
 //! ```
 //!
 //! Objects are roots whose pose (and Jacobian, when a mode makes it depend on decision
 //! variables) is set by the caller; frames fixed on an object follow it.
 //!
-//! The velocity of a robot frame's origin is `v = Σ_j c_j q̇_j` with `c_j` column j of `J_p`.
-//! Its exact derivative (for constraints on velocities) is, with joints ordered from the root,
+//! The velocity of a robot frame's origin is `v = Σ_k u_k θ̇_k` over the motions k on its
+//! chain (root first), `u_k = a_k × (p_f − p_k)` for a revolute motion and `a_k` for a
+//! prismatic one, `θ̇_k = s_k q̇_{j_k}`. Its exact derivative (for constraints on velocities) is
 //!
 //! ```text
-//! ∂v/∂q_i = [revolute i] a_i × (Σ_{j ≥ i} c_j q̇_j) + (Σ_{j < i, revolute} q̇_j a_j) × c_i .
+//! ∂v/∂θ_i = [revolute i] a_i × (Σ_{k ≥ i} u_k θ̇_k) + (Σ_{k < i, revolute} θ̇_k a_k) × u_i ,
+//! ∂v/∂q_j = Σ_{i: j_i = j} s_i ∂v/∂θ_i .
 //! ```
 
 use nalgebra::{Matrix3, Vector3};
@@ -25,12 +29,22 @@ use nalgebra::{Matrix3, Vector3};
 use crate::geom::{exp_so3, left_jacobian_so3, pose_parts, rot_z};
 use crate::program::{JointKind, Pose, Program};
 
+/// How a frame moves: `θ = scale · q[col] + offset` about or along `axis` (joint frame).
+#[derive(Debug, Clone, Copy)]
+struct Motion {
+    col: usize,
+    kind: JointKind,
+    axis: Vector3<f64>,
+    scale: f64,
+    offset: f64,
+}
+
 #[derive(Debug, Clone)]
 struct KinFrame {
     parent: Option<usize>,
     origin_t: Vector3<f64>,
     origin_r: Matrix3<f64>,
-    joint: Option<(usize, JointKind, Vector3<f64>)>,
+    motion: Option<Motion>,
     /// The object this frame is, or the object it is fixed on.
     under_object: Option<usize>,
 }
@@ -60,11 +74,13 @@ pub struct Kinematics {
     /// Frames of each object's subtree (the object frame first), flattened.
     object_frames: Vec<usize>,
     object_ranges: Vec<(usize, usize)>,
-    /// Ancestor joints of each frame, root first, flattened.
+    /// Configuration joints that move each frame (through its ancestors' motions), in the
+    /// order they first occur from the root, flattened.
     chain: Vec<usize>,
     chain_ranges: Vec<(usize, usize)>,
-    /// The frame each joint moves.
-    joint_frame: Vec<usize>,
+    /// Ancestor frames (the frame itself included) that have a motion, root first, flattened.
+    motion_chain: Vec<usize>,
+    motion_ranges: Vec<(usize, usize)>,
 }
 
 /// World poses and Jacobians of every frame, in a local space of `m` columns.
@@ -143,11 +159,11 @@ impl Kinematics {
             .iter()
             .map(|f| {
                 let (origin_t, origin_r) = pose_parts(&f.origin);
-                let joint = f.joint.map(|j| {
+                let motion = f.joint.map(|j| {
                     let jt = &program.joints[j];
-                    (j, jt.kind, Vector3::from(jt.axis))
+                    Motion { col: j, kind: jt.kind, axis: Vector3::from(jt.axis), scale: 1.0, offset: 0.0 }
                 });
-                KinFrame { parent: f.parent, origin_t, origin_r, joint, under_object: None }
+                KinFrame { parent: f.parent, origin_t, origin_r, motion, under_object: None }
             })
             .collect();
         let mut kin = Kinematics {
@@ -157,8 +173,18 @@ impl Kinematics {
             object_ranges: Vec::new(),
             chain: Vec::new(),
             chain_ranges: Vec::new(),
-            joint_frame: program.joints.iter().map(|j| j.frame).collect(),
+            motion_chain: Vec::new(),
+            motion_ranges: Vec::new(),
         };
+        for m in &program.mimics {
+            kin.frames[m.frame].motion = Some(Motion {
+                col: m.driver,
+                kind: m.kind,
+                axis: Vector3::from(m.axis),
+                scale: m.multiplier,
+                offset: m.offset,
+            });
+        }
         for i in 0..kin.frames.len() {
             let under = match (program.scene.frames[i].object, kin.frames[i].parent) {
                 (Some(o), _) => Some(o),
@@ -173,18 +199,24 @@ impl Kinematics {
             kin.object_ranges.push((start, kin.object_frames.len()));
         }
         for f in 0..kin.frames.len() {
-            let start = kin.chain.len();
-            let mut joints = Vec::new();
+            let start = kin.motion_chain.len();
             let mut cur = Some(f);
             while let Some(c) = cur {
-                if let Some((j, _, _)) = kin.frames[c].joint {
-                    joints.push(j);
+                if kin.frames[c].motion.is_some() {
+                    kin.motion_chain.push(c);
                 }
                 cur = kin.frames[c].parent;
             }
-            joints.reverse();
-            kin.chain.extend(joints);
-            kin.chain_ranges.push((start, kin.chain.len()));
+            kin.motion_chain[start..].reverse();
+            kin.motion_ranges.push((start, kin.motion_chain.len()));
+            let chain_start = kin.chain.len();
+            for i in start..kin.motion_chain.len() {
+                let j = kin.frames[kin.motion_chain[i]].motion.map_or(0, |m| m.col);
+                if !kin.chain[chain_start..].contains(&j) {
+                    kin.chain.push(j);
+                }
+            }
+            kin.chain_ranges.push((chain_start, kin.chain.len()));
         }
         kin
     }
@@ -199,7 +231,8 @@ impl Kinematics {
         self.n_joints
     }
 
-    /// The joints that move a frame (its ancestors' joints), root first.
+    /// The configuration joints that move a frame (its ancestors' joints and the drivers of
+    /// their mimic joints), root first.
     pub fn ancestor_joints(&self, f: usize) -> &[usize] {
         let (s, e) = self.chain_ranges[f];
         &self.chain[s..e]
@@ -332,16 +365,17 @@ impl Kinematics {
         let mut pos = pp + rp * fr.origin_t;
         let mut rot = rp * fr.origin_r;
         let mut joint_col: Option<(usize, JointKind, Vector3<f64>)> = None;
-        if let Some((j, kind, axis)) = fr.joint {
-            let qj = q.get(j).copied().unwrap_or(0.0);
+        if let Some(Motion { col, kind, axis, scale, offset }) = fr.motion {
+            let theta = scale * q.get(col).copied().unwrap_or(0.0) + offset;
             let a_world = rot * axis;
             match kind {
                 JointKind::Revolute | JointKind::Continuous => {
-                    rot *= nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), qj).into_inner();
+                    rot *=
+                        nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), theta).into_inner();
                 }
-                JointKind::Prismatic => pos += a_world * qj,
+                JointKind::Prismatic => pos += a_world * theta,
             }
-            joint_col = Some((j, kind, a_world));
+            joint_col = Some((col, kind, a_world * scale));
         }
         let r = pos - pp;
         table.pos[f] = pos;
@@ -391,39 +425,31 @@ impl Kinematics {
             }
         }
         dv_dq[..3 * n].fill(0.0);
-        let (s, e) = self.chain_ranges[f];
-        let chain = &self.chain[s..e];
-        // suffix[i] = Σ_{j ≥ i} c_j q̇_j over the chain; omega_before = Σ_{j < i, revolute} q̇_j a_j.
+        let (s, e) = self.motion_ranges[f];
+        let pf = table.pos[f];
+        // suffix = Σ_{k ≥ i} u_k θ̇_k over the chain; omega_before = Σ_{k < i, revolute} θ̇_k a_k.
         let mut suffix = v;
         let mut omega_before = Vector3::zeros();
-        for &i in chain {
-            let jf = self.joint_frame[i];
-            let (kind, a_i) = match self.frames[jf].joint {
-                Some((_, kind, _)) => (kind, self.joint_axis_world(jf, table)),
-                None => continue,
-            };
-            let c_i = col(i);
-            let mut d = omega_before.cross(&c_i);
-            if kind != JointKind::Prismatic {
-                d += a_i.cross(&suffix);
+        for &jf in &self.motion_chain[s..e] {
+            let Some(Motion { col: j, kind, axis, scale, .. }) = self.frames[jf].motion else { continue };
+            let a = table.rot[jf] * axis;
+            let revolute = kind != JointKind::Prismatic;
+            let u = if revolute { a.cross(&(pf - table.pos[jf])) } else { a };
+            let mut d = omega_before.cross(&u);
+            if revolute {
+                d += a.cross(&suffix);
             }
-            for k in 0..3 {
-                dv_dq[k * n + i] = d[k];
+            if j < n {
+                for k in 0..3 {
+                    dv_dq[k * n + j] += scale * d[k];
+                }
             }
-            let qd = qdot.get(i).copied().unwrap_or(0.0);
-            suffix -= c_i * qd;
-            if kind != JointKind::Prismatic {
-                omega_before += a_i * qd;
+            let theta_dot = scale * qdot.get(j).copied().unwrap_or(0.0);
+            suffix -= u * theta_dot;
+            if revolute {
+                omega_before += a * theta_dot;
             }
         }
         v
-    }
-
-    /// World axis of the joint that moves frame `jf` (its rotation about the axis keeps it).
-    fn joint_axis_world(&self, jf: usize, table: &FrameTable) -> Vector3<f64> {
-        match self.frames[jf].joint {
-            Some((_, _, axis)) => table.rot[jf] * axis,
-            None => Vector3::zeros(),
-        }
     }
 }

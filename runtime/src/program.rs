@@ -12,8 +12,12 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Version of this format; bumped on every incompatible change.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of this format; bumped on every incompatible change. Version 2 added
+/// [`Program::mimics`]; a version-1 file (which has none) still loads.
+pub const FORMAT_VERSION: u32 = 2;
+
+/// The oldest format version this runtime reads.
+pub const OLDEST_FORMAT_VERSION: u32 = 1;
 
 /// A compiled skeleton, ready to be executed by the controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -26,6 +30,9 @@ pub struct Program {
     pub robots: Vec<Robot>,
     /// The robot joints, in configuration order.
     pub joints: Vec<Joint>,
+    /// Joints that follow a configuration joint (URDF `<mimic>`); not coordinates.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mimics: Vec<MimicJoint>,
     /// Manipulation DOFs, following the joints in the configuration.
     pub dofs: Vec<Dof>,
     pub objects: Vec<Object>,
@@ -140,6 +147,27 @@ pub struct Joint {
     /// Home position, the target of the home pull in the waypoint problem.
     pub home: f64,
     /// The frame this joint moves.
+    pub frame: usize,
+}
+
+/// A joint that follows a configuration joint: its position is
+/// `q = multiplier · q_driver + offset` [rad or m], so it is no coordinate of its own. A mimic
+/// of a mimic is stored resolved: `driver` is always a configuration joint. The mimic's own
+/// position limits are folded into the driver's limits by the compiler.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MimicJoint {
+    /// `panda.panda_finger_joint2`, ...
+    pub name: String,
+    pub kind: JointKind,
+    /// Unit axis in the joint frame (after `origin`).
+    pub axis: [f64; 3],
+    /// The configuration joint it follows, as an index into `joints`.
+    pub driver: usize,
+    /// Gain on the driver's position [1, or m/rad and rad/m across kinds].
+    pub multiplier: f64,
+    /// Position at a zero driver position [rad or m].
+    pub offset: f64,
+    /// The frame this joint moves (no configuration joint moves it too).
     pub frame: usize,
 }
 
@@ -742,8 +770,11 @@ impl Program {
     /// The first inconsistency found.
     pub fn validate(&self) -> Result<(), InvalidProgram> {
         let bad = |m: String| Err(InvalidProgram(m));
-        if self.format_version != FORMAT_VERSION {
-            return bad(format!("format version {} (this runtime reads {FORMAT_VERSION})", self.format_version));
+        if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&self.format_version) {
+            return bad(format!(
+                "format version {} (this runtime reads {OLDEST_FORMAT_VERSION} to {FORMAT_VERSION})",
+                self.format_version
+            ));
         }
         if let Some(name) = self.options.invalid() {
             return bad(format!("option `{name}` is out of its range"));
@@ -772,6 +803,18 @@ impl Program {
             }
             if (norm - 1.0).abs() > 1e-9 || !(j.lower <= j.upper) || j.home.is_nan() || !(j.max_velocity > 0.0) {
                 return bad(format!("joint `{}` has an invalid axis, limits or home", j.name));
+            }
+        }
+        for (i, m) in self.mimics.iter().enumerate() {
+            let norm = (m.axis[0].powi(2) + m.axis[1].powi(2) + m.axis[2].powi(2)).sqrt();
+            let frame_taken = |f: usize| {
+                self.scene.frames[f].joint.is_some() || self.mimics[..i].iter().any(|other| other.frame == f)
+            };
+            if m.driver >= self.joints.len() || m.frame >= nf || m.frame == 0 || frame_taken(m.frame) {
+                return bad(format!("mimic joint `{}` refers to a missing joint or a frame already moved", m.name));
+            }
+            if (norm - 1.0).abs() > 1e-9 || !m.multiplier.is_finite() || !m.offset.is_finite() {
+                return bad(format!("mimic joint `{}` has an invalid axis, multiplier or offset", m.name));
             }
         }
         for r in &self.robots {

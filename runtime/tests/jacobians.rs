@@ -52,6 +52,7 @@ fn dof_program() -> Program {
         },
         robots: vec![],
         joints: vec![],
+        mimics: vec![],
         dofs: vec![
             dof("s", DofKind::Scalar),
             dof("w", DofKind::Vec2),

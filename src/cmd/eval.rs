@@ -182,6 +182,13 @@ fn eval(args: &EvalArgs) -> Result<String, String> {
     }
     let out = json!({
         "joints": program.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>(),
+        "mimics": program.mimics.iter().map(|m| json!({
+            "name": m.name,
+            "driver": program.joints[m.driver].name,
+            "multiplier": m.multiplier,
+            "offset": m.offset,
+            "position": m.multiplier * q[m.driver] + m.offset,
+        })).collect::<Vec<_>>(),
         "columns": ev.columns(),
         "frames": Value::Object(frames),
         "constraints": constraints,
