@@ -24,6 +24,8 @@ pub struct LinkTree {
     pub links: Vec<Link>,
     /// Mesh collision elements that were skipped, for a warning.
     pub skipped_meshes: usize,
+    /// Other parts of the description that were ignored, for warnings.
+    pub warnings: Vec<String>,
 }
 
 /// One link: its name, the joint that connects it to its parent, and its shapes.
@@ -113,7 +115,7 @@ pub fn builtin(model: Builtin, (lo, hi): (f64, f64)) -> LinkTree {
         Builtin::Point { .. } => "point",
         Builtin::Quadrotor => "quadrotor",
     };
-    LinkTree { name: name.into(), links, skipped_meshes: 0 }
+    LinkTree { name: name.into(), links, skipped_meshes: 0, warnings: Vec::new() }
 }
 
 impl<'a> Checker<'a> {
@@ -188,6 +190,14 @@ impl<'a> Checker<'a> {
                         return None;
                     }
                 };
+                for w in &tree.warnings {
+                    self.diags.push(Diagnostic::warning(
+                        "urdf-ignored",
+                        format!("in `{path}`: {w}"),
+                        call.span,
+                        "part of the description ignored",
+                    ));
+                }
                 if tree.skipped_meshes > 0 {
                     self.diags.push(Diagnostic::warning(
                         "mesh-skipped",

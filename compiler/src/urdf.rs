@@ -109,9 +109,9 @@ pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
         links.push(Link { name: names[l].to_string(), parent, origin, joint, shapes });
     }
     let xml_of_link: Vec<Option<&JointXml>> = order.iter().map(|&l| parent_joint[l].map(|ji| &joints[ji])).collect();
-    resolve_mimics(&mut links, &xml_of_link)?;
+    let warnings = resolve_mimics(&mut links, &xml_of_link)?;
     let name = root.attribute("name").unwrap_or_default().to_string();
-    Ok(LinkTree { name, links, skipped_meshes })
+    Ok(LinkTree { name, links, skipped_meshes, warnings })
 }
 
 /// Resolves every movable joint's `<mimic>` to the configuration joint at the end of its chain
@@ -119,28 +119,39 @@ pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
 /// own limits into its driver's: `lo ≤ m θ_d + o ≤ hi` bounds `θ_d` by `(lo − o)/m` and
 /// `(hi − o)/m` (swapped for m < 0), and its speed limit gives `|θ̇_d| ≤ v_max/|m|`.
 /// `xml_of_link[l]` is the joint that has link `l` as its child.
-fn resolve_mimics(links: &mut [Link], xml_of_link: &[Option<&JointXml>]) -> Result<(), String> {
+///
+/// A `<mimic>` naming a joint that does not exist is ignored with a warning (returned): the
+/// joint is then an independent joint, as ROS tools and Pinocchio read it.
+fn resolve_mimics(links: &mut [Link], xml_of_link: &[Option<&JointXml>]) -> Result<Vec<String>, String> {
     let link_of_joint: HashMap<&str, usize> =
         xml_of_link.iter().enumerate().filter_map(|(l, j)| j.map(|j| (j.name.as_str(), l))).collect();
     let mut resolved = Vec::new();
+    let mut warnings = Vec::new();
+    // A mimic whose target exists; a joint with another `<mimic>` is independent.
+    let mimic_of = |x: &JointXml| x.mimic.as_ref().filter(|(d, _, _)| link_of_joint.contains_key(d.as_str())).cloned();
     for (l, xml) in xml_of_link.iter().enumerate() {
         let Some(xml) = xml.filter(|x| x.joint.is_some()) else { continue };
-        let Some((first, m0, o0)) = &xml.mimic else { continue };
+        if let Some((driver, _, _)) = xml.mimic.as_ref().filter(|_| mimic_of(xml).is_none()) {
+            warnings.push(format!(
+                "mimic joint `{}` (line {}) follows `{driver}`, which is not a joint: it is read as an independent joint",
+                xml.name, xml.line
+            ));
+        }
+        let Some((first, m0, o0)) = mimic_of(xml) else { continue };
         let what = format!("mimic joint `{}` (line {})", xml.name, xml.line);
-        let (mut multiplier, mut offset, mut driver) = (*m0, *o0, first.as_str());
+        let (mut multiplier, mut offset, mut driver) = (m0, o0, first);
         let mut steps = 0;
         let mimic = loop {
-            let Some(&dl) = link_of_joint.get(driver) else {
+            let Some(dx) = link_of_joint.get(driver.as_str()).and_then(|&dl| xml_of_link[dl].map(|x| (dl, x))) else {
                 return Err(format!("{what} follows `{driver}`, which is not a joint"));
             };
-            let Some(dx) = xml_of_link[dl].filter(|d| d.joint.is_some()) else {
+            let (dl, dx) = dx;
+            if dx.joint.is_none() {
                 return Err(format!("{what} follows `{driver}`, a fixed joint"));
-            };
-            match &dx.mimic {
+            }
+            match mimic_of(dx) {
                 None => break TreeMimic { driver_link: dl, multiplier, offset },
-                Some((next, m, o)) => {
-                    (multiplier, offset, driver) = (multiplier * m, multiplier * o + offset, next.as_str());
-                }
+                Some((next, m, o)) => (multiplier, offset, driver) = (multiplier * m, multiplier * o + offset, next),
             }
             steps += 1;
             if steps > xml_of_link.len() {
@@ -170,7 +181,7 @@ fn resolve_mimics(links: &mut [Link], xml_of_link: &[Option<&JointXml>]) -> Resu
             return Err(format!("the limits of mimic joint `{name}` leave its driver `{}` no range", d.name));
         }
     }
-    Ok(())
+    Ok(warnings)
 }
 
 /// A `<joint>` as read, with its links as indices.
@@ -391,8 +402,10 @@ mod tests {
                  <limit lower=\"0\" upper=\"1\" velocity=\"1\"/><mimic joint=\"{mimic}\"/></joint>"
             )
         };
-        let e = error(&urdf(&joint("j1", "b", "j0"), "<link name=\"a\"/><link name=\"b\"/>"));
-        assert!(e.contains("mimic joint `j1` (line 1) follows `j0`, which is not a joint"), "{e}");
+        let tree = parse_urdf(&urdf(&joint("j1", "b", "j0"), "<link name=\"a\"/><link name=\"b\"/>")).expect("loads");
+        assert!(tree.links[1].joint.as_ref().is_some_and(|j| j.mimic.is_none()), "independent");
+        assert_eq!(tree.warnings.len(), 1);
+        assert!(tree.warnings[0].contains("mimic joint `j1` (line 1) follows `j0`, which is not a joint"));
         let e = error(&urdf(&(joint("j1", "b", "j2") + &joint("j2", "c", "j1")), links));
         assert!(e.contains("cycle of mimic joints"), "{e}");
         let offset = "<joint name=\"j2\" type=\"prismatic\"><parent link=\"a\"/><child link=\"c\"/>\
