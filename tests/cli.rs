@@ -126,3 +126,25 @@ fn compiled_program_of_point1d_matches_the_golden_file() {
     std::fs::write(&path, &got).expect("write");
     assert!(secmpc::compile_file(&path).is_ok());
 }
+
+/// Links and joints whose names are no identifiers: `--q` names joints as written in `.seq`
+/// (quoted) or as they are named in the URDF; frames keep the URDF link names.
+#[test]
+fn eval_names_joints_with_quotes_and_keeps_urdf_link_names() {
+    let file = "tests/diagnostics/quoted-link-names.seq";
+    let o = secmpc(&["eval", file, "--json", "--q", "hand.\"joint_3.0\"=0.5,hand.joint_11.0=0.25"]);
+    assert_eq!(code(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
+    let out: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    assert_eq!(out["joints"], serde_json::json!(["hand.joint_3.0", "hand.joint_11.0"]));
+    // `tip` is 1 cm along z of link_11.0_tip, which is turned 0.5 about z and 0.25 about y.
+    let tip = &out["frames"]["tip"]["pos"];
+    let (s, c) = 0.25_f64.sin_cos();
+    let want = [0.01 * s * 0.5_f64.cos(), 0.01 * s * 0.5_f64.sin(), 0.05 + 0.01 * c];
+    for k in 0..3 {
+        assert!((tip[k].as_f64().unwrap_or(f64::NAN) - want[k]).abs() < 1e-12, "{tip} vs {want:?}");
+    }
+    assert!(out["frames"]["hand.link_11.0_tip"].is_object());
+    let o = secmpc(&["eval", file, "--q", "hand.\"joint_3.1\"=0.5"]);
+    assert_eq!(code(&o), 1);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("did you mean `hand.\"joint_3.0\"`?"));
+}

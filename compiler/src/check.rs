@@ -9,7 +9,7 @@
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-use secmpc_dsl::ast::{self, Call, ClauseKind, ItemKind};
+use secmpc_dsl::ast::{self, Call, ClauseKind, ItemKind, member_path, segment};
 use secmpc_dsl::diag::did_you_mean;
 use secmpc_dsl::{Diagnostic, FileId, SourceMap, Span};
 use secmpc_runtime::geom::matrix_to_quat;
@@ -575,7 +575,7 @@ impl<'a> Checker<'a> {
             Some(Binding::Robot(r)) if p.segments.len() == 2 => self.robot_link(r, &p.segments[1]),
             Some(Binding::Robot(r)) if p.segments.len() > 2 => {
                 let link = self.robot_link(r, &p.segments[1])?;
-                let (name, field) = (self.out.scene.frames[link].name.clone(), &p.segments[2]);
+                let (name, field) = (member_path(&self.out.scene.frames[link].name), &p.segments[2]);
                 self.diags.push(
                     Diagnostic::error(
                         "type-mismatch",
@@ -600,7 +600,7 @@ impl<'a> Checker<'a> {
                     .with_help(format!(
                         "name one of its links, e.g. `{}.{}`",
                         first.name,
-                        links.last().copied().unwrap_or("base")
+                        segment(links.last().copied().unwrap_or("base"))
                     )),
                 );
                 None
@@ -608,7 +608,7 @@ impl<'a> Checker<'a> {
             Some(_) => {
                 self.diags.push(Diagnostic::error(
                     "type-mismatch",
-                    format!("`{}` is not a frame", p.dotted()),
+                    format!("`{}` is not a frame", p.written()),
                     p.span,
                     "expected a frame",
                 ));
@@ -629,14 +629,14 @@ impl<'a> Checker<'a> {
         let names: Vec<&str> = robot.links.iter().map(|(n, _)| n.as_str()).collect();
         let mut d = Diagnostic::error(
             "unknown-name",
-            format!("robot `{}` has no link `{}`", robot.name, link.name),
+            format!("robot `{}` has no link `{}`", robot.name, segment(&link.name)),
             link.span,
             "unknown link",
         )
         .with_label(robot.span, "robot declared here");
         d = match did_you_mean(&link.name, names.iter().copied()) {
-            Some(s) => d.with_help(format!("did you mean `{}.{s}`?", robot.name)),
-            None => d.with_help(format!("links: {}", names.join(", "))),
+            Some(s) => d.with_help(format!("did you mean `{}.{}`?", robot.name, segment(s))),
+            None => d.with_help(format!("links: {}", names.iter().map(|n| segment(n)).collect::<Vec<_>>().join(", "))),
         };
         self.diags.push(d);
         None

@@ -8,7 +8,7 @@
 
 use std::path::PathBuf;
 
-use secmpc_dsl::ast::{self, ClauseKind};
+use secmpc_dsl::ast::{self, ClauseKind, member_path};
 use secmpc_dsl::diag::did_you_mean;
 use secmpc_dsl::{Diagnostic, FileId, Span};
 use secmpc_runtime::program::{Geometry, Joint, JointKind, MimicJoint, Pose, RobotModel, Shape};
@@ -373,7 +373,7 @@ impl<'a> Checker<'a> {
                             "joints in order: {}",
                             joints
                                 .iter()
-                                .map(|&j| self.out.scene.joints[j].name.clone())
+                                .map(|&j| member_path(&self.out.scene.joints[j].name))
                                 .collect::<Vec<_>>()
                                 .join(", ")
                         )),

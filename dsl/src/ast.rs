@@ -26,10 +26,39 @@ pub struct Path {
 }
 
 impl Path {
-    /// The path as written: segments joined by `.`.
+    /// The names joined by `.`, without quotes (module and phase paths, frame names).
     pub fn dotted(&self) -> String {
         let names: Vec<&str> = self.segments.iter().map(|s| s.name.as_str()).collect();
         names.join(".")
+    }
+
+    /// The path as it must be written: segments after the first that are no identifiers
+    /// in quotes (`hand."link_3.0"`).
+    pub fn written(&self) -> String {
+        let mut out = String::new();
+        for (i, s) in self.segments.iter().enumerate() {
+            if i == 0 {
+                out.push_str(&s.name);
+            } else {
+                out.push('.');
+                out.push_str(&segment(&s.name));
+            }
+        }
+        out
+    }
+}
+
+/// A name as a path segment: itself if it is an identifier, else in quotes.
+pub fn segment(name: &str) -> String {
+    if crate::parse::is_identifier(name) { name.to_string() } else { format!("\"{name}\"") }
+}
+
+/// A robot link or joint name `robot.name` (as frames and joints are named) as it must be
+/// written: `hand."link_3.0"`.
+pub fn member_path(full: &str) -> String {
+    match full.split_once('.') {
+        Some((robot, name)) => format!("{robot}.{}", segment(name)),
+        None => full.to_string(),
     }
 }
 

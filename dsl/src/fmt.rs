@@ -204,7 +204,7 @@ impl Printer<'_> {
                 self.line(&format!("robot {} = {}{}", r.name.name, call(&r.model), clauses(&r.clauses)))
             }
             ItemKind::Frame(f) => {
-                self.line(&format!("frame {} on {}{}", f.name.name, f.parent.dotted(), clauses(&f.clauses)));
+                self.line(&format!("frame {} on {}{}", f.name.name, f.parent.written(), clauses(&f.clauses)));
             }
             ItemKind::Object(o) => self.line(&format!("object {}{}", o.name.name, clauses(&o.clauses))),
             ItemKind::Macro(m) => {
@@ -293,18 +293,18 @@ impl Printer<'_> {
             }
             PhaseStmtKind::Mode(m) => {
                 let kind = match &m.kind {
-                    ModeKind::AttachedTo(f) => format!("attached to {}", f.dotted()),
-                    ModeKind::Slides { on: Some(s) } => format!("slides on {}", s.dotted()),
+                    ModeKind::AttachedTo(f) => format!("attached to {}", f.written()),
+                    ModeKind::Slides { on: Some(s) } => format!("slides on {}", s.written()),
                     ModeKind::Slides { on: None } => "slides".to_string(),
                     ModeKind::Released => "released".to_string(),
                 };
-                self.line(&format!("mode {} {kind}", m.object.dotted()));
+                self.line(&format!("mode {} {kind}", m.object.written()));
             }
             PhaseStmtKind::Emit(e) => {
                 if e.args.is_empty() {
                     self.line(&format!("emit {}", e.name.name));
                 } else {
-                    let a: Vec<String> = e.args.iter().map(Path::dotted).collect();
+                    let a: Vec<String> = e.args.iter().map(Path::written).collect();
                     self.line(&format!("emit {}({})", e.name.name, a.join(", ")));
                 }
             }
@@ -408,7 +408,7 @@ pub fn expr(e: &Expr) -> String {
     match &e.kind {
         ExprKind::Number(n) => n.text.clone(),
         ExprKind::Str(s) => format!("\"{}\"", s.value),
-        ExprKind::Path(p) => p.dotted(),
+        ExprKind::Path(p) => p.written(),
         ExprKind::Call(c) => call(c),
         ExprKind::Tuple(items) => {
             let v: Vec<String> = items.iter().map(expr).collect();

@@ -40,6 +40,12 @@ pub fn parse(file: FileId, text: &str) -> Result<File, Vec<Diagnostic>> {
 ///
 /// # Errors
 /// As [`parse`], plus invalid UTF-8.
+/// Whether `name` can be written as it is in a path: an identifier that is not a keyword.
+/// Other link and joint names are written in quotes (`hand."link_3.0"`).
+pub fn is_identifier(name: &str) -> bool {
+    SeqParser::parse(Rule::ident, name).is_ok_and(|p| p.as_str().len() == name.len())
+}
+
 pub fn parse_bytes(file: FileId, bytes: &[u8]) -> Result<File, Vec<Diagnostic>> {
     match std::str::from_utf8(bytes) {
         Ok(text) => parse(file, text),
@@ -182,6 +188,7 @@ fn describe(rule: Rule) -> Option<&'static str> {
         Rule::number => "a number",
         Rule::string | Rule::string_body => "a string",
         Rule::path | Rule::module_path | Rule::phase_ref | Rule::phase_seg => "a name",
+        Rule::quoted_name | Rule::quoted_body => "a name in quotes",
         Rule::expr
         | Rule::sum
         | Rule::product
@@ -595,10 +602,19 @@ impl Builder {
         Ident { name: pair.as_str().to_string(), span: self.span(&pair) }
     }
 
-    /// A `path` or a `phase_ref` (whose segments may carry `#N`).
+    /// A `path` or a `phase_ref` (whose segments may carry `#N`); a quoted segment
+    /// (`hand."link_3.0"`) is the name between the quotes, spanned with them.
     fn path(&mut self, pair: Pair<'_, Rule>) -> Path {
         let span = self.span(&pair);
-        let segments = kids(pair).map(|p| self.ident(p)).collect();
+        let segments = kids(pair)
+            .map(|p| match p.as_rule() {
+                Rule::quoted_name => {
+                    let span = self.span(&p);
+                    Ident { name: first(p).as_str().to_string(), span }
+                }
+                _ => self.ident(p),
+            })
+            .collect();
         Path { segments, span }
     }
 

@@ -50,3 +50,21 @@ fn examples_and_stdlib_are_formatted() {
         assert_eq!(fmt::format(&tree, &text), text, "{} is not in canonical layout: run `secmpc fmt`", path.display());
     }
 }
+
+/// Quoted path segments: kept where the name is no identifier (or is a keyword), dropped
+/// where it is one; the tree is the same either way.
+#[test]
+fn quoted_names_keep_their_quotes_only_where_needed() {
+    let text = "frame f on hand.\"link_3.0\" at (0, 0, 1)\nframe g on hand.\"palm\"\nframe h on hand.\"at\"\n\
+                skeleton {\n  phase p {\n    waypoint pos(hand.\"link_11.0_tip\").z == pos(hand.\"0th\").z\n  }\n}\n";
+    let tree = parse(FileId(0), text).unwrap_or_else(|d| panic!("{d:?}"));
+    let once = fmt::format(&tree, text);
+    let want = "frame f on hand.\"link_3.0\" at (0, 0, 1)\nframe g on hand.palm\nframe h on hand.\"at\"\n\n\
+                skeleton {\n  phase p {\n    waypoint pos(hand.\"link_11.0_tip\").z == pos(hand.\"0th\").z\n  }\n}\n";
+    assert_eq!(once, want);
+    let again = parse(FileId(0), &once).unwrap_or_else(|d| panic!("{d:?}"));
+    assert_eq!(tree.to_json(), again.to_json());
+    assert_eq!(fmt::format(&again, &once), once);
+    // The name inside the quotes is the segment's name.
+    assert!(tree.to_json().to_string().contains("\"name\":\"link_3.0\""));
+}

@@ -5,6 +5,8 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use secmpc::dsl::ast::member_path;
+use secmpc::dsl::diag::did_you_mean;
 use secmpc::runtime::eval::{Evaluator, Kind, State, initial_dofs};
 use secmpc::runtime::geom::matrix_to_quat;
 use secmpc::runtime::program::{Pose, Program};
@@ -15,7 +17,8 @@ use serde_json::{Value, json};
 pub struct EvalArgs {
     /// A `.seq` file or a compiled `.json` program.
     pub file: PathBuf,
-    /// Joint positions, comma-separated, in configuration order (default: the home pose).
+    /// Joint positions, comma-separated: all of them in configuration order, or some by name
+    /// (`panda.joint1=0.3,hand."joint_3.0"=0.1`; the others keep the home pose).
     #[arg(long, allow_hyphen_values = true)]
     pub q: Option<String>,
     /// Joint velocities, comma-separated (default: zero).
@@ -62,6 +65,7 @@ fn eval(args: &EvalArgs) -> Result<String, String> {
     let program = secmpc::compile_file(&args.file).map_err(|e| e.rendered.trim_end().to_string())?;
     let n = program.joints.len();
     let q = match &args.q {
+        Some(text) if text.contains('=') => named_joints(&program, text)?,
         Some(text) => numbers(text, "--q")?,
         None => program.joints.iter().map(|j| j.home).collect(),
     };
@@ -199,8 +203,29 @@ fn eval(args: &EvalArgs) -> Result<String, String> {
     Ok(human(&out))
 }
 
+/// Joint names as they are written: `hand."joint_3.0"`.
 fn joint_names(p: &Program) -> String {
-    p.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
+    p.joints.iter().map(|j| member_path(&j.name)).collect::<Vec<_>>().join(", ")
+}
+
+/// `NAME=v,NAME=v,...`: the home pose with the named joints set. A name is the joint's
+/// (`hand.joint_3.0`) or as written in `.seq` (`hand."joint_3.0"`).
+fn named_joints(p: &Program, text: &str) -> Result<Vec<f64>, String> {
+    let mut q: Vec<f64> = p.joints.iter().map(|j| j.home).collect();
+    for item in text.split(',') {
+        let (name, value) =
+            item.split_once('=').ok_or_else(|| format!("--q `{item}`: expected NAME=v (or only numbers, in order)"))?;
+        let name = name.trim();
+        let j = p.joints.iter().position(|j| j.name == name || member_path(&j.name) == name).ok_or_else(|| {
+            let written: Vec<String> = p.joints.iter().map(|j| member_path(&j.name)).collect();
+            match did_you_mean(name, written.iter().map(String::as_str)) {
+                Some(s) => format!("--q: no joint `{name}`; did you mean `{s}`?"),
+                None => format!("--q: no joint `{name}` (joints: {})", written.join(", ")),
+            }
+        })?;
+        q[j] = numbers(value, "--q")?[0];
+    }
+    Ok(q)
 }
 
 /// A readable rendering of the JSON report.
