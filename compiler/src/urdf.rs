@@ -123,35 +123,38 @@ pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
 /// A `<mimic>` naming a joint that does not exist is ignored with a warning (returned): the
 /// joint is then an independent joint, as ROS tools and Pinocchio read it.
 fn resolve_mimics(links: &mut [Link], xml_of_link: &[Option<&JointXml>]) -> Result<Vec<String>, String> {
-    let link_of_joint: HashMap<&str, usize> =
-        xml_of_link.iter().enumerate().filter_map(|(l, j)| j.map(|j| (j.name.as_str(), l))).collect();
+    let by_name: HashMap<&str, (usize, &JointXml)> =
+        xml_of_link.iter().enumerate().filter_map(|(l, j)| j.map(|j| (j.name.as_str(), (l, j)))).collect();
+    // The `<mimic>` of a joint as (driver link, driver joint, multiplier, offset), if it names
+    // a joint that exists.
+    let mimic_of = |x: &JointXml| {
+        let (driver, m, o) = x.mimic.as_ref()?;
+        by_name.get(driver.as_str()).map(|&(dl, dx)| (dl, dx, *m, *o))
+    };
     let mut resolved = Vec::new();
     let mut warnings = Vec::new();
-    // A mimic whose target exists; a joint with another `<mimic>` is independent.
-    let mimic_of = |x: &JointXml| x.mimic.as_ref().filter(|(d, _, _)| link_of_joint.contains_key(d.as_str())).cloned();
     for (l, xml) in xml_of_link.iter().enumerate() {
         let Some(xml) = xml.filter(|x| x.joint.is_some()) else { continue };
-        if let Some((driver, _, _)) = xml.mimic.as_ref().filter(|_| mimic_of(xml).is_none()) {
-            warnings.push(format!(
-                "mimic joint `{}` (line {}) follows `{driver}`, which is not a joint: it is read as an independent joint",
-                xml.name, xml.line
-            ));
-        }
-        let Some((first, m0, o0)) = mimic_of(xml) else { continue };
+        let Some((mut dl, mut dx, mut multiplier, mut offset)) = mimic_of(xml) else {
+            if let Some((driver, _, _)) = &xml.mimic {
+                warnings.push(format!(
+                    "mimic joint `{}` (line {}) follows `{driver}`, which is not a joint: it is read as an independent joint",
+                    xml.name, xml.line
+                ));
+            }
+            continue;
+        };
         let what = format!("mimic joint `{}` (line {})", xml.name, xml.line);
-        let (mut multiplier, mut offset, mut driver) = (m0, o0, first);
         let mut steps = 0;
         let mimic = loop {
-            let Some(dx) = link_of_joint.get(driver.as_str()).and_then(|&dl| xml_of_link[dl].map(|x| (dl, x))) else {
-                return Err(format!("{what} follows `{driver}`, which is not a joint"));
-            };
-            let (dl, dx) = dx;
             if dx.joint.is_none() {
-                return Err(format!("{what} follows `{driver}`, a fixed joint"));
+                return Err(format!("{what} follows `{}`, a fixed joint", dx.name));
             }
             match mimic_of(dx) {
                 None => break TreeMimic { driver_link: dl, multiplier, offset },
-                Some((next, m, o)) => (multiplier, offset, driver) = (multiplier * m, multiplier * o + offset, next),
+                Some((next_l, next_x, m, o)) => {
+                    (dl, dx, multiplier, offset) = (next_l, next_x, multiplier * m, multiplier * o + offset);
+                }
             }
             steps += 1;
             if steps > xml_of_link.len() {
