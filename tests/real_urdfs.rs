@@ -21,7 +21,7 @@ use serde_json::{Value, json};
 
 const INSTALL: &str = "pip install pin example-robot-data";
 const SCRIPT: &str = "tests/python/pin_fk.py";
-const CONFIGS: usize = 5;
+const CONFIGS: usize = 10;
 const TOL: f64 = 1e-9;
 
 /// Runs the reference script; its stdout, or a failure naming the pip install.

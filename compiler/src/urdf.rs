@@ -4,7 +4,7 @@
 //! The XML is read with roxmltree and only what kinematics and collision need is looked at:
 //! `<robot>`'s direct `<link>` and `<joint>` children; of a link its `<collision>` elements
 //! (box, sphere, cylinder, capsule; meshes are counted and skipped: kinematics do not need
-//! them); of a joint its `type`, `<origin xyz rpy>`, `<parent>`, `<child>`, `<axis>`,
+//! them; other geometry is skipped with a warning); of a joint its `type`, `<origin xyz rpy>`, `<parent>`, `<child>`, `<axis>`,
 //! `<limit>` and `<mimic>`. Everything else — `<visual>`, materials and textures,
 //! `<inertial>`, `<gazebo>`, `<transmission>`, unknown elements — is ignored, so a description
 //! that carries more than we use still loads.
@@ -89,14 +89,16 @@ pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
         return Err("the joints form a loop".into());
     }
     let mut skipped_meshes = 0;
+    let mut warnings = Vec::new();
     let mut links = Vec::with_capacity(order.len());
     for &l in &order {
         let mut shapes = Vec::new();
         for c in children(link_nodes[l], "collision") {
             let what = format!("link `{}` (line {})", names[l], at(c));
             match collision_shape(c).map_err(|e| format!("{what}: {e}"))? {
-                Some(s) => shapes.push(s),
-                None => skipped_meshes += 1,
+                Collision::Shape(s) => shapes.push(s),
+                Collision::Mesh => skipped_meshes += 1,
+                Collision::Unknown(tag) => warnings.push(format!("{what}: collision geometry <{tag}> is not used")),
             }
         }
         let (parent, origin, joint) = match parent_joint[l] {
@@ -109,7 +111,7 @@ pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
         links.push(Link { name: names[l].to_string(), parent, origin, joint, shapes });
     }
     let xml_of_link: Vec<Option<&JointXml>> = order.iter().map(|&l| parent_joint[l].map(|ji| &joints[ji])).collect();
-    let warnings = resolve_mimics(&mut links, &xml_of_link)?;
+    warnings.extend(resolve_mimics(&mut links, &xml_of_link)?);
     let name = root.attribute("name").unwrap_or_default().to_string();
     Ok(LinkTree { name, links, skipped_meshes, warnings })
 }
@@ -298,8 +300,18 @@ fn origin(o: Node<'_, '_>) -> Result<Pose, String> {
     Ok(Pose { translation: t, rotation: matrix_to_quat(&rpy(r[0], r[1], r[2])) })
 }
 
-/// A `<collision>` element as a shape; `Ok(None)` for a mesh (skipped).
-fn collision_shape(c: Node<'_, '_>) -> Result<Option<Shape>, String> {
+/// What a `<collision>` element holds.
+#[derive(Debug)]
+enum Collision {
+    Shape(Shape),
+    /// A mesh (skipped: kinematics do not need it).
+    Mesh,
+    /// A geometry element of another name (skipped with a warning).
+    Unknown(String),
+}
+
+/// A `<collision>` element as a shape.
+fn collision_shape(c: Node<'_, '_>) -> Result<Collision, String> {
     let g = child(c, "geometry")
         .and_then(|g| g.children().find(Node::is_element))
         .ok_or("a <collision> has no <geometry>")?;
@@ -318,11 +330,11 @@ fn collision_shape(c: Node<'_, '_>) -> Result<Option<Shape>, String> {
         "sphere" => Geometry::Sphere { radius: positive("radius")? },
         "cylinder" => Geometry::Cylinder { radius: positive("radius")?, half_length: positive("length")? / 2.0 },
         "capsule" => Geometry::Capsule { radius: positive("radius")?, half_length: positive("length")? / 2.0 },
-        "mesh" => return Ok(None),
-        other => return Err(format!("unknown collision geometry <{other}>")),
+        "mesh" => return Ok(Collision::Mesh),
+        other => return Ok(Collision::Unknown(other.to_string())),
     };
     let origin = child(c, "origin").map_or(Ok(Pose::IDENTITY), origin)?;
-    Ok(Some(Shape { geometry, origin }))
+    Ok(Collision::Shape(Shape { geometry, origin }))
 }
 
 #[cfg(test)]
@@ -433,7 +445,8 @@ mod tests {
                 <collision><origin xyz="0 0 0.1"/><geometry><sphere radius="0.2"/></geometry></collision>
                 <collision><geometry><mesh filename="package://x/a.stl" scale="1 1 1"/></geometry></collision>
               </link>
-              <link name="b"><sensor_thing foo="bar"/></link>
+              <link name="b"><sensor_thing foo="bar"/>
+                <collision><geometry><heightmap size="1"/></geometry></collision></link>
               <joint name="j" type="revolute" unknown_attr="1">
                 <parent link="a"/><child link="b"/><axis xyz="0 0 2"/>
                 <limit lower="-1" upper="1" effort="10"/>
@@ -448,6 +461,12 @@ mod tests {
         let tree = parse_urdf(text).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(tree.links.len(), 2);
         assert_eq!(tree.skipped_meshes, 1);
+        assert_eq!(tree.warnings.len(), 1);
+        assert!(
+            tree.warnings[0].contains("link `b` (line 12): collision geometry <heightmap> is not used"),
+            "{:?}",
+            tree.warnings
+        );
         assert_eq!(tree.links[0].shapes.len(), 1);
         let j = tree.links[1].joint.as_ref().expect("joint");
         assert_eq!((j.axis, j.lower, j.upper, j.max_velocity), ([0.0, 0.0, 1.0], -1.0, 1.0, f64::INFINITY));
