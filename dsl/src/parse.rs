@@ -153,6 +153,16 @@ fn syntax_hint(expected: &[&str], text: &str, pos: usize) -> Option<String> {
     if KEYWORDS.contains(&word.as_str()) && expected.contains(&"a name") {
         return Some(format!("`{word}` is a keyword and cannot be used as a name"));
     }
+    // `hand.link_11.0_tip`: a dotted run that stopped inside a link name.
+    if expected.contains(&"a name in quotes") && text[..pos.min(text.len())].ends_with('.') {
+        let in_run = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '.';
+        let before = &text[..pos];
+        let start = before.char_indices().rev().find(|(_, c)| !in_run(*c)).map_or(0, |(i, c)| i + c.len_utf8());
+        let end = pos + rest.find(|c: char| !in_run(c)).unwrap_or(rest.len());
+        if let Some((robot, name)) = text[start..end].split_once('.') {
+            return Some(format!("a name that is no identifier is written in quotes: `{robot}.\"{name}\"`"));
+        }
+    }
     None
 }
 
