@@ -265,3 +265,25 @@ fn floating_and_planar_joints_get_a_clear_diagnostic() {
         assert!(e.contains(&format!("joint `base_joint` (line 2) has type {ty}, which is not supported")), "{e}");
     }
 }
+
+/// Closed loop through the built-in plant: the real Panda reaches, then opens its gripper to a
+/// 7.5 cm gap. One finger alone reaches at most 4 cm (its limit), so success on the plant's
+/// true state needs both fingers to follow the one finger coordinate.
+#[test]
+fn the_real_panda_opens_its_gripper_in_the_plant() {
+    let robots = PathBuf::from(python("robots", None).trim());
+    let dir = temp_dir();
+    let seq = dir.join("gripper.seq");
+    let urdf = robots.join("panda_description/urdf/panda.urdf");
+    let text = format!(
+        "robot panda = urdf(\"{}\") home (0, -0.3, 0, -2.2, 0, 1.9, 0.785, 0.01)\n\
+         skeleton {{\n  phase reach {{\n    waypoint pos(panda.panda_hand) == (0.45, 0.1, 0.4)\n  }}\n\
+         \x20 phase open {{\n    waypoint norm(pos(panda.panda_rightfinger) - pos(panda.panda_leftfinger)) == 0.075\n  }}\n}}\n",
+        urdf.display()
+    );
+    std::fs::write(&seq, text).expect("write .seq");
+    let program = secmpc::compile_file(&seq).unwrap_or_else(|e| panic!("{e}"));
+    let config = secmpc::stdlib::sim::RunConfig { duration: 30.0, ..Default::default() };
+    let s = secmpc::stdlib::sim::run(&program, &config, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.success && s.final_violation <= 1.0, "{s:?}");
+}
