@@ -474,3 +474,24 @@ fn a_host_defined_event_reaches_the_host_typed() {
         .collect();
     assert_eq!(kinds, [EventKind::Host { name: "beep".into() }]);
 }
+
+#[test]
+fn a_phase_timed_on_the_duration_cap_is_reported() {
+    // 3 m at α = 1 from rest wants τ* = (36 α d²)^¼ ≈ 4.2 s; a 2 s cap is binding and said so.
+    let capped = "options { tau_max = 2 }\nrobot bot = point(1) home (0)\nobject goal shape sphere(0.02) at (3, 0, 0)\nskeleton {\n  phase reach {\n    waypoint pos(bot.body).x == pos(goal).x\n  }\n}\n";
+    let mut sim = Sim::new(compile_text("capped.seq", capped), 0.03);
+    let first = sim.step();
+    assert!((first.durations[0] - 2.0).abs() < 1e-6, "τ = {:?}", first.durations);
+    assert!(
+        first.warnings.iter().any(|w| matches!(w, Warning::DurationCapped { phase: 0, tau_max } if *tau_max == 2.0)),
+        "{:?}",
+        first.warnings
+    );
+    // With the default cap the same phase gets its optimum, unreported.
+    let free = capped.replace("options { tau_max = 2 }\n", "");
+    let mut sim = Sim::new(compile_text("free.seq", &free), 0.03);
+    let first = sim.step();
+    let optimum = (36.0f64 * 9.0).powf(0.25);
+    assert!((first.durations[0] - optimum).abs() < 1e-3, "τ = {:?}, τ* = {optimum}", first.durations);
+    assert!(!first.warnings.iter().any(|w| matches!(w, Warning::DurationCapped { .. })));
+}

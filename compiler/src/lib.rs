@@ -3,7 +3,7 @@
 //! | stage | module | input → output |
 //! |---|---|---|
 //! | load | [`load::load`] | root path → parsed files (imports resolved, cycles reported) |
-//! | resolve | [`resolve::resolve`] | files → [`resolve::Resolved`]: scene (robots, frames, objects), globals, macros, event kinds, options |
+//! | resolve | [`resolve::resolve`] ([`robot`], [`urdf`]) | files → [`resolve::Resolved`]: scene (robots, frames, objects), globals, macros, event kinds, options |
 //! | expand | [`expand::expand`] | resolved → typed phases ([`typed::Checked`]), scenarios checked |
 //! | check sequence | [`sequence::check_sequence`] | typed phases → diagnostics needing the whole sequence |
 //! | lower | [`lower::lower`] | typed program → [`Program`] |
@@ -20,6 +20,7 @@ pub mod expr;
 pub mod load;
 pub mod lower;
 pub mod resolve;
+pub mod robot;
 pub mod scenario;
 pub mod sequence;
 pub mod typed;
