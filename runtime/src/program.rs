@@ -475,7 +475,7 @@ pub struct Options {
     /// τ_max: the longest duration the timing problem gives one phase [s]. A phase timed at
     /// this cap is reported (`Warning::DurationCapped`): its optimum is longer.
     pub tau_max: f64,
-    /// For a repeating skeleton: how many phases ahead the waypoint problem plans.
+    /// How many phases ahead the waypoint and timing problems plan (the planning window).
     pub lookahead: usize,
 }
 

@@ -168,11 +168,15 @@ pub struct Hunting {
 }
 
 /// The `.seq` text of a program through `waypoints` (objects `w{index}` at their initial
-/// positions, one phase each).
+/// positions, one phase each). The planning window holds every waypoint: the paper's full
+/// sequence plans all of them jointly.
 fn program_text(params: &Params, waypoints: &[(usize, [f64; 3])]) -> String {
     let mut text = format!(
-        "options {{\n  alpha = {}\n  waypoint_tol = {}\n  cutoff = {}\n}}\n\nrobot bot = point(3) home (0, 0, 0)\n",
-        params.alpha, params.tolerance, params.cutoff
+        "options {{\n  alpha = {}\n  waypoint_tol = {}\n  cutoff = {}\n  lookahead = {}\n}}\n\nrobot bot = point(3) home (0, 0, 0)\n",
+        params.alpha,
+        params.tolerance,
+        params.cutoff,
+        waypoints.len().max(1)
     );
     for (i, p) in waypoints {
         text.push_str(&format!("object w{i} shape sphere(0.02) at ({}, {}, {})\n", p[0], p[1], p[2]));

@@ -631,10 +631,10 @@ impl Controller {
         }
     }
 
-    /// For a repeating skeleton the window keeps its length: after dropping the reached
-    /// segment, a new last one starts at τ_init.
+    /// While phases remain beyond the planning window, the window keeps its length: after
+    /// dropping the reached segment, a new last one starts at τ_init.
     fn extend_timing_window(&mut self) {
-        if !self.seq.repeats() {
+        if self.seq.window_len(self.kappa) <= self.timing.segments() {
             return;
         }
         self.tau_scratch.clear();
