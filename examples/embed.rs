@@ -27,7 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             println!("{time:6.2} s  warning: {}", w.describe(&program));
         }
         for e in &cmd.events {
-            let ev = &program.phases[e.phase].events[e.event];
+            let Some(ev) = e.get(&program) else { continue };
             println!("{time:6.2} s  event {}", ev.kind.name());
         }
         if cmd.done {

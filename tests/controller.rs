@@ -369,7 +369,7 @@ fn events_fire_on_reaching_the_waypoint_and_pick_and_place_completes() {
         kin.update_robot(&sim.q, &mut table);
         let p = *table.pos(tcp);
         for e in &c.events {
-            let name = sim.program.phases[e.phase].events[e.event].kind.name().to_string();
+            let name = e.get(&sim.program).expect("an event of the program").kind.name().to_string();
             if name == "close" {
                 held = Some(nalgebra::Vector3::from(sim.pose(red).translation) - p);
             } else if name == "open" {
@@ -470,7 +470,7 @@ fn a_host_defined_event_reaches_the_host_typed() {
     assert!(cmds.last().is_some_and(|c| c.done), "not done");
     let kinds: Vec<EventKind> = cmds
         .iter()
-        .flat_map(|c| c.events.iter().map(|e| sim.program.phases[e.phase].events[e.event].kind.clone()))
+        .flat_map(|c| c.events.iter().map(|e| e.get(&sim.program).expect("an event of the program").kind.clone()))
         .collect();
     assert_eq!(kinds, [EventKind::Host { name: "beep".into() }]);
 }

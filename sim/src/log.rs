@@ -195,8 +195,7 @@ impl McapLogger {
         let solve = |s: Option<secmpc_runtime::nlp::SolveStats>| {
             s.map(|s| json!({ "status": s.status.as_str(), "iterations": s.iterations, "violation": s.max_violation, "cost": s.cost, "time_us": s.time.as_secs_f64() * 1e6 }))
         };
-        let events: Vec<&str> =
-            cmd.events.iter().map(|e| program.phases[e.phase].events[e.event].kind.name()).collect();
+        let events: Vec<&str> = cmd.events.iter().map(|e| e.get(program).map_or("?", |ev| ev.kind.name())).collect();
         let warnings: Vec<String> = cmd.warnings.iter().map(|w| w.describe(program)).collect();
         self.send(
             3,

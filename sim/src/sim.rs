@@ -247,7 +247,7 @@ impl Simulation {
             usize::from(cmd.warnings.iter().any(|w| matches!(w, Warning::WaypointInfeasible { .. })));
         summary.holding_cycles += usize::from(cmd.holding);
         for e in &cmd.events {
-            let ev = &self.program.phases[e.phase].events[e.event];
+            let Some(ev) = e.get(&self.program) else { continue };
             self.plant.event(&ev.kind, &ev.frames);
             summary.events.push(ev.kind.name().to_string());
         }

@@ -69,6 +69,14 @@ pub struct EmittedEvent {
     pub event: usize,
 }
 
+impl EmittedEvent {
+    /// The event in `program` (the controller's): its typed kind and frames (`None` for
+    /// another program that lacks it).
+    pub fn get<'a>(&self, program: &'a Program) -> Option<&'a crate::program::Event> {
+        program.phases.get(self.phase)?.events.get(self.event)
+    }
+}
+
 /// Something the controller did or noticed that the host should know about.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Warning {
