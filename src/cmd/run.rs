@@ -30,6 +30,10 @@ pub struct RunArgs {
     /// For a repeating skeleton: laps that make a success.
     #[arg(long, default_value_t = 2)]
     pub laps: usize,
+    /// Wall-time budget of one controller cycle [ms], shared by the three solves (each
+    /// returns its best iterate when its share is spent).
+    #[arg(long, value_name = "MS")]
+    pub budget: Option<f64>,
     /// Write an MCAP log (opens in Foxglove).
     #[arg(long)]
     pub log: Option<PathBuf>,
@@ -82,8 +86,18 @@ pub fn run_cmd(args: &RunArgs) -> ExitCode {
             return ExitCode::from(1);
         }
     };
+    let budget = match args.budget {
+        Some(ms) if !(ms > 0.0 && ms <= 10_000.0) => {
+            eprintln!("error: `--budget {ms}`: the cycle budget must be in (0, 10000] ms");
+            return ExitCode::from(1);
+        }
+        Some(ms) => Some(std::time::Duration::from_secs_f64(ms * 1e-3)),
+        None => None,
+    };
+    let controller = secmpc::runtime::controller::Settings { cycle_budget: budget, ..Default::default() };
     let mut log_error = None;
     let config = RunConfig {
+        controller,
         plant,
         cycle: args.cycle,
         duration: args.duration,
