@@ -1,0 +1,121 @@
+//! How the controller scales with the length of a skeleton: reach-K (the Panda's tool centre
+//! point through K targets drawn from a fixed seed inside its workspace) for K = 4, 16, 64,
+//! 256, and the examples push, pick_place and gates. For each: `Controller::new` time, the
+//! heap it holds (a counting allocator: bytes live after `new`), and the cycle median and p99
+//! over up to 300 cycles of perfect tracking (the first, cold cycle included).
+//!
+//! `cargo bench --bench scaling`
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicIsize, Ordering};
+use std::time::{Duration, Instant};
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use secmpc::runtime::controller::{Controller, Settings};
+use secmpc::runtime::program::Program;
+use secmpc::sim::tracking::PerfectTracking;
+
+/// Counts live heap bytes.
+struct Counting;
+
+static LIVE: AtomicIsize = AtomicIsize::new(0);
+
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        LIVE.fetch_add(layout.size() as isize, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        LIVE.fetch_sub(layout.size() as isize, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        LIVE.fetch_add(new_size as isize - layout.size() as isize, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// The `.seq` text of a K-target reach: targets at radius 0.35–0.65 m from the base axis,
+/// azimuth ±1 rad, height 0.2–0.6 m, from a fixed seed.
+fn reach_text(k: usize) -> String {
+    let mut rng = StdRng::seed_from_u64(7);
+    let mut text = String::from(
+        "import std.reach\nrobot panda = urdf(\"std/robots/panda.urdf\") home (0, -0.785, 0, -2.356, 0, 1.571, 0.785)\n",
+    );
+    for i in 0..k {
+        let (r, a, z) = (rng.random_range(0.35..0.65), rng.random_range(-1.0..1.0f64), rng.random_range(0.2..0.6));
+        text.push_str(&format!("object t{i} shape sphere(0.02) at ({:.3}, {:.3}, {z:.3})\n", r * a.cos(), r * a.sin()));
+    }
+    text.push_str("skeleton {\n");
+    for i in 0..k {
+        text.push_str(&format!("  reach(tool: panda.tcp, target: t{i})\n"));
+    }
+    text.push_str("}\n");
+    text
+}
+
+fn compile_text(name: &str, text: &str) -> Program {
+    let loader = secmpc::loader().with_file(name, text.as_bytes().to_vec());
+    let c = secmpc::compiler::compile(std::path::Path::new(name), &loader);
+    c.program.unwrap_or_else(|| panic!("{}", secmpc::dsl::Renderer::plain().render_all(&c.sources, &c.diagnostics)))
+}
+
+fn percentile(sorted: &[Duration], p: f64) -> Duration {
+    sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
+}
+
+fn micros(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e6
+}
+
+fn measure(name: &str, program: &Program, cycle: f64) {
+    let before = LIVE.load(Ordering::Relaxed);
+    let start = Instant::now();
+    let controller = Controller::new(program, Settings::default()).expect("controller");
+    let setup = start.elapsed();
+    let held = LIVE.load(Ordering::Relaxed) - before;
+    drop(controller);
+    let mut host = PerfectTracking::new(program, Settings::default()).expect("controller");
+    let mut times = Vec::with_capacity(300);
+    for _ in 0..300 {
+        let start = Instant::now();
+        let done = host.cycle().expect("cycle").done;
+        times.push(start.elapsed());
+        host.follow(cycle, 1, |_, _, _| {});
+        if done {
+            break;
+        }
+    }
+    times.sort();
+    println!(
+        "| {name} | {} | {:.1} ms | {:.1} MB | {:.0} µs | {:.0} µs |",
+        program.phases.len(),
+        setup.as_secs_f64() * 1e3,
+        held as f64 / 1e6,
+        micros(percentile(&times, 0.5)),
+        micros(percentile(&times, 0.99)),
+    );
+}
+
+fn main() {
+    println!("| task | phases | Controller::new | heap held | cycle median | cycle p99 |");
+    println!("|---|---|---|---|---|---|");
+    for k in [4, 16, 64, 256] {
+        measure(&format!("reach-{k}"), &compile_text("reach.seq", &reach_text(k)), 0.03);
+    }
+    for file in ["examples/push.seq", "examples/pick_place.seq", "examples/gates.seq"] {
+        let program = secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}"));
+        let cycle = if file.contains("gates") { 0.1 } else { 0.03 };
+        measure(file, &program, cycle);
+    }
+}
