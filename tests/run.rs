@@ -170,3 +170,23 @@ fn the_log_is_valid_mcap_with_the_expected_channels() {
     );
     assert!(Path::new(&path).metadata().is_ok_and(|m| m.len() > 10_000));
 }
+
+#[test]
+fn a_fast_reach_keeps_the_commanded_joint_speeds_within_the_limits() {
+    // α = 0.0005 asks for a plan far faster than the Panda's 2.175 rad/s joints: the timing
+    // problem is bounded by the URDF's speed limits, so the plant can follow and every phase
+    // completes.
+    let text = std::fs::read_to_string("examples/reach.seq").expect("reach.seq");
+    let text = text.replace("import std.reach", "import std.reach\noptions { alpha = 0.0005 }");
+    let loader = secmpc::loader().with_file("fast_reach.seq", text.into_bytes());
+    let c = secmpc::compiler::compile(std::path::Path::new("fast_reach.seq"), &loader);
+    let program = c.program.expect("compiles");
+    let s = run(&program, &RunConfig::default(), |_| {}).expect("run");
+    assert!(s.success, "{s:?}");
+    assert!(s.joint_limit_ratio.velocity <= 1.0, "commanded {} of the speed limit", s.joint_limit_ratio.velocity);
+    assert!(
+        s.joint_limit_ratio.velocity > 0.5,
+        "the limits should be nearly reached: {}",
+        s.joint_limit_ratio.velocity
+    );
+}

@@ -82,7 +82,16 @@ pub struct Summary {
     /// Largest violation of the current phase's running constraints on the true state over
     /// all cycles, relative to their tolerance θ̄ (perturbations that break them count too).
     pub running_violation: f64,
+    /// The commanded motion against the joints' limits.
+    pub joint_limit_ratio: JointLimitRatio,
     pub cycle_us: CycleTimes,
+}
+
+/// The largest `|q̇_j| / limit_j` of the commanded short paths over a run (joints with a
+/// finite speed limit; ≤ 1: within the limits).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct JointLimitRatio {
+    pub velocity: f64,
 }
 
 impl Summary {
@@ -264,6 +273,15 @@ impl Simulation {
         }
         let running = violation(&self.program, &mut self.checks, &self.plant, &cmd.dofs, cmd.phase, Kind::Running)?;
         summary.running_violation = summary.running_violation.max(running);
+        let joints = &self.program.joints;
+        for v in cmd.path.velocities.chunks(joints.len().max(1)) {
+            for (vj, joint) in v.iter().zip(joints) {
+                if joint.max_velocity.is_finite() && joint.max_velocity > 0.0 {
+                    let ratio = vj.abs() / joint.max_velocity;
+                    summary.joint_limit_ratio.velocity = summary.joint_limit_ratio.velocity.max(ratio);
+                }
+            }
+        }
         self.plant.command(&cmd.path);
         let mut success = false;
         if let Some(repeat_from) = self.program.repeat_from {

@@ -104,7 +104,6 @@ pub fn run_cmd(args: &RunArgs) -> ExitCode {
         seed: args.seed,
         scenario: args.scenario.clone(),
         laps: args.laps,
-        ..RunConfig::default()
     };
     let progress = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
         let bar = indicatif::ProgressBar::new_spinner();
@@ -172,6 +171,7 @@ fn print_summary(file: &str, s: &Summary) {
     }
     let _ = writeln!(t, "  final violation    {:.3} (of the tolerance)", s.final_violation);
     let _ = writeln!(t, "  running violation  {:.3} (worst cycle, of the tolerance)", s.running_violation);
+    let _ = writeln!(t, "  joint speed        {:.3} (fastest commanded, of the limit)", s.joint_limit_ratio.velocity);
     let _ = writeln!(
         t,
         "  cycle time         median {:.0} µs, p99 {:.0} µs, max {:.0} µs ({} cycles)",

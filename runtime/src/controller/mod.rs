@@ -45,7 +45,7 @@ pub use command::{Command, CycleStats, EmittedEvent, Reference, ShortPath, SubPr
 use crate::eval::{ConstraintRef, Evaluator, Kind, State, Violation, initial_dofs};
 use crate::nlp::{self, NlpError, Solver, Status};
 use crate::problems::short_path::{PHASES_AHEAD, ShortPathInputs, ShortPathProblem};
-use crate::problems::timing::{TimingError, TimingSettings, TimingSolver};
+use crate::problems::timing::{Limit, TimingError, TimingSettings, TimingSolver};
 use crate::problems::waypoints::{BuildError, RowId, RowOrigin, VarId, WaypointProblem, WaypointWeights};
 use crate::program::{DofLayout, Pose, Program};
 use crate::sequence::Sequence;
@@ -300,8 +300,18 @@ impl Controller {
                 sp_x: vec![0.0; sv],
             });
         }
-        let mut timing =
-            TimingSolver::new(n, TimingSettings { alpha: o.alpha, tau_max: o.tau_max, ..settings.timing.clone() })?;
+        // The joints' speed limits bound the timing-optimal reference (eq. 17 with its
+        // velocity constraints), unless the settings give limits of their own.
+        let speeds: Vec<f64> = program.joints.iter().map(|j| j.max_velocity).collect();
+        let vmax = settings
+            .timing
+            .vmax
+            .clone()
+            .or_else(|| speeds.iter().all(|v| v.is_finite() && *v > 0.0).then_some(Limit::PerDimension(speeds)));
+        let mut timing = TimingSolver::new(
+            n,
+            TimingSettings { alpha: o.alpha, tau_max: o.tau_max, vmax, ..settings.timing.clone() },
+        )?;
         timing.prepare(max_window)?;
         let steps = templates.iter().map(|t| t.sp.steps()).max().unwrap_or(1);
         let max_rows = templates.iter().map(|t| t.wp.row_ids().len()).max().unwrap_or(0);
