@@ -1,7 +1,8 @@
 //! secmpc: Sequence-of-Constraints MPC as a language, a compiler and a runtime.
 //!
 //! This facade ties the crates together: [`loader`] reads `.seq` files with the embedded
-//! standard library, [`compile_file`] turns one into a [`runtime::program::Program`].
+//! standard library, [`compile_file`] turns one into a [`runtime::program::Program`];
+//! [`timing`] solves one timing problem (`secmpc timing`, Python's `secmpc.timing`).
 //!
 //! ```no_run
 //! let program = secmpc::compile_file("examples/reach.seq")?;
@@ -16,6 +17,7 @@ pub use secmpc_sim as sim;
 pub use secmpc_stdlib as stdlib;
 
 pub mod paper;
+pub mod timing;
 
 use std::path::Path;
 
