@@ -94,15 +94,19 @@ fn settings(cycle_budget: Option<f64>, overrides: Option<&Bound<'_, PyDict>>) ->
     Ok(s)
 }
 
+/// `f` of the numbers of a contiguous 1-D float64 array, without copying; `None` for
+/// anything else.
+fn as_f64_slice<R>(obj: &Bound<'_, PyAny>, f: impl FnOnce(&[f64]) -> R) -> Option<R> {
+    let array = obj.cast::<PyArray1<f64>>().ok()?;
+    let view = array.try_readonly().ok()?;
+    view.as_slice().ok().map(f)
+}
+
 /// Copies a 1-D sequence of numbers into `buf` (a contiguous float64 array by `memcpy`); the
 /// buffer's capacity is kept, so this allocates only for an input longer than any before.
 fn fill(buf: &mut Vec<f64>, obj: &Bound<'_, PyAny>) -> PyResult<()> {
     buf.clear();
-    if let Ok(array) = obj.cast::<PyArray1<f64>>()
-        && let Ok(view) = array.try_readonly()
-        && let Ok(slice) = view.as_slice()
-    {
-        buf.extend_from_slice(slice);
+    if as_f64_slice(obj, |s| buf.extend_from_slice(s)).is_some() {
         return Ok(());
     }
     for item in obj.try_iter()? {
@@ -114,14 +118,24 @@ fn fill(buf: &mut Vec<f64>, obj: &Bound<'_, PyAny>) -> PyResult<()> {
 /// Exactly `N` numbers from a sequence (`what` names it in the error).
 fn fixed<const N: usize>(obj: &Bound<'_, PyAny>, what: &dyn Fn() -> String) -> PyResult<[f64; N]> {
     let mut out = [0.0; N];
-    let mut count = 0;
-    for item in obj.try_iter()? {
-        let x: f64 = item?.extract()?;
-        if count < N {
-            out[count] = x;
+    let count = match as_f64_slice(obj, |s| {
+        let k = N.min(s.len());
+        out[..k].copy_from_slice(&s[..k]);
+        s.len()
+    }) {
+        Some(count) => count,
+        None => {
+            let mut count = 0;
+            for item in obj.try_iter()? {
+                let x: f64 = item?.extract()?;
+                if count < N {
+                    out[count] = x;
+                }
+                count += 1;
+            }
+            count
         }
-        count += 1;
-    }
+    };
     if count != N {
         return Err(PyValueError::new_err(format!("{}: expected {N} values, got {count}", what())));
     }

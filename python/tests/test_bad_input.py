@@ -39,6 +39,8 @@ CASES = {
     "time backwards": (dict(time=0.05), ValueError, "observation time 0.05 is before the last one, 0.1"),
     "unknown object": (dict(objects={"t9": None}), ValueError, "unknown object 't9' (objects: t1, t2, t3, t4)"),
     "position of 2": (dict(objects="t1:short"), ValueError, "object `t1` position: expected 3 values, got 2"),
+    "position array of 4": (dict(objects="t1:long"), ValueError, "object `t1` position: expected 3 values, got 4"),
+    "quaternion array of 3": (dict(objects="t2:quat3"), ValueError, "object `t2` quaternion (w, x, y, z): expected 4 values, got 3"),
     "NaN quaternion": (dict(objects="t2:nan"), ValueError, "object poses contains a value that is not finite"),
     "zero quaternion": (dict(objects="t3:zero"), ValueError, "object poses contains a value that is not finite"),
     "pose not a pair": (dict(objects="t4:list"), TypeError, "expected (position, quaternion) or None"),
@@ -48,6 +50,8 @@ CASES = {
 
 POSES = {
     "short": ([0.5, 0.2], [1, 0, 0, 0]),
+    "long": (np.array([0.5, 0.2, 0.4, 0.0]), np.array([1.0, 0, 0, 0])),
+    "quat3": (np.array([0.4, -0.3, 0.3]), np.array([1.0, 0, 0])),
     "nan": ([0.4, -0.3, 0.3], [NAN, 0, 0, 0]),
     "zero": ([0.6, 0.0, 0.55], [0, 0, 0, 0]),
     "list": [[0.3, 0.3, 0.5], [1, 0, 0, 0]],
