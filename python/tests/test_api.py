@@ -1,6 +1,7 @@
 """The Python API: programs, diagnostics, the controller's settings and its command."""
 
 import json
+import sys
 import threading
 
 import numpy as np
@@ -206,3 +207,42 @@ def test_cycles_run_in_parallel_threads(reach, tracker):
     for t in threads:
         t.join()
     assert results[0] == alone and results[1] == alone
+
+
+def main_thread_progress(work):
+    """Iterations the main thread makes while another thread runs `work()`. With a 50 ms
+    switch interval and work of a few ms, work that holds the GIL leaves the main thread no
+    bytecode between `started` and `done`: 0."""
+    state = {"started": False, "done": False}
+
+    def worker():
+        state["started"] = True
+        work()
+        state["done"] = True
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(0.05)
+    try:
+        thread, count = threading.Thread(target=worker), 0
+        thread.start()
+        while not state["done"]:
+            if state["started"]:
+                count += 1
+        thread.join()
+    finally:
+        sys.setswitchinterval(interval)
+    return count
+
+
+def test_cycle_releases_the_gil(pick_place):
+    # Ten cold first cycles (about 1 ms each here, a warm one is 20 µs): ten chances for the
+    # main thread to be scheduled while the worker is inside one.
+    ctrls = [secmpc.Controller(pick_place) for _ in range(10)]
+    home, rest, poses = pick_place.home, np.zeros(7), pick_place.initial_poses
+    assert main_thread_progress(lambda: [c.cycle(0.0, home, rest, poses) for c in ctrls]) > 0
+
+
+def test_gil_probe_sees_a_call_that_holds_the_gil(pick_place):
+    """Negative control: `Program.from_json` keeps the GIL, and the probe sees no progress."""
+    text = pick_place.to_json()
+    assert main_thread_progress(lambda: [secmpc.Program.from_json(text) for _ in range(5)]) == 0
