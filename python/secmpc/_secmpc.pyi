@@ -4,18 +4,20 @@ Units are SI: seconds, metres, radians; quaternions are (w, x, y, z).
 """
 
 import os
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
 
+__all__ = ["Command", "CompileError", "Controller", "Diagnostic", "Program", "__version__", "check", "compile", "run", "timing"]
 __version__: str
 
-FloatArray = npt.NDArray[np.float64]
-ArrayLike = Union[FloatArray, Sequence[float]]
-Pose = Tuple[ArrayLike, ArrayLike]
-PathLike = Union[str, "os.PathLike[str]"]
+_FloatArray = npt.NDArray[np.float64]
+_ArrayLike = Union[_FloatArray, Sequence[float]]
+_Pose = Tuple[_ArrayLike, _ArrayLike]
+_PathLike = Union[str, "os.PathLike[str]"]
 
+@final
 class Diagnostic:
     """One finding of the front end, as ``secmpc check --format json`` reports it.
 
@@ -42,13 +44,14 @@ class CompileError(Exception):
     diagnostics: List[Diagnostic]
     """The diagnostics (empty for an unreadable or invalid ``.json`` program)."""
 
-def check(path: PathLike) -> List[Diagnostic]:
+def check(path: _PathLike) -> List[Diagnostic]:
     """The diagnostics of a ``.seq`` file (empty when clean); an unreadable file is one too."""
 
-def compile(path: PathLike) -> Program:
+def compile(path: _PathLike) -> Program:
     """Compiles a ``.seq`` file (with the embedded standard library) or loads a ``.json``
     program. Raises ``CompileError`` on errors; warnings alone do not raise."""
 
+@final
 class Program:
     """A compiled program: the robot's joints, the objects, the phases of the skeleton."""
 
@@ -56,13 +59,13 @@ class Program:
     def joints(self) -> List[str]:
         """The configuration's joint names, in the order of ``q``, ``qdot`` and ``home``."""
     @property
-    def home(self) -> FloatArray:
+    def home(self) -> _FloatArray:
         """The home configuration [rad or m per joint], shape (joints,)."""
     @property
     def objects(self) -> List[str]:
         """The object names, in program order."""
     @property
-    def initial_poses(self) -> Dict[str, Tuple[FloatArray, FloatArray]]:
+    def initial_poses(self) -> Dict[str, Tuple[_FloatArray, _FloatArray]]:
         """``{name: (position [m] shape (3,), quaternion (w, x, y, z) shape (4,))}`` in the
         world frame."""
     @property
@@ -75,6 +78,7 @@ class Program:
         """Reads a program written by ``to_json``; raises ``ValueError`` if it is malformed
         or inconsistent."""
 
+@final
 class Controller:
     """The SECMPC controller of one program; call ``cycle`` once per control period.
 
@@ -84,16 +88,16 @@ class Controller:
     ``short_path_max_iterations``. ``ValueError`` for an invalid setting or program,
     ``TypeError`` for an unknown keyword."""
 
-    def __init__(self, program: Program, cycle_budget: Optional[float] = None, **settings: float) -> None: ...
+    def __new__(cls, program: Program, cycle_budget: Optional[float] = None, **settings: float) -> Controller: ...
     @property
     def program(self) -> Program:
         """The program this controller runs."""
     def cycle(
         self,
         time: float,
-        q: ArrayLike,
-        qdot: ArrayLike,
-        objects: Optional[Mapping[str, Optional[Pose]]] = None,
+        q: _ArrayLike,
+        qdot: _ArrayLike,
+        objects: Optional[Mapping[str, Optional[_Pose]]] = None,
     ) -> Command:
         """One control cycle at ``time`` [s] (non-decreasing) with joint positions ``q``
         [rad or m] and velocities ``qdot`` [rad/s or m/s] in ``program.joints`` order, and
@@ -104,6 +108,7 @@ class Controller:
         value, an unknown object or a time that goes backwards; the controller is then
         unchanged. Releases the GIL while the controller runs."""
 
+@final
 class Command:
     """What one cycle commands. Everything but ``path`` and ``sample`` is a value; those two
     read the controller's latest short path and raise ``RuntimeError`` after its next
@@ -141,18 +146,18 @@ class Command:
         "outer_iterations", "evaluations", "max_violation", "us"} or None, "cycle_us"}``;
         times in µs."""
     @property
-    def path(self) -> Tuple[FloatArray, FloatArray]:
+    def path(self) -> Tuple[_FloatArray, _FloatArray]:
         """The short path: ``(times [s] shape (steps,), positions shape (steps, joints))``,
         absolute times."""
     def sample(
-        self, t: float, out_q: Optional[FloatArray] = None, out_qdot: Optional[FloatArray] = None
-    ) -> Optional[Tuple[FloatArray, FloatArray]]:
+        self, t: float, out_q: Optional[_FloatArray] = None, out_qdot: Optional[_FloatArray] = None
+    ) -> Optional[Tuple[_FloatArray, _FloatArray]]:
         """The short path at absolute time ``t`` [s]: new ``(q, qdot)``, or written into two
         distinct writeable contiguous float64 arrays ``out_q``, ``out_qdot`` (returns None,
         allocates nothing)."""
 
 def run(
-    path: PathLike,
+    path: _PathLike,
     scenario: Optional[str] = None,
     seed: int = 0,
     duration: float = 60.0,
