@@ -3,7 +3,7 @@
 //! # Memory
 //! The controller owns the observation buffers (joint positions, velocities, the objects in
 //! program order) and the object names as Python strings, all made in `Controller(...)`; a
-//! cycle copies the caller's arrays into them, looks every object up in the caller's dict by
+//! cycle copies the caller's arrays into them (`arrays`), looks every object up in the caller's dict by
 //! its interned name, and runs the runtime's allocation-free cycle with the GIL released. The
 //! returned `Command` copies the scalars and statistics; its events and warnings are copied
 //! only when there are any (the runtime's lists are empty in most cycles). The short path is
@@ -23,6 +23,7 @@ use secmpc::runtime::controller::{
 use secmpc::runtime::nlp::SolveStats;
 use secmpc::runtime::program::{Pose, Program as RtProgram};
 
+use crate::arrays::{self, OutputError};
 use crate::program::{ArrayPair, Program};
 
 /// The SECMPC controller of one program: call `cycle` once per control period with the
@@ -94,19 +95,11 @@ fn settings(cycle_budget: Option<f64>, overrides: Option<&Bound<'_, PyDict>>) ->
     Ok(s)
 }
 
-/// `f` of the numbers of a contiguous 1-D float64 array, without copying; `None` for
-/// anything else.
-fn as_f64_slice<R>(obj: &Bound<'_, PyAny>, f: impl FnOnce(&[f64]) -> R) -> Option<R> {
-    let array = obj.cast::<PyArray1<f64>>().ok()?;
-    let view = array.try_readonly().ok()?;
-    view.as_slice().ok().map(f)
-}
-
 /// Copies a 1-D sequence of numbers into `buf` (a contiguous float64 array by `memcpy`); the
 /// buffer's capacity is kept, so this allocates only for an input longer than any before.
 fn fill(buf: &mut Vec<f64>, obj: &Bound<'_, PyAny>) -> PyResult<()> {
     buf.clear();
-    if as_f64_slice(obj, |s| buf.extend_from_slice(s)).is_some() {
+    if arrays::read(obj, |s| buf.extend_from_slice(s)).is_some() {
         return Ok(());
     }
     for item in obj.try_iter()? {
@@ -118,7 +111,7 @@ fn fill(buf: &mut Vec<f64>, obj: &Bound<'_, PyAny>) -> PyResult<()> {
 /// Exactly `N` numbers from a sequence (`what` names it in the error).
 fn fixed<const N: usize>(obj: &Bound<'_, PyAny>, what: &dyn Fn() -> String) -> PyResult<[f64; N]> {
     let mut out = [0.0; N];
-    let count = match as_f64_slice(obj, |s| {
+    let count = match arrays::read(obj, |s| {
         let k = N.min(s.len());
         out[..k].copy_from_slice(&s[..k]);
         s.len()
@@ -442,17 +435,15 @@ impl Command {
             (None, None) => (PyArray1::zeros(py, n, false), PyArray1::zeros(py, n, false), true),
             _ => return Err(PyTypeError::new_err("sample(t, out_q, out_qdot) needs both output arrays")),
         };
-        let bad = |what: &str| {
-            PyValueError::new_err(format!(
-                "sample: {what} must be a writeable, contiguous float64 array of {n} values, distinct from the other"
-            ))
-        };
-        let mut qw = q.try_readwrite().map_err(|_| bad("out_q"))?;
-        let mut qdotw = qdot.try_readwrite().map_err(|_| bad("out_qdot"))?;
-        let qs = qw.as_slice_mut().ok().filter(|s| s.len() == n).ok_or_else(|| bad("out_q"))?;
-        let qdots = qdotw.as_slice_mut().ok().filter(|s| s.len() == n).ok_or_else(|| bad("out_qdot"))?;
-        self.current(py, |c| c.sample(t, qs, qdots))?;
-        drop((qw, qdotw));
+        self.current(py, |c| arrays::write_pair(&q, &qdot, n, |q, qdot| c.sample(t, q, qdot)))?.map_err(|e| {
+            PyValueError::new_err(match e {
+                OutputError::Overlap => "sample: out_q and out_qdot share memory".to_string(),
+                OutputError::Unusable { first } => format!(
+                    "sample: {} must be a writeable, contiguous float64 array of {n} values",
+                    if first { "out_q" } else { "out_qdot" }
+                ),
+            })
+        })?;
         Ok(fresh.then_some((q, qdot)))
     }
 

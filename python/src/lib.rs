@@ -10,6 +10,7 @@
 //! Every error is a Python exception (`ValueError` for bad input, `CompileError` for a
 //! program that does not compile); nothing here panics on any input.
 
+mod arrays;
 mod controller;
 mod program;
 

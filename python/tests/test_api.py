@@ -137,13 +137,17 @@ def test_sample_into_arrays_equals_sample(reach):
         (np.zeros(14)[::2], np.zeros(7), ValueError),
         (np.zeros(7, dtype=np.float32), np.zeros(7), TypeError),
         ("same", "same", ValueError),
+        ("overlap", "overlap", ValueError),
         (np.zeros(7), None, TypeError),
     ],
 )
 def test_bad_output_arrays_are_rejected(reach, out_q, out_qdot, error):
     cmd = secmpc.Controller(reach).cycle(0.0, reach.home, np.zeros(7), reach.initial_poses)
-    if isinstance(out_q, str):
+    if isinstance(out_q, str) and out_q == "same":
         out_q = out_qdot = np.zeros(7)
+    elif isinstance(out_q, str):
+        buffer = np.zeros(10)
+        out_q, out_qdot = buffer[:7], buffer[3:]
     with pytest.raises(error):
         cmd.sample(0.1, out_q, out_qdot)
 
