@@ -113,6 +113,7 @@ class Host:
         self.q_ref, self.qdot_ref = np.zeros(len(self.qadr)), np.zeros(len(self.qadr))
         self.acc, self.force = np.zeros(m.nv), np.zeros(m.nv)
         self.held = None
+        self.worst_error = 0.0  # largest joint tracking error seen [rad]
 
     def sense(self):
         """Joint positions and velocities, and every box's pose (position, quaternion w x y z)."""
@@ -165,6 +166,7 @@ class Host:
             mujoco.mj_mulM(m, d, self.force, self.acc)
             d.qfrc_applied[self.dadr] = d.qfrc_bias[self.dadr] + self.force[self.dadr]
             mujoco.mj_step(m, d)
+            self.worst_error = max(self.worst_error, float(np.max(np.abs(self.q_ref - d.qpos[self.qadr]))))
 
 
 def main() -> int:
@@ -221,6 +223,7 @@ def main() -> int:
         f"cycle median {cycle_us[len(cycle_us) // 2]:.0f} µs, p99 {cycle_us[int(0.99 * (len(cycle_us) - 1))]:.0f} µs "
         f"over {len(cycle_us)} cycles"
     )
+    print(f"largest joint tracking error {host.worst_error * 1000:.1f} mrad")
     print(f"red box relative to the green one: {np.round(offset, 4)} m ({'resting on it' if stacked else 'NOT on it'})")
     return 0 if done and stacked else 1
 
