@@ -3,12 +3,13 @@
 //! # Memory
 //! The controller owns the observation buffers (joint positions, velocities, the objects in
 //! program order) and the object names as Python strings, all made in `Controller(...)`; a
-//! cycle copies the caller's arrays into them (`arrays`), looks every object up in the caller's dict by
-//! its interned name, and runs the runtime's allocation-free cycle with the GIL released. The
-//! returned `Command` copies the scalars and statistics; its events and warnings are copied
-//! only when there are any (the runtime's lists are empty in most cycles). The short path is
-//! not copied: `Command.path` and `Command.sample` read the controller's latest output, so
-//! they raise `RuntimeError` once a later cycle has replaced it.
+//! cycle copies the caller's arrays into them (see `arrays`), looks every object up in the
+//! caller's dict by its interned name, and runs the runtime's allocation-free cycle with the
+//! GIL released. The returned `Command` copies the scalars and statistics, and the events and
+//! warnings, which allocate only when there are any (the runtime's lists are empty in most
+//! cycles). The short path is not copied: `Command.path` and `Command.sample` read the
+//! controller's latest output, so they raise `RuntimeError` once a later cycle has replaced
+//! it. A `Command` keeps its controller alive.
 
 use std::sync::Arc;
 use std::time::Duration;
