@@ -1,5 +1,5 @@
 //! Python bindings of secmpc: the native module `secmpc._secmpc`, re-exported by the `secmpc`
-//! package (`python/secmpc/__init__.py`).
+//! package (`python/package/secmpc/__init__.py`).
 //!
 //! - [`check`], [`compile`]: the front end, with diagnostics as [`Diagnostic`] values;
 //! - [`program::Program`]: a compiled program;
