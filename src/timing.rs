@@ -3,9 +3,11 @@
 //!
 //! A problem is `{"x0": […], "v0": […], "waypoints": [[…], …], "alpha": α}` and optionally
 //! `"vmax"` and `"amax"`, each a positive number (every dimension) or an array with one
-//! positive number per dimension. The solution gives the durations `tau`, the interior
+//! positive number per dimension, and `"tau_max"`, the longest duration of one segment [s]
+//! (default 100). The solution gives the durations `tau`, the interior
 //! velocities `v` (`v_1..v_{K−1}`; `v_K = 0`), the total time, the iteration count, the
-//! solver status, and `solve_us`: the wall time to build the problem and solve it from a cold
+//! solver status, `capped` (the first segment timed on `tau_max`, whose optimum is longer, or
+//! null), and `solve_us`: the wall time to build the problem and solve it from a cold
 //! start, as a fresh MPC solve would. Bad input is a one-line message; a solve that does not
 //! converge is a solution with its status.
 
@@ -29,6 +31,8 @@ pub struct TimingInput {
     pub vmax: Option<Limit>,
     /// Acceleration limit [units/s²], if any.
     pub amax: Option<Limit>,
+    /// The longest duration of one segment [s] (the solver's default without one).
+    pub tau_max: Option<f64>,
 }
 
 /// The timing-optimal spline, as `secmpc timing --json` prints it.
@@ -43,6 +47,9 @@ pub struct TimingSolution {
     pub iterations: usize,
     /// `converged`, `max_iterations`, …
     pub status: &'static str,
+    /// The first segment whose duration sits on `tau_max`: its optimum is longer than the
+    /// cap allows (`None`: no duration is capped).
+    pub capped: Option<usize>,
     /// Wall time to build the problem and solve it from a cold start [µs].
     pub solve_us: f64,
     /// Evenly spaced samples of the spline, when asked for.
@@ -80,6 +87,7 @@ impl TimingInput {
         alpha: f64,
         vmax: Option<Limit>,
         amax: Option<Limit>,
+        tau_max: Option<f64>,
     ) -> Result<Self, String> {
         let dim = x0.len();
         if dim == 0 {
@@ -116,7 +124,15 @@ impl TimingInput {
                 None => {}
             }
         }
-        Ok(Self { x0, v0, waypoints: waypoints.concat(), alpha, vmax, amax })
+        if let Some(t) = tau_max
+            && !(t.is_finite() && t >= TimingSettings::default().tau_min)
+        {
+            return Err(format!(
+                "`tau_max` must be a finite number ≥ {} s, got {t}",
+                TimingSettings::default().tau_min
+            ));
+        }
+        Ok(Self { x0, v0, waypoints: waypoints.concat(), alpha, vmax, amax, tau_max })
     }
 
     /// Parses and validates a problem file.
@@ -128,7 +144,7 @@ impl TimingInput {
         let Value::Object(map) = value else {
             return Err("the top level must be a JSON object".into());
         };
-        const KEYS: [&str; 6] = ["x0", "v0", "waypoints", "alpha", "vmax", "amax"];
+        const KEYS: [&str; 7] = ["x0", "v0", "waypoints", "alpha", "vmax", "amax", "tau_max"];
         if let Some(key) = map.keys().find(|k| !KEYS.contains(&k.as_str())) {
             return Err(format!("unknown key `{key}` (expected {})", KEYS.join(", ")));
         }
@@ -147,7 +163,8 @@ impl TimingInput {
                 Some(v) => Some(Limit::Uniform(number(v, what)?)),
             })
         };
-        Self::new(x0, v0, &waypoints, alpha, limit("vmax")?, limit("amax")?)
+        let tau_max = map.get("tau_max").map(|v| number(v, "tau_max")).transpose()?;
+        Self::new(x0, v0, &waypoints, alpha, limit("vmax")?, limit("amax")?, tau_max)
     }
 
     /// Builds the problem and solves it from a cold start; with `samples: Some(n)`, adds `n`
@@ -161,6 +178,7 @@ impl TimingInput {
             alpha: self.alpha,
             vmax: self.vmax.clone(),
             amax: self.amax.clone(),
+            tau_max: self.tau_max.unwrap_or(TimingSettings::default().tau_max),
             ..TimingSettings::default()
         };
         let start = Instant::now();
@@ -173,6 +191,7 @@ impl TimingInput {
             total: solver.total_time(),
             iterations: stats.iterations,
             status: stats.status.as_str(),
+            capped: solver.capped_segment(),
             solve_us,
             samples: samples.map(|n| sample(&solver, n)).transpose().map_err(|e| e.to_string())?,
         })
@@ -271,12 +290,12 @@ mod tests {
     #[test]
     fn arguments_are_checked_like_a_file() {
         let bad = |x0: f64, alpha: f64, vmax: Option<Limit>| {
-            TimingInput::new(vec![x0], vec![0.0], &[vec![1.0]], alpha, vmax, None).expect_err("invalid")
+            TimingInput::new(vec![x0], vec![0.0], &[vec![1.0]], alpha, vmax, None, None).expect_err("invalid")
         };
         assert!(bad(f64::NAN, 1.0, None).contains("`x0[0]` is not finite"));
         assert!(bad(0.0, f64::INFINITY, None).contains("`alpha` must be > 0"));
         assert!(bad(0.0, 1.0, Some(Limit::Uniform(f64::NAN))).contains("`vmax` must be > 0"));
-        let ok = TimingInput::new(vec![0.0], vec![0.0], &[vec![1.0]], 1.0, None, None).expect("valid");
+        let ok = TimingInput::new(vec![0.0], vec![0.0], &[vec![1.0]], 1.0, None, None, None).expect("valid");
         let solution = ok.solve(Some(3)).expect("solves");
         assert_eq!(solution.status, "converged");
         assert_eq!(solution.samples.map(|s| s.len()), Some(3));

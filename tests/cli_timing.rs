@@ -51,7 +51,7 @@ fn json_output_has_exactly_the_documented_keys() {
     let v = json(&run(REST_TO_REST, &["--json"]));
     let mut keys: Vec<&str> = v.as_object().expect("object").keys().map(String::as_str).collect();
     keys.sort_unstable();
-    assert_eq!(keys, ["iterations", "solve_us", "status", "tau", "total", "v"]);
+    assert_eq!(keys, ["capped", "iterations", "solve_us", "status", "tau", "total", "v"]);
     assert_eq!(v["status"], "converged");
     let tau = v["tau"][0].as_f64().expect("number");
     assert!((tau - 3f64.sqrt()).abs() < 1e-9);
@@ -132,4 +132,29 @@ fn every_bad_input_class_exits_1_with_one_line() {
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.starts_with("error: ") && stderr.contains("cannot read"), "{stderr}");
+}
+
+#[test]
+fn long_phases_get_their_optimum_and_a_binding_cap_is_reported() {
+    // 100 m at α = 1 and 1 m at α = 10⁴ both want τ* = (36 α d²)^¼ ≈ 24.49 s: the default cap
+    // (100 s) leaves them their optimum; an explicit 10 s cap binds and is reported.
+    let optimum = (36.0f64 * 1e4).powf(0.25);
+    for problem in [
+        r#"{"x0": [0], "v0": [0], "waypoints": [[100]], "alpha": 1}"#,
+        r#"{"x0": [0], "v0": [0], "waypoints": [[1]], "alpha": 10000}"#,
+    ] {
+        let v = json(&run(problem, &["--json"]));
+        let tau = v["tau"][0].as_f64().expect("tau");
+        assert!((tau - optimum).abs() < 1e-6, "{problem}: τ = {tau}, τ* = {optimum}");
+        assert!(v["capped"].is_null(), "{problem}: {v}");
+        let capped = problem.replace("}", r#", "tau_max": 10}"#);
+        let v = json(&run(&capped, &["--json"]));
+        assert!((v["tau"][0].as_f64().expect("tau") - 10.0).abs() < 1e-9, "{capped}: {v}");
+        assert_eq!(v["capped"], 0, "{capped}: {v}");
+        let text = String::from_utf8_lossy(&run(&capped, &[]).stdout).into_owned();
+        assert!(text.contains("timed at tau_max"), "{text}");
+    }
+    let out = run(r#"{"x0": [0], "v0": [0], "waypoints": [[1]], "alpha": 1, "tau_max": -1}"#, &[]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("`tau_max`"));
 }

@@ -196,10 +196,12 @@ fn plant_config(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<PlantConfig> 
 /// `total` [s], `iterations`, `status`, `solve_us` (build + solve wall time [µs]).
 ///
 /// `x0`, `v0`: start position and velocity (`d` entries); `waypoints`: `K × d`; `alpha` > 0
-/// weighs time against effort; `vmax`, `amax`: a positive number or one per dimension.
+/// weighs time against effort; `vmax`, `amax`: a positive number or one per dimension;
+/// `tau_max`: the longest duration of one segment [s] (default 100). `capped` in the result
+/// is the first segment timed on `tau_max` (its optimum is longer), or `None`.
 /// Bad input raises `ValueError` with the CLI's message.
 #[pyfunction]
-#[pyo3(signature = (x0, v0, waypoints, alpha, vmax=None, amax=None))]
+#[pyo3(signature = (x0, v0, waypoints, alpha, vmax=None, amax=None, tau_max=None))]
 fn timing(
     py: Python<'_>,
     x0: Vec<f64>,
@@ -208,6 +210,7 @@ fn timing(
     alpha: f64,
     vmax: Option<&Bound<'_, PyAny>>,
     amax: Option<&Bound<'_, PyAny>>,
+    tau_max: Option<f64>,
 ) -> PyResult<Py<PyAny>> {
     let limit = |v: Option<&Bound<'_, PyAny>>| -> PyResult<Option<Limit>> {
         Ok(match v {
@@ -218,8 +221,8 @@ fn timing(
             }),
         })
     };
-    let input =
-        TimingInput::new(x0, v0, &waypoints, alpha, limit(vmax)?, limit(amax)?).map_err(PyValueError::new_err)?;
+    let input = TimingInput::new(x0, v0, &waypoints, alpha, limit(vmax)?, limit(amax)?, tau_max)
+        .map_err(PyValueError::new_err)?;
     let solution = py.detach(|| input.solve(None)).map_err(PyValueError::new_err)?;
     let text = solution.to_json().to_string();
     Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())

@@ -13,7 +13,8 @@ use secmpc::timing::TimingInput;
 #[derive(Debug, clap::Args)]
 pub struct TimingArgs {
     /// The problem file: {"x0": [..], "v0": [..], "waypoints": [[..], ..], "alpha": 1.0},
-    /// optionally with "vmax" and "amax" (a number, or one number per dimension).
+    /// optionally with "vmax" and "amax" (a number, or one number per dimension) and
+    /// "tau_max" (the longest duration of one segment [s], default 100).
     pub file: PathBuf,
     /// Print one JSON object (keys tau, v, total, iterations, status, solve_us, and samples
     /// with --samples) instead of text.
@@ -57,6 +58,13 @@ fn solve(args: &TimingArgs) -> Result<String, String> {
     let listed: Vec<String> = solution.v.iter().map(|r| vector(r)).collect();
     let _ = writeln!(out, "v           [{}]  (v_1..v_K-1; v_K = 0)", listed.join(", "));
     let _ = writeln!(out, "solve_us    {:.1}", solution.solve_us);
+    if let Some(k) = solution.capped {
+        let _ = writeln!(
+            out,
+            "warning     segment {k} is timed at tau_max ({:.3} s): its optimum is longer; raise \"tau_max\"",
+            solution.tau[k]
+        );
+    }
     if let Some(samples) = &solution.samples {
         let _ = writeln!(out, "samples     t, x, xd, xdd");
         for s in samples {
