@@ -15,6 +15,7 @@ use secmpc_dsl::{Diagnostic, FileId, Span};
 use secmpc_runtime::geom::matrix_to_quat;
 use secmpc_runtime::program::{EventKind, Geometry, Joint, JointKind, OptionError, Options, Pose, RobotModel, Shape};
 
+use crate::index::{NameIndex, Target};
 use crate::load::Loader;
 use crate::typed::{Checked, FrameIr, ObjectIr, RobotIr, TExpr, TKind, Ty};
 use crate::urdf::parse_urdf;
@@ -66,6 +67,8 @@ pub struct Checker<'a> {
     pub(crate) dirs: &'a HashMap<FileId, PathBuf>,
     pub(crate) diags: Vec<Diagnostic>,
     pub(crate) out: Checked,
+    /// What each name refers to, recorded where names are bound and looked up.
+    pub(crate) index: NameIndex,
     globals: HashMap<String, Global<'a>>,
     /// Global names in declaration order (for resolving everything and for hints).
     global_order: Vec<String>,
@@ -101,6 +104,7 @@ impl<'a> Checker<'a> {
             dirs,
             diags: Vec::new(),
             out: Checked::default(),
+            index: NameIndex::default(),
             globals: HashMap::new(),
             global_order: Vec::new(),
             macros: Vec::new(),
@@ -239,6 +243,7 @@ impl<'a> Checker<'a> {
                 );
             }
         }
+        self.index.define(&name.name, name.span, Target::Event, true);
         self.events.insert(name.name.clone(), e);
     }
 
@@ -271,6 +276,9 @@ impl<'a> Checker<'a> {
                 }
             },
         };
+        if let Some(decl) = self.events.get(&e.name.name) {
+            self.index.use_(e.name.span, decl.name.span, Target::Event);
+        }
         if e.args.len() != params.len() {
             self.diags.push(
                 Diagnostic::error(
@@ -299,7 +307,11 @@ impl<'a> Checker<'a> {
             }
         }
         for name in self.global_order.clone() {
-            self.global(&name);
+            if let Some(b) = self.global(&name)
+                && let Some(g) = self.globals.get(&name)
+            {
+                self.index.define(&name, g.span, Target::of(&b), true);
+            }
         }
         self.read_options();
     }
@@ -363,12 +375,29 @@ impl<'a> Checker<'a> {
 
     /// Looks a name up: innermost scope first, then the globals.
     pub fn lookup(&mut self, name: &str) -> Option<Binding> {
-        for s in self.scopes.iter().rev() {
-            if let Some((b, _)) = s.names.get(name) {
-                return Some(b.clone());
-            }
+        match self.local(name) {
+            Some((b, _)) => Some(b.clone()),
+            None => self.global(name),
         }
-        self.global(name)
+    }
+
+    /// A local name's binding and definition, innermost scope first.
+    fn local(&self, name: &str) -> Option<&(Binding, Span)> {
+        self.scopes.iter().rev().find_map(|s| s.names.get(name))
+    }
+
+    /// Looks a written name up as [`Checker::lookup`] does, and records the use in the index.
+    pub fn lookup_ident(&mut self, name: &ast::Ident) -> Option<Binding> {
+        let (b, def) = match self.local(&name.name).cloned() {
+            Some(found) => found,
+            None => {
+                let b = self.global(&name.name)?;
+                let Some(def) = self.globals.get(&name.name).map(|g| g.span) else { return Some(b) };
+                (b, def)
+            }
+        };
+        self.index.use_(name.span, def, Target::of(&b));
+        Some(b)
     }
 
     /// Whether a global with this name exists (resolved or not).
@@ -392,6 +421,7 @@ impl<'a> Checker<'a> {
             );
             return;
         }
+        self.index.define(&name.name, name.span, Target::of(&b), false);
         scope.names.insert(name.name.clone(), (b, name.span));
     }
 
@@ -628,6 +658,7 @@ impl<'a> Checker<'a> {
                 } else {
                     self.dirs.get(&file).cloned().unwrap_or_default().join(&path.value)
                 };
+                self.index.use_(path.span, path.span, Target::File(full.clone()));
                 let text = match self.loader.read(&full) {
                     Ok(b) => String::from_utf8_lossy(&b).into_owned(),
                     Err(e) => {
@@ -947,7 +978,7 @@ impl<'a> Checker<'a> {
     /// A path that must name a frame: `world`, `stick`, `red`, `panda.hand`.
     pub fn frame_path(&mut self, p: &ast::Path) -> Option<usize> {
         let first = &p.segments[0];
-        match self.lookup(&first.name) {
+        match self.lookup_ident(first) {
             Some(Binding::Frame(f)) if p.segments.len() == 1 => Some(f),
             Some(Binding::Robot(r)) if p.segments.len() == 2 => self.robot_link(r, &p.segments[1]),
             Some(Binding::Robot(r)) if p.segments.len() > 2 => {
@@ -1001,7 +1032,9 @@ impl<'a> Checker<'a> {
     fn robot_link(&mut self, r: usize, link: &ast::Ident) -> Option<usize> {
         let robot = &self.out.scene.robots[r];
         if let Some((_, f)) = robot.links.iter().find(|(n, _)| *n == link.name) {
-            return Some(*f);
+            let f = *f;
+            self.index.use_(link.span, robot.span, Target::Frame(f));
+            return Some(f);
         }
         let names: Vec<&str> = robot.links.iter().map(|(n, _)| n.as_str()).collect();
         let mut d = Diagnostic::error(

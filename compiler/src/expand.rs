@@ -16,6 +16,7 @@ use secmpc_dsl::span::Span;
 use secmpc_runtime::program::{DofKind, Mode, Op};
 
 use crate::check::{Binding, Checker, Scope};
+use crate::index::{NameIndex, Target};
 use crate::resolve::Resolved;
 use crate::typed::{Checked, ConstraintIr, CostIr, DofIr, PhaseIr, TExpr, TKind, Ty};
 
@@ -60,14 +61,26 @@ pub struct ExpandState {
     in_forever: bool,
 }
 
+/// What [`expand`] produces.
+#[derive(Debug)]
+pub struct Expanded {
+    /// The typed program.
+    pub checked: Checked,
+    /// Every diagnostic so far (resolution's too).
+    pub diagnostics: Vec<Diagnostic>,
+    /// What each name refers to and the type of each expression.
+    pub index: NameIndex,
+}
+
 /// Expands the skeleton of a resolved program into typed phases (macro calls, DOFs, running
 /// blocks, modes, events, restarts, repeats) and checks its scenarios; returns the typed
-/// program with every diagnostic so far.
-pub fn expand(resolved: Resolved<'_>) -> (Checked, Vec<Diagnostic>) {
+/// program with every diagnostic so far and the name index.
+pub fn expand(resolved: Resolved<'_>) -> Expanded {
     let mut checker = resolved.checker;
     checker.expand_skeleton();
     checker.check_scenarios();
-    (checker.out, checker.diags)
+    checker.index.finish();
+    Expanded { checked: checker.out, diagnostics: checker.diags, index: checker.index }
 }
 
 impl Checker<'_> {
@@ -338,6 +351,7 @@ impl Checker<'_> {
         } else {
             st.expansions[expansion].phases.insert(local, index);
         }
+        self.index.use_(p.name.span, p.name.span, Target::Phase(index));
         let mut phase = PhaseIr {
             name: name.clone(),
             span: p.name.span,
@@ -626,6 +640,7 @@ impl Checker<'_> {
             }
         };
         let (def, def_span) = self.macros[index];
+        self.index.use_(c.name.span, def_span, Target::Macro);
         if st.call_stack.contains(&index) || st.call_stack.len() >= MAX_CALL_DEPTH {
             self.diags.push(
                 Diagnostic::error(
@@ -645,7 +660,10 @@ impl Checker<'_> {
         for (i, a) in c.args.iter().enumerate() {
             let k = match &a.name {
                 Some(n) => match params.iter().position(|p| p.name.name == n.name) {
-                    Some(k) => k,
+                    Some(k) => {
+                        self.index.use_(n.span, params[k].name.span, Target::Param);
+                        k
+                    }
                     None => {
                         let names: Vec<&str> = params.iter().map(|p| p.name.name.as_str()).collect();
                         let mut d = Diagnostic::error(
@@ -834,6 +852,9 @@ impl Checker<'_> {
                 e = st.expansions[i].parent;
             }
             let found = found.or_else(|| self.out.phases.iter().position(|p| p.name == dotted));
+            if let Some(t) = found {
+                self.index.use_(r.target.span, self.out.phases[t].span, Target::Phase(t));
+            }
             match found {
                 Some(t) if t <= r.phase => self.out.phases[r.phase].restart = Some(t),
                 Some(_) => self.diags.push(

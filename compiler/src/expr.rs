@@ -61,8 +61,14 @@ pub const BUILTINS: &[&str] = &[
 ];
 
 impl Checker<'_> {
-    /// Types an expression.
+    /// Types an expression, and records its type in the index.
     pub fn expr(&mut self, e: &ast::Expr) -> TExpr {
+        let t = self.expr_untracked(e);
+        self.index.types.push((e.span, t.ty));
+        t
+    }
+
+    fn expr_untracked(&mut self, e: &ast::Expr) -> TExpr {
         let span = e.span;
         match &e.kind {
             ExprKind::Number(n) => TExpr::scalar(n.value, span),
@@ -154,7 +160,7 @@ impl Checker<'_> {
     fn path_expr(&mut self, p: &ast::Path) -> TExpr {
         let first = &p.segments[0];
         let span = p.span;
-        match self.lookup(&first.name) {
+        match self.lookup_ident(first) {
             None => {
                 self.unknown_name(first, "name");
                 TExpr::error(span)
@@ -471,8 +477,8 @@ fn axis_index(name: &str) -> u8 {
     }
 }
 
-/// How a built-in is called, for hints.
-fn signature(name: &str) -> &'static str {
+/// How a built-in is called, for hints (and an editor's completion).
+pub fn signature(name: &str) -> &'static str {
     match name {
         "pos" | "rot" | "pose" => "pos/rot/pose(frame); pos/rot(pose); pose(position, rotation)",
         "vel" => "vel(robot frame)",

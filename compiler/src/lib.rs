@@ -4,7 +4,7 @@
 //! |---|---|---|
 //! | load | [`load::load`] | root path → parsed files (imports resolved, cycles reported) |
 //! | resolve | [`resolve::resolve`] | files → [`resolve::Resolved`]: scene (robots, frames, objects), globals, macros, event kinds, options |
-//! | expand | [`expand::expand`] | resolved → typed phases ([`typed::Checked`]), scenarios checked |
+//! | expand | [`expand::expand`] | resolved → typed phases ([`typed::Checked`]), scenarios checked, the [`index::NameIndex`] |
 //! | check sequence | [`sequence::check_sequence`] | typed phases → diagnostics needing the whole sequence |
 //! | lower | [`lower::lower`] | typed program → [`Program`] |
 //!
@@ -17,6 +17,7 @@
 pub mod check;
 pub mod expand;
 pub mod expr;
+pub mod index;
 pub mod load;
 pub mod lower;
 pub mod resolve;
@@ -42,12 +43,18 @@ pub struct Compilation {
     pub sources: SourceMap,
     /// Errors and warnings, in source order.
     pub diagnostics: Vec<Diagnostic>,
-    /// The parsed files, imports first and the root last.
+    /// The parsed files, imports first and the root last. A file with syntax errors holds the
+    /// items that parsed.
     pub files: Vec<(FileId, ast::File)>,
+    /// Whether every file was read and parsed without errors (so `checked` is complete).
+    pub parsed: bool,
     /// The typed program (when checking got that far).
     pub checked: Option<typed::Checked>,
     /// The compiled program (when there were no errors).
     pub program: Option<Program>,
+    /// What every name refers to and the type of every expression, also when there are
+    /// errors (even syntax errors: the items that parsed are indexed).
+    pub index: index::NameIndex,
 }
 
 impl Compilation {
@@ -63,6 +70,10 @@ impl Compilation {
 }
 
 /// Compiles the file at `root` (read through `loader`).
+///
+/// When a file does not load or parse, the items that did are still resolved and expanded
+/// to fill the [`Compilation::index`], but only the load and syntax diagnostics are reported:
+/// the names a broken item defines would otherwise be reported as unknown wherever used.
 pub fn compile(root: &Path, loader: &Loader) -> Compilation {
     let mut diags = Vec::new();
     let loaded = load::load(root, loader, &mut diags);
@@ -70,15 +81,23 @@ pub fn compile(root: &Path, loader: &Loader) -> Compilation {
         sources: loaded.sources,
         diagnostics: Vec::new(),
         files: loaded.files,
+        parsed: !diags.iter().any(Diagnostic::is_error),
         checked: None,
         program: None,
+        index: index::NameIndex::default(),
     };
-    if diags.iter().any(Diagnostic::is_error) || loaded.root.is_none() {
+    if loaded.root.is_none() {
+        out.parsed = false;
         out.diagnostics = finish(diags);
         return out;
     }
     let resolved = resolve::resolve(loader, &loaded.dirs, &out.files, loaded.root);
-    let (checked, mut found) = expand::expand(resolved);
+    let expand::Expanded { checked, diagnostics: mut found, index } = expand::expand(resolved);
+    out.index = index;
+    if !out.parsed {
+        out.diagnostics = finish(diags);
+        return out;
+    }
     diags.append(&mut found);
     diags.extend(sequence::check_sequence(&checked));
     if !diags.iter().any(Diagnostic::is_error) {

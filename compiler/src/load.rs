@@ -108,18 +108,13 @@ struct Loading<'a> {
 }
 
 impl Loading<'_> {
-    /// Parses a file and its imports; returns its id if it parsed.
+    /// Parses a file (recovering per item from syntax errors) and its imports; returns its id.
     fn parse_file(&mut self, name: String, bytes: &[u8], dir: PathBuf, diags: &mut Vec<Diagnostic>) -> Option<FileId> {
         let text = String::from_utf8_lossy(bytes).into_owned();
         let id = self.out.sources.add(name.clone(), text);
         self.out.dirs.insert(id, dir.clone());
-        let file = match parse::parse_bytes(id, bytes) {
-            Ok(f) => f,
-            Err(ds) => {
-                diags.extend(ds);
-                return None;
-            }
-        };
+        let (file, syntax) = parse::parse_bytes_recovering(id, bytes);
+        diags.extend(syntax);
         self.stack.push((key_of(&name), name.clone()));
         for item in &file.items {
             if let ItemKind::Import(imp) = &item.kind {

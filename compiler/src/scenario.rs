@@ -18,9 +18,20 @@ use secmpc_dsl::diag::did_you_mean;
 use secmpc_runtime::program::{Action, Pose, Trigger};
 
 use crate::check::{Binding, Checker};
+use crate::index::Target;
 use crate::typed::{ScenarioIr, Ty};
 
-const ACTIONS: &[&str] = &["move", "shift", "remove", "restore", "shove", "hold", "wander"];
+/// The scenario actions: name, then the required and the optional named arguments that follow
+/// what the action acts on (`move(green, to: (..), rot: rpy(..))`).
+pub const ACTIONS: &[(&str, &[&str], &[&str])] = &[
+    ("move", &["to"], &["rot"]),
+    ("shift", &["by"], &["yaw"]),
+    ("remove", &[], &[]),
+    ("restore", &["to"], &["rot"]),
+    ("shove", &["speed"], &["joint"]),
+    ("hold", &["duration"], &[]),
+    ("wander", &["sigma", "duration"], &[]),
+];
 
 impl Checker<'_> {
     /// Checks every scenario block (after the skeleton, so phases can be named).
@@ -61,7 +72,10 @@ impl Checker<'_> {
                             None => Some(0.0),
                         };
                         match self.out.phases.iter().position(|p| p.name == dotted) {
-                            Some(p) => delay.map(|delay| Trigger::Enter { phase: p, delay }),
+                            Some(p) => {
+                                self.index.use_(phase.span, self.out.phases[p].span, Target::Phase(p));
+                                delay.map(|delay| Trigger::Enter { phase: p, delay })
+                            }
                             None => {
                                 let names: Vec<&str> = self.out.phases.iter().map(|p| p.name.as_str()).collect();
                                 let mut d = Diagnostic::error(
@@ -104,27 +118,20 @@ impl Checker<'_> {
 
     fn action(&mut self, c: &ast::Call) -> Option<Action> {
         let name = c.func.name.as_str();
-        let (required, optional): (&[&str], &[&str]) = match name {
-            "move" | "restore" => (&["to"], &["rot"]),
-            "shift" => (&["by"], &["yaw"]),
-            "remove" => (&[], &[]),
-            "shove" => (&["speed"], &["joint"]),
-            "hold" => (&["duration"], &[]),
-            "wander" => (&["sigma", "duration"], &[]),
-            _ => {
-                let mut d = Diagnostic::error(
-                    "unknown-action",
-                    format!("unknown scenario action `{name}`"),
-                    c.func.span,
-                    "not an action",
-                );
-                d = match did_you_mean(name, ACTIONS.iter().copied()) {
-                    Some(s) => d.with_help(format!("did you mean `{s}`?")),
-                    None => d.with_help(format!("actions: {}", ACTIONS.join(", "))),
-                };
-                self.diags.push(d);
-                return None;
-            }
+        let Some(&(_, required, optional)) = ACTIONS.iter().find(|a| a.0 == name) else {
+            let mut d = Diagnostic::error(
+                "unknown-action",
+                format!("unknown scenario action `{name}`"),
+                c.func.span,
+                "not an action",
+            );
+            let names = ACTIONS.iter().map(|a| a.0);
+            d = match did_you_mean(name, names.clone()) {
+                Some(s) => d.with_help(format!("did you mean `{s}`?")),
+                None => d.with_help(format!("actions: {}", names.collect::<Vec<_>>().join(", "))),
+            };
+            self.diags.push(d);
+            return None;
         };
         let Some((target, rest)) = c.args.split_first().filter(|(t, _)| t.name.is_none()) else {
             self.diags.push(Diagnostic::error(
@@ -180,7 +187,7 @@ impl Checker<'_> {
         let is_robot = matches!(name, "shove" | "hold");
         if is_robot {
             let robot = match &target.value.kind {
-                ast::ExprKind::Path(p) if p.segments.len() == 1 => match self.lookup(&p.segments[0].name) {
+                ast::ExprKind::Path(p) if p.segments.len() == 1 => match self.lookup_ident(&p.segments[0]) {
                     Some(Binding::Robot(r)) => Some(r),
                     _ => None,
                 },

@@ -20,20 +20,13 @@ pub const MAX_NESTING: usize = 64;
 /// The deepest expression tree accepted (operators in one chain count too).
 pub const MAX_EXPR_DEPTH: usize = 200;
 
-/// Parses one file. On a syntax error returns that one diagnostic (pest stops at the first);
-/// literal errors (numbers out of range) are collected and returned together.
+/// Parses one file; the tree is returned only when there are no problems.
 ///
 /// # Errors
-/// Every problem found, as diagnostics; the tree is returned only when there are none.
+/// Every problem [`parse_recovering`] found, as diagnostics.
 pub fn parse(file: FileId, text: &str) -> Result<File, Vec<Diagnostic>> {
-    check_nesting(file, text).map_err(|d| vec![d])?;
-    let mut pairs = SeqParser::parse(Rule::file, text).map_err(|e| vec![syntax_error(file, text, &e)])?;
-    let Some(root) = pairs.next() else {
-        return Err(vec![Diagnostic::error("syntax", "empty parse", Span::new(file, 0, 0), "")]);
-    };
-    let mut b = Builder { file, diags: Vec::new() };
-    let tree = b.file(root);
-    if b.diags.is_empty() { Ok(tree) } else { Err(b.diags) }
+    let (tree, diags) = parse_recovering(file, text);
+    if diags.is_empty() { Ok(tree) } else { Err(diags) }
 }
 
 /// Parses bytes that may not be UTF-8; invalid UTF-8 is a diagnostic at the first bad byte.
@@ -41,9 +34,110 @@ pub fn parse(file: FileId, text: &str) -> Result<File, Vec<Diagnostic>> {
 /// # Errors
 /// As [`parse`], plus invalid UTF-8.
 pub fn parse_bytes(file: FileId, bytes: &[u8]) -> Result<File, Vec<Diagnostic>> {
+    let (tree, diags) = parse_bytes_recovering(file, bytes);
+    if diags.is_empty() { Ok(tree) } else { Err(diags) }
+}
+
+/// As [`parse_recovering`] for bytes; text that is not UTF-8 gives an empty tree.
+pub fn parse_bytes_recovering(file: FileId, bytes: &[u8]) -> (File, Vec<Diagnostic>) {
     match std::str::from_utf8(bytes) {
-        Ok(text) => parse(file, text),
-        Err(e) => Err(vec![utf8_error(file, &e)]),
+        Ok(text) => parse_recovering(file, text),
+        Err(e) => (empty_file(file), vec![utf8_error(file, &e)]),
+    }
+}
+
+/// The most items [`parse_recovering`] skips before it gives up on the rest of a file.
+pub const MAX_SKIPPED_ITEMS: usize = 50;
+
+/// Parses one file, recovering per top-level item: the tree of every item that parses, and a
+/// diagnostic for each that does not.
+///
+/// Pest stops at the first syntax error. The item it was in — from the last line at or before
+/// the error that starts with a top-level keyword (in column 0, as the formatter writes
+/// items) and follows complete items, to the next such line — is then blanked out (its bytes
+/// become spaces, so every span keeps its offset) and the text parsed again, at most
+/// [`MAX_SKIPPED_ITEMS`] times. Literal
+/// errors (numbers out of range, too deep expressions) are collected too.
+pub fn parse_recovering(file: FileId, text: &str) -> (File, Vec<Diagnostic>) {
+    if let Err(d) = check_nesting(file, text) {
+        return (empty_file(file), vec![d]);
+    }
+    let starts = item_starts(text);
+    let mut diags = Vec::new();
+    let mut blanked: Option<Vec<u8>> = None;
+    // Text before this offset is known to parse.
+    let mut good = 0;
+    for _ in 0..=MAX_SKIPPED_ITEMS {
+        let current = blanked.as_deref().and_then(|b| std::str::from_utf8(b).ok()).unwrap_or(text);
+        let e = match SeqParser::parse(Rule::file, current) {
+            Ok(mut pairs) => {
+                let Some(root) = pairs.next() else { break };
+                let mut b = Builder { file, diags };
+                let tree = b.file(root);
+                return (tree, b.diags);
+            }
+            Err(e) => e,
+        };
+        diags.push(syntax_error(file, current, &e));
+        let pos = error_pos(&e);
+        // The broken item starts at the last item line before the error that follows
+        // complete items (an unclosed item may run on into the next lines).
+        let start = starts
+            .iter()
+            .rev()
+            .copied()
+            .filter(|&s| s >= good && s <= pos)
+            .find(|&s| s == good || SeqParser::parse(Rule::file, &current[..s]).is_ok())
+            .unwrap_or(good);
+        let end = starts.iter().copied().find(|&n| n > start).unwrap_or(text.len());
+        let bytes = blanked.get_or_insert_with(|| text.as_bytes().to_vec());
+        if !blank(bytes, start, end) && !blank(bytes, start, text.len()) {
+            break;
+        }
+        good = start;
+    }
+    (empty_file(file), diags)
+}
+
+/// An empty tree (nothing of the file could be read).
+fn empty_file(file: FileId) -> File {
+    File { items: Vec::new(), span: Span::new(file, 0, 0) }
+}
+
+/// The byte offsets of the lines that start with a top-level keyword in column 0.
+fn item_starts(text: &str) -> Vec<usize> {
+    const ITEM_KEYWORDS: [&str; 10] =
+        ["import", "options", "robot", "frame", "object", "event", "macro", "skeleton", "scenario", "let"];
+    let mut out = Vec::new();
+    let mut line = 0;
+    for l in text.split_inclusive('\n') {
+        let word_len = l.bytes().take_while(|b| b.is_ascii_alphanumeric() || *b == b'_').count();
+        if ITEM_KEYWORDS.contains(&&l[..word_len]) {
+            out.push(line);
+        }
+        line += l.len();
+    }
+    out
+}
+
+/// Replaces `bytes[start..end]` (whole lines, so character boundaries) by spaces, keeping
+/// line breaks; whether anything but the grammar's whitespace was there.
+fn blank(bytes: &mut [u8], start: usize, end: usize) -> bool {
+    let mut changed = false;
+    for b in bytes.get_mut(start..end).unwrap_or_default() {
+        if !matches!(*b, b' ' | b'\t' | b'\r' | b'\n') {
+            *b = b' ';
+            changed = true;
+        }
+    }
+    changed
+}
+
+/// Where pest reports an error.
+fn error_pos(e: &pest::error::Error<Rule>) -> usize {
+    match e.location {
+        pest::error::InputLocation::Pos(p) => p,
+        pest::error::InputLocation::Span((s, _)) => s,
     }
 }
 
@@ -106,10 +200,7 @@ fn check_nesting(file: FileId, text: &str) -> Result<(), Diagnostic> {
 
 /// Converts a pest error: "expected `}` or a statement, found `waypont`".
 fn syntax_error(file: FileId, text: &str, e: &pest::error::Error<Rule>) -> Diagnostic {
-    let pos = match e.location {
-        pest::error::InputLocation::Pos(p) => p,
-        pest::error::InputLocation::Span((s, _)) => s,
-    };
+    let pos = error_pos(e);
     let (found, found_len) = token_at(text, pos);
     let mut expected: Vec<&'static str> = match &e.variant {
         pest::error::ErrorVariant::ParsingError { positives, .. } => {
@@ -845,6 +936,43 @@ mod tests {
     #[test]
     fn huge_numbers_are_diagnosed() {
         assert_eq!(err("let x = 1e999").code, "number-range");
+    }
+
+    #[test]
+    fn a_syntax_error_loses_only_its_item() {
+        let src = "frame a on world\nskeleton {\n  phase p { waypoint pos(a) = (0, 0, 0) }\n}\nframe b on world\nlet z =\nlet w = 2\n";
+        let (tree, diags) = parse_recovering(FileId(0), src);
+        let names: Vec<&str> = tree
+            .items
+            .iter()
+            .filter_map(|i| match &i.kind {
+                ItemKind::Frame(f) => Some(f.name.name.as_str()),
+                ItemKind::Let(l) => Some(l.name.name.as_str()),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(names, ["a", "b", "w"]);
+        assert_eq!(diags.len(), 2, "{diags:?}");
+        assert!(diags.iter().all(|d| d.code == "syntax"));
+        // Spans keep their offsets in the original text.
+        let b = tree.items.iter().find_map(|i| match &i.kind {
+            ItemKind::Frame(f) if f.name.name == "b" => Some(f.name.span),
+            _ => None,
+        });
+        assert_eq!(b.map(|s| &src[s.start as usize..s.end as usize]), Some("b"));
+        // The first diagnostic is the one `parse` reports alone before recovery.
+        assert!(diags[0].message.contains("comparison"), "{}", diags[0].message);
+        assert!(parse(FileId(0), src).is_err());
+    }
+
+    #[test]
+    fn recovery_is_bounded_and_ends_on_unsyncable_text() {
+        let src = "frame a on\n".repeat(500);
+        let (tree, diags) = parse_recovering(FileId(0), &src);
+        assert!(tree.items.is_empty());
+        assert_eq!(diags.len(), MAX_SKIPPED_ITEMS + 1);
+        let (_, diags) = parse_recovering(FileId(0), "  garbage {\n  more }");
+        assert_eq!(diags.len(), 1);
     }
 
     #[test]

@@ -26,9 +26,7 @@ pub fn run(args: &CompileArgs) -> ExitCode {
     eprint!("{}", renderer.render_all(&c.sources, &c.diagnostics));
     let text = match args.emit.as_str() {
         "ast" => match c.root_ast() {
-            Some(tree) if !c.has_errors() || c.checked.is_some() => {
-                serde_json::to_string_pretty(&tree.to_json()).unwrap_or_default()
-            }
+            Some(tree) if c.parsed => serde_json::to_string_pretty(&tree.to_json()).unwrap_or_default(),
             _ => return ExitCode::from(1),
         },
         "typed" => match (&c.checked, c.has_errors()) {
