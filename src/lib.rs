@@ -11,6 +11,7 @@
 
 pub use secmpc_compiler as compiler;
 pub use secmpc_dsl as dsl;
+pub use secmpc_lsp as lsp;
 pub use secmpc_runtime as runtime;
 pub use secmpc_sim as sim;
 pub use secmpc_stdlib as stdlib;

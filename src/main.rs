@@ -30,6 +30,8 @@ enum Command {
     Timing(cmd::timing::TimingArgs),
     /// Reproduce the paper's analytic studies (figures and tables).
     Paper(cmd::paper::PaperArgs),
+    /// Run the language server (LSP over stdin and stdout) for editors.
+    Lsp,
 }
 
 fn main() -> ExitCode {
@@ -42,5 +44,6 @@ fn main() -> ExitCode {
         Command::Eval(args) => cmd::eval::run(&args),
         Command::Timing(args) => cmd::timing::run(&args),
         Command::Paper(args) => cmd::paper::run(&args),
+        Command::Lsp => cmd::lsp::run(),
     }
 }

@@ -48,7 +48,7 @@ pub struct Compilation {
     pub files: Vec<(FileId, ast::File)>,
     /// Whether every file was read and parsed without errors (so `checked` is complete).
     pub parsed: bool,
-    /// The typed program (when checking got that far).
+    /// The typed program (when checking got that far; incomplete when there are errors).
     pub checked: Option<typed::Checked>,
     /// The compiled program (when there were no errors).
     pub program: Option<Program>,
@@ -95,6 +95,7 @@ pub fn compile(root: &Path, loader: &Loader) -> Compilation {
     let expand::Expanded { checked, diagnostics: mut found, index } = expand::expand(resolved);
     out.index = index;
     if !out.parsed {
+        out.checked = Some(checked);
         out.diagnostics = finish(diags);
         return out;
     }

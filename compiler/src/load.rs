@@ -41,6 +41,13 @@ impl Loader {
         self
     }
 
+    /// Drops the in-memory contents of `path`: it is read from disk again.
+    #[must_use]
+    pub fn without_file(mut self, path: &Path) -> Self {
+        self.overlay.remove(path);
+        self
+    }
+
     /// Reads a file: the overlay, a `std/` resource, or the file system.
     ///
     /// # Errors

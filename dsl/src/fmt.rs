@@ -10,6 +10,27 @@ use crate::ast::*;
 
 const INDENT: &str = "  ";
 
+/// Why [`format_source`] gives no text.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FormatError {
+    /// The text does not parse.
+    Syntax(Vec<crate::Diagnostic>),
+    /// The formatted text would not parse to the same tree (a formatter bug).
+    ChangesMeaning,
+}
+
+/// Parses and formats source text, checking that the result means the same (parses to the
+/// same tree): what `secmpc fmt` writes and an editor applies.
+///
+/// # Errors
+/// The syntax errors of a text that does not parse, or a formatting that changes the meaning.
+pub fn format_source(file: crate::FileId, text: &str) -> Result<String, FormatError> {
+    let tree = crate::parse::parse(file, text).map_err(FormatError::Syntax)?;
+    let formatted = format(&tree, text);
+    let same = crate::parse::parse(file, &formatted).is_ok_and(|t| t.to_json() == tree.to_json());
+    if same { Ok(formatted) } else { Err(FormatError::ChangesMeaning) }
+}
+
 /// Formats a parsed file; `text` is the source it was parsed from (for comments and blank lines).
 pub fn format(file: &File, text: &str) -> String {
     let mut p = Printer { out: String::new(), depth: 0, text, comments: scan_comments(text), next: 0, last_end: 0 };

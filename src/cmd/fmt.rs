@@ -4,7 +4,8 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use secmpc::dsl::{Renderer, SourceMap, fmt, parse};
+use secmpc::dsl::fmt::{FormatError, format_source};
+use secmpc::dsl::{Renderer, SourceMap, parse};
 
 /// Arguments of `secmpc fmt`.
 #[derive(Debug, clap::Args)]
@@ -33,24 +34,29 @@ pub fn run(args: &FmtArgs) -> ExitCode {
             }
         };
         let id = sources.add(path.display().to_string(), String::from_utf8_lossy(&bytes).into_owned());
-        let tree = match parse::parse_bytes(id, &bytes) {
+        let text = match std::str::from_utf8(&bytes) {
             Ok(t) => t,
-            Err(diags) => {
-                eprint!("{}", renderer.render_all(&sources, &diags));
+            Err(e) => {
+                eprint!("{}", renderer.render_all(&sources, &[parse::utf8_error(id, &e)]));
                 status = ExitCode::from(1);
                 continue;
             }
         };
-        let text = sources.file(id).text.clone();
-        let formatted = fmt::format(&tree, &text);
         // Never write a file whose meaning would change.
-        let same = parse::parse(id, &formatted).is_ok_and(|t| t.to_json() == tree.to_json());
-        if !same {
-            eprintln!("error: formatting `{}` would change its meaning; please report this", path.display());
-            status = ExitCode::from(1);
-            continue;
-        }
-        if formatted == *text {
+        let formatted = match format_source(id, text) {
+            Ok(f) => f,
+            Err(FormatError::Syntax(diags)) => {
+                eprint!("{}", renderer.render_all(&sources, &diags));
+                status = ExitCode::from(1);
+                continue;
+            }
+            Err(FormatError::ChangesMeaning) => {
+                eprintln!("error: formatting `{}` would change its meaning; please report this", path.display());
+                status = ExitCode::from(1);
+                continue;
+            }
+        };
+        if formatted == text {
             continue;
         }
         if args.check {
