@@ -32,6 +32,8 @@ enum Command {
     Paper(cmd::paper::PaperArgs),
     /// Run the language server (LSP over stdin and stdout) for editors.
     Lsp,
+    /// Explain a diagnostic code at length, with an example.
+    Explain(cmd::explain::ExplainArgs),
 }
 
 fn main() -> ExitCode {
@@ -45,5 +47,6 @@ fn main() -> ExitCode {
         Command::Timing(args) => cmd::timing::run(&args),
         Command::Paper(args) => cmd::paper::run(&args),
         Command::Lsp => cmd::lsp::run(),
+        Command::Explain(args) => cmd::explain::run(&args),
     }
 }

@@ -126,3 +126,21 @@ fn compiled_program_of_point1d_matches_the_golden_file() {
     std::fs::write(&path, &got).expect("write");
     assert!(secmpc::compile_file(&path).is_ok());
 }
+
+#[test]
+fn explain_prints_a_code_and_rejects_an_unknown_one() {
+    let o = secmpc(&["explain", "unknown-name"]);
+    assert_eq!(code(&o), 0);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.starts_with("unknown-name\n") && out.contains("Example:"), "{out}");
+    let o = secmpc(&["explain", "error[no-shape]"]);
+    assert_eq!(code(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
+    let o = secmpc(&["explain", "no-such-code"]);
+    assert_eq!(code(&o), 2);
+    assert!(o.stdout.is_empty());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("`no-such-code` is not a diagnostic code") && err.contains("unknown-name"), "{err}");
+    // Rendered diagnostics point at it.
+    let o = secmpc(&["check", "tests/diagnostics/unknown-shape.seq"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("= note: run `secmpc explain unknown-shape`"));
+}

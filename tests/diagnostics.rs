@@ -60,9 +60,9 @@ fn every_malformed_program_gets_its_diagnostic_and_the_rendering_is_stable() {
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }
 
-/// Every diagnostic code the front end can emit has a golden case.
-#[test]
-fn every_diagnostic_code_is_covered() {
+/// The codes the front end can emit: the string literals `Diagnostic::error` and
+/// `Diagnostic::warning` are called with under `dsl/src` and `compiler/src`.
+fn emitted_codes() -> BTreeSet<String> {
     let mut emitted = BTreeSet::new();
     for dir in ["dsl/src", "compiler/src"] {
         for e in std::fs::read_dir(dir).expect("source dir") {
@@ -77,9 +77,28 @@ fn every_diagnostic_code_is_covered() {
             }
         }
     }
+    emitted
+}
+
+/// Every diagnostic code the front end can emit has a golden case.
+#[test]
+fn every_diagnostic_code_is_covered() {
+    let mut emitted = emitted_codes();
     emitted.remove("internal");
     let covered: BTreeSet<String> = cases().into_iter().filter_map(|(_, c)| c).collect();
     let missing: Vec<&String> = emitted.difference(&covered).collect();
     assert!(emitted.len() > 40, "found only {} codes; is the scan broken?", emitted.len());
     assert!(missing.is_empty(), "diagnostic codes without a golden case: {missing:?}");
+}
+
+/// Every code has an explanation for `secmpc explain`, and every explanation is of a code.
+#[test]
+fn every_diagnostic_code_is_explained() {
+    let emitted = emitted_codes();
+    let explained: BTreeSet<String> = secmpc::dsl::explain::EXPLANATIONS.iter().map(|e| e.code.to_string()).collect();
+    assert!(emitted.len() > 40, "found only {} codes; is the scan broken?", emitted.len());
+    let missing: Vec<&String> = emitted.difference(&explained).collect();
+    assert!(missing.is_empty(), "codes without an explanation: {missing:?}");
+    let stale: Vec<&String> = explained.difference(&emitted).collect();
+    assert!(stale.is_empty(), "explanations of codes nothing emits: {stale:?}");
 }

@@ -80,10 +80,12 @@ impl Diagnostic {
 ///    |                           ^^^ not declared
 ///    |
 ///    = help: did you mean `red`?
+///    = note: run `secmpc explain unknown-name`
 /// ```
 ///
 /// Secondary labels in the same file are drawn with `-`; those in other files follow as
-/// `note:` sections with their own excerpt.
+/// `note:` sections with their own excerpt. A code with an explanation ends with
+/// `= note: run `secmpc explain CODE``.
 #[derive(Debug, Clone)]
 pub struct Renderer {
     color: bool,
@@ -146,6 +148,18 @@ impl Renderer {
                 st.reset,
                 st.bold,
                 st.reset,
+                w = width
+            ));
+        }
+        if crate::explain::explain(diag.code).is_some() {
+            out.push_str(&format!(
+                "{}{:w$} ={} {}note{}: run `secmpc explain {}`\n",
+                st.gutter,
+                "",
+                st.reset,
+                st.bold,
+                st.reset,
+                diag.code,
                 w = width
             ));
         }

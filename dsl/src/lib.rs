@@ -6,6 +6,7 @@
 
 pub mod ast;
 pub mod diag;
+pub mod explain;
 pub mod fmt;
 pub mod parse;
 pub mod span;
