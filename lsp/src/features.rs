@@ -176,8 +176,7 @@ fn context(before: &str) -> Context<'_> {
             b'(' | b'[' | b'{' if depth > 0 => depth -= 1,
             b'(' => return Context::Args(last_word(&before[..i])),
             b'{' => {
-                let head = before[..i].trim_end();
-                let words: Vec<&str> = head.rsplit(|c: char| c.is_whitespace()).take(2).collect();
+                let words: Vec<&str> = before[..i].split_whitespace().rev().take(2).collect();
                 return match words.as_slice() {
                     ["options", ..] => Context::Options,
                     [_, "scenario"] => Context::Scenario,
@@ -191,9 +190,15 @@ fn context(before: &str) -> Context<'_> {
     Context::Plain
 }
 
+/// The name just before the end of `s` (blanks skipped).
 fn last_word(s: &str) -> &str {
     let s = s.trim_end();
-    let start = s.rfind(|c: char| !(c.is_ascii_alphanumeric() || c == '_')).map_or(0, |i| i + 1);
+    let start = s
+        .char_indices()
+        .rev()
+        .take_while(|(_, c)| c.is_ascii_alphanumeric() || *c == '_')
+        .last()
+        .map_or(s.len(), |(i, _)| i);
     &s[start..]
 }
 
@@ -378,5 +383,8 @@ mod tests {
         assert_eq!(context("scenario s {\n  at 1.0 move(red, "), Context::Args("move"));
         assert_eq!(context("skeleton {\n  phase a {\n    waypoint "), Context::Plain);
         assert_eq!(context(""), Context::Plain);
+        assert_eq!(context("scenario  s\n{ at 1 "), Context::Scenario);
+        assert_eq!(context("let é = ç("), Context::Args(""));
+        assert_eq!(context("let x = émove("), Context::Args("move"));
     }
 }
