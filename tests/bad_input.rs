@@ -69,3 +69,14 @@ fn a_missing_import_and_a_cycle_are_reported() {
     let codes: Vec<&str> = c.diagnostics.iter().map(|d| d.code).collect();
     assert_eq!(codes, ["import-cycle"]);
 }
+
+/// Recovery is bounded: an unclosed block before 20 000 column-0 items costs a logarithmic
+/// number of re-parses per error, not one per item.
+#[test]
+fn an_unclosed_block_before_twenty_thousand_items_is_checked() {
+    let mut text = String::from("skeleton {\n");
+    for i in 0..20_000 {
+        text.push_str(&format!("let v{i} = {i}\n"));
+    }
+    assert_eq!(check(text.into_bytes()), ["syntax"]);
+}

@@ -81,14 +81,13 @@ pub fn parse_recovering(file: FileId, text: &str) -> (File, Vec<Diagnostic>) {
         diags.push(syntax_error(file, current, &e));
         let pos = error_pos(&e);
         // The broken item starts at the last item line before the error that follows
-        // complete items (an unclosed item may run on into the next lines).
-        let start = starts
-            .iter()
-            .rev()
-            .copied()
-            .filter(|&s| s >= good && s <= pos)
-            .find(|&s| s == good || SeqParser::parse(Rule::file, &current[..s]).is_ok())
-            .unwrap_or(good);
+        // complete items (an unclosed item may run on into the next lines). Text that parses
+        // up to one item line parses up to the earlier ones too, so bisection finds it with
+        // a logarithmic number of parses.
+        let candidates: Vec<usize> = starts.iter().copied().filter(|&s| s >= good && s <= pos).collect();
+        let complete =
+            candidates.partition_point(|&s| s == good || SeqParser::parse(Rule::file, &current[..s]).is_ok());
+        let start = complete.checked_sub(1).map_or(good, |k| candidates[k]);
         let end = starts.iter().copied().find(|&n| n > start).unwrap_or(text.len());
         let bytes = blanked.get_or_insert_with(|| text.as_bytes().to_vec());
         if !blank(bytes, start, end) && !blank(bytes, start, text.len()) {
