@@ -251,7 +251,7 @@ impl Server {
 
     /// A document's diagnostics in LSP form. Those in other files (an import) are shown at the
     /// start of the document, with their location in the message.
-    fn diagnostics(&self, doc: &Document) -> Vec<lsp_types::Diagnostic> {
+    fn diagnostics(&mut self, doc: &Document) -> Vec<lsp_types::Diagnostic> {
         let c = &doc.compilation;
         let root = doc.root();
         let index = LineIndex::new(&doc.text);
@@ -259,7 +259,7 @@ impl Server {
     }
 
     fn diagnostic(
-        &self,
+        &mut self,
         doc: &Document,
         d: &Diagnostic,
         root: Option<FileId>,
@@ -277,15 +277,21 @@ impl Server {
         if let Some(h) = &d.help {
             message.push_str(&format!("\nhelp: {h}"));
         }
-        let related: Vec<DiagnosticRelatedInformation> = d
-            .secondary
-            .iter()
-            .filter(|l| Some(l.span.file) == root)
-            .map(|l| DiagnosticRelatedInformation {
-                location: Location { uri: doc.uri.clone(), range: index.range(l.span.start, l.span.end) },
-                message: l.message.clone(),
-            })
-            .collect();
+        // Labels in other files (a stdlib macro's definition) point into them.
+        let mut related = Vec::new();
+        for l in &d.secondary {
+            let location = if Some(l.span.file) == root {
+                Some(Location { uri: doc.uri.clone(), range: index.range(l.span.start, l.span.end) })
+            } else {
+                c.sources.get(l.span.file).and_then(|f| {
+                    let range = LineIndex::new(&f.text).range(l.span.start, l.span.end);
+                    self.file_uri(&f.name).map(|uri| Location { uri, range })
+                })
+            };
+            if let Some(location) = location {
+                related.push(DiagnosticRelatedInformation { location, message: l.message.clone() });
+            }
+        }
         lsp_types::Diagnostic {
             range,
             severity: Some(if d.is_error() { DiagnosticSeverity::ERROR } else { DiagnosticSeverity::WARNING }),

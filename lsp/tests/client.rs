@@ -327,6 +327,25 @@ fn malformed_requests_and_broken_documents_get_errors_or_empty_answers() {
 }
 
 #[test]
+fn related_spans_in_the_stdlib_point_into_its_cached_sources() {
+    let mut c = Client::start();
+    let text = FIXED.replace("target: green)", "target: green, bogus: 1)");
+    c.notify(
+        "textDocument/didOpen",
+        json!({ "textDocument": { "uri": URI, "languageId": "seq", "version": 1, "text": text } }),
+    );
+    let diags = c.diagnostics(URI);
+    let d = diags.iter().find(|d| d["code"] == "unknown-argument").expect("unknown-argument");
+    let related = &d["relatedInformation"][0];
+    assert_eq!(related["message"], "macro defined here");
+    let file = related["location"]["uri"].as_str().and_then(|u| u.strip_prefix("file://")).expect("a file uri");
+    let line = related["location"]["range"]["start"]["line"].as_u64().expect("line") as usize;
+    let source = std::fs::read_to_string(file).expect("cached stdlib source");
+    assert!(source.lines().nth(line).is_some_and(|l| l.starts_with("macro push(")), "{file}:{line}");
+    c.shutdown();
+}
+
+#[test]
 fn uris_name_their_files() {
     let uri = Uri::from_str("file:///tmp/a%20b/c.seq").expect("uri");
     assert_eq!(secmpc_lsp::path_of(&uri), std::path::Path::new("/tmp/a b/c.seq"));
