@@ -30,6 +30,10 @@ enum Command {
     Timing(cmd::timing::TimingArgs),
     /// Reproduce the paper's analytic studies (figures and tables).
     Paper(cmd::paper::PaperArgs),
+    /// Run the language server (LSP over stdin and stdout) for editors.
+    Lsp,
+    /// Explain a diagnostic code at length, with an example.
+    Explain(cmd::explain::ExplainArgs),
 }
 
 fn main() -> ExitCode {
@@ -42,5 +46,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => cmd::eval::run(&args),
         Command::Timing(args) => cmd::timing::run(&args),
         Command::Paper(args) => cmd::paper::run(&args),
+        Command::Lsp => cmd::lsp::run(),
+        Command::Explain(args) => cmd::explain::run(&args),
     }
 }

@@ -14,6 +14,7 @@ use secmpc_dsl::{Diagnostic, FileId, Span};
 use secmpc_runtime::program::{Geometry, Joint, JointKind, MimicJoint, Pose, RobotModel, Shape};
 
 use crate::check::Checker;
+use crate::index::Target;
 use crate::typed::{FrameIr, RobotIr};
 use crate::urdf::parse_urdf;
 
@@ -279,6 +280,7 @@ impl<'a> Checker<'a> {
         } else {
             self.dirs.get(&file).cloned().unwrap_or_default().join(&path.value)
         };
+        self.index.use_(path.span, path.span, Target::File(full.clone()));
         match self.loader.read(&full) {
             Ok(b) => Some((path.value.clone(), String::from_utf8_lossy(&b).into_owned())),
             Err(e) => {

@@ -202,6 +202,7 @@ fn plant_config(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<PlantConfig> 
 /// Bad input raises `ValueError` with the CLI's message.
 #[pyfunction]
 #[pyo3(signature = (x0, v0, waypoints, alpha, vmax=None, amax=None, tau_max=None))]
+#[allow(clippy::too_many_arguments)] // The Python signature: one argument per problem field.
 fn timing(
     py: Python<'_>,
     x0: Vec<f64>,

@@ -3,7 +3,9 @@
 pub mod check;
 pub mod compile;
 pub mod eval;
+pub mod explain;
 pub mod fmt;
+pub mod lsp;
 pub mod paper;
 pub mod run;
 pub mod timing;
