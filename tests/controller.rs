@@ -495,3 +495,14 @@ fn a_phase_timed_on_the_duration_cap_is_reported() {
     assert!((first.durations[0] - optimum).abs() < 1e-3, "τ = {:?}, τ* = {optimum}", first.durations);
     assert!(!first.warnings.iter().any(|w| matches!(w, Warning::DurationCapped { .. })));
 }
+
+#[test]
+fn a_budget_too_small_for_one_iteration_warns_but_does_not_stall() {
+    // 1 µs holds no Newton iteration: each sub-problem runs one per cycle anyway and says the
+    // budget is too small, and the task still completes (it used to plan nothing, forever).
+    let settings = Settings { cycle_budget: Some(std::time::Duration::from_micros(1)), ..Settings::default() };
+    let mut sim = Sim::with_settings(compile("examples/reach.seq"), 0.03, settings);
+    let cmds = sim.run(30.0);
+    assert!(cmds.last().is_some_and(|c| c.done), "not done after {} s", sim.time);
+    assert!(cmds.iter().any(|c| c.warnings.iter().any(|w| matches!(w, Warning::BudgetTooSmall { .. }))));
+}

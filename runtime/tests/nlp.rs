@@ -262,12 +262,14 @@ fn iteration_and_time_limits_are_statuses() {
     assert_eq!(stats.status, Status::MaxIterations);
     assert_eq!(stats.iterations, 1);
     assert!(x[0] > 0.0 && x[0] != 10.0, "the iterate moved and is returned");
+    // A budget too short for one iteration still runs one (progress, not a stall), then stops.
     let settings = Settings { time_budget: Some(Duration::from_nanos(1)), ..Default::default() };
     let mut solver = Solver::new(&p, settings).expect("valid");
     let mut x = [10.0];
     let stats = solver.solve(&mut p, &mut x).expect("valid");
     assert_eq!(stats.status, Status::OutOfTime);
-    assert_eq!(x, [10.0]);
+    assert_eq!(stats.iterations, 1);
+    assert!(x[0] > 0.0 && x[0] != 10.0, "one step was taken");
 }
 
 struct Bad {

@@ -89,6 +89,9 @@ pub enum Warning {
     SolverFailure { problem: SubProblem },
     /// A sub-problem ran out of its share of the cycle's time budget.
     OutOfTime { problem: SubProblem },
+    /// A sub-problem's share of the budget did not hold even one iteration: it ran one anyway
+    /// (so the controller still makes progress), and the budget is overrun.
+    BudgetTooSmall { problem: SubProblem },
     /// An object was not seen this cycle; its last seen pose is used.
     ObjectNotSeen { object: usize },
     /// The waypoint of this phase was missed; it is re-targeted.
@@ -151,6 +154,9 @@ impl Warning {
                 format!("{problem} failed numerically; keeping the previous solution")
             }
             Warning::OutOfTime { problem } => format!("{problem} ran out of time; using its best iterate"),
+            Warning::BudgetTooSmall { problem } => format!(
+                "the cycle budget's share of the {problem} does not hold one iteration; running one anyway (raise the budget)"
+            ),
             Warning::ObjectNotSeen { object } => format!(
                 "object `{}` not seen; using its last seen pose",
                 program.objects.get(object).map_or("?", |o| o.name.as_str())

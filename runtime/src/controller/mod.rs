@@ -75,8 +75,10 @@ pub struct Settings {
     /// interior points (0: the current state only). A waypoint passed at speed v between two
     /// observations δ apart is otherwise seen up to v·δ/2 away. Default 8.
     pub passage_samples: usize,
-    /// Optional wall-time budget of one cycle, shared by the sub-problems (waypoints 50 %,
-    /// timing 15 %, short path 35 %); each returns its best iterate when its share is spent.
+    /// Optional wall-time budget of one cycle, shared by the sub-problems by deadlines
+    /// (waypoints until 50 %, timing until 65 %, short path until 95 % of it); each returns its
+    /// best iterate when its time is spent, and stops before an iteration it has no time for.
+    /// A budget shorter than one iteration still runs one per sub-problem (and warns).
     pub cycle_budget: Option<Duration>,
     /// Capacity of the warning list (warnings beyond it are dropped). Default 32.
     pub max_warnings: usize,
@@ -425,15 +427,18 @@ impl Controller {
         }
         self.manage_phases(obs, delta);
         self.filter(obs, t);
+        // Each sub-problem gets the time left until its deadline within the budget (waypoints
+        // until 50 %, timing until 65 %, the short path until 95 %; the rest is the checks
+        // and the command), so one that finishes early leaves its time to the next.
         let budget = self.settings.cycle_budget;
-        let share = |f: f64| budget.map(|b| b.mul_f64(f));
+        let until = |f: f64| budget.map(|b| b.mul_f64(f).saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
         if self.done {
             self.hold_final(t);
         } else {
-            let wp_ok = self.solve_waypoints(obs, share(0.5));
-            self.solve_timing(t, delta, wp_ok, share(0.15));
+            let wp_ok = self.solve_waypoints(obs, until(0.5));
+            self.solve_timing(t, delta, wp_ok, until(0.65));
         }
-        self.solve_short_path(obs, t, share(0.35));
+        self.solve_short_path(obs, t, until(0.95));
         self.fill_command(t);
         self.started = true;
         self.last_time = t;
@@ -477,6 +482,17 @@ impl Controller {
             }
         }
         Ok(())
+    }
+
+    /// Reports a sub-problem that ran out of its time: after one iteration, its share of the
+    /// budget is too small for even that.
+    fn note_time(&mut self, problem: SubProblem, stats: &nlp::SolveStats) {
+        if stats.status == Status::OutOfTime {
+            self.warn(Warning::OutOfTime { problem });
+            if stats.iterations <= 1 {
+                self.warn(Warning::BudgetTooSmall { problem });
+            }
+        }
     }
 
     fn warn(&mut self, w: Warning) {
@@ -707,9 +723,7 @@ impl Controller {
             }
         };
         self.cmd.stats.waypoints = Some(stats);
-        if stats.status == Status::OutOfTime {
-            self.warn(Warning::OutOfTime { problem: SubProblem::Waypoints });
-        }
+        self.note_time(SubProblem::Waypoints, &stats);
         let feasible = stats.max_violation <= self.settings.feasibility_tol && stats.status != Status::NumericalFailure;
         let tpl = &mut self.templates[t];
         if feasible {
@@ -835,9 +849,7 @@ impl Controller {
         match self.timing.solve(&self.x_ref, &self.v_ref, &self.waypoints_flat) {
             Ok(stats) => {
                 self.cmd.stats.timing = Some(stats);
-                if stats.status == Status::OutOfTime {
-                    self.warn(Warning::OutOfTime { problem: SubProblem::Timing });
-                }
+                self.note_time(SubProblem::Timing, &stats);
                 if let Some(k) = self.timing.capped_segment() {
                     let phase = self.seq.phase(self.kappa + k);
                     self.warn(Warning::DurationCapped { phase, tau_max: self.program.options.tau_max });
@@ -952,9 +964,7 @@ impl Controller {
         match tpl.sp_solver.solve(&mut tpl.sp, &mut tpl.sp_x) {
             Ok(stats) if stats.status != Status::NumericalFailure => {
                 self.cmd.stats.short_path = Some(stats);
-                if stats.status == Status::OutOfTime {
-                    self.warn(Warning::OutOfTime { problem: SubProblem::ShortPath });
-                }
+                self.note_time(SubProblem::ShortPath, &stats);
                 if stats.max_violation > self.settings.feasibility_tol
                     && let Some(constraint) = self.worst_short_path_row(tpl_index)
                 {

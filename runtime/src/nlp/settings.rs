@@ -30,9 +30,11 @@ pub struct Settings {
     /// Maximum number of augmented-Lagrangian multiplier updates per solve. Default 50.
     /// (rai: `stopOuters`.)
     pub max_outer_iterations: usize,
-    /// Wall-time budget of one solve, checked before every Newton step; when it is spent the
-    /// solve returns the current iterate with [`Status::OutOfTime`](super::Status::OutOfTime).
-    /// Default `None` (no budget).
+    /// Wall-time budget of one solve, checked before every Newton step but the first: a solve
+    /// stops with the current iterate and [`Status::OutOfTime`](super::Status::OutOfTime) when
+    /// the time left is less than one step is expected to take (the longest recent step). The
+    /// first step always runs, so a budget shorter than a step still makes progress. Default
+    /// `None` (no budget).
     pub time_budget: Option<Duration>,
     /// Convergence test on the projected gradient of the (augmented) Lagrangian:
     /// `‖x − Π(x − ∇L)‖∞ ≤ gradient_tolerance · max(1, |f(x)|)` with `f = cᵀx + Σr²`.

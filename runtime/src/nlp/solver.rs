@@ -162,6 +162,10 @@ pub struct Solver {
     multipliers: Vec<f64>,
     /// The penalty `μ` the next solve starts with: part of the dual warm start.
     penalty: f64,
+    /// How long one Newton iteration is expected to take: the longest recent one, decaying by
+    /// 10 % per iteration (kept across solves), so a time budget stops *before* an iteration
+    /// that would overrun it rather than after.
+    iteration_time: Duration,
 }
 
 impl Solver {
@@ -202,6 +206,7 @@ impl Solver {
             k_vals: vec![0.0; nnz_k],
             multipliers: vec![0.0; dims.constraints()],
             penalty: mu_init,
+            iteration_time: Duration::ZERO,
             structure,
         })
     }
@@ -409,7 +414,11 @@ impl Solver {
     fn minimise<P: Problem + ?Sized>(&mut self, problem: &mut P, x: &mut [f64], run: &mut Run) -> Inner {
         let use_second_order = self.settings.use_second_order && !self.h_so.is_empty();
         let use_secant = !use_second_order && self.secant.is_on();
+        let mut iteration_start: Option<Instant> = None;
         loop {
+            if let Some(t0) = iteration_start.take() {
+                self.iteration_time = t0.elapsed().max(self.iteration_time.mul_f64(0.9));
+            }
             let merit = self.merit_weights(x, run.mu);
             self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
             let pg = projected_norm(x, &self.grad, &self.lower, &self.upper);
@@ -420,11 +429,16 @@ impl Solver {
             if run.iterations >= self.settings.max_iterations {
                 return Inner::MaxIterations;
             }
+            // A budget stops before an iteration that would overrun it. The first iteration of
+            // a solve always runs, so a budget shorter than one iteration still makes progress
+            // (and the solve ends `OutOfTime` after one iteration).
             if let Some(budget) = self.settings.time_budget
-                && run.start.elapsed() >= budget
+                && run.iterations > 0
+                && run.start.elapsed() + self.iteration_time > budget
             {
                 return Inner::OutOfTime;
             }
+            iteration_start = Some(Instant::now());
             run.iterations += 1;
             self.mark_active(x, pg);
             self.structure.gauss_newton(&self.kappa, &self.jac, &mut self.h_gn);
