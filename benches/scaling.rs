@@ -64,12 +64,6 @@ fn reach_text(k: usize) -> String {
     text
 }
 
-fn compile_text(name: &str, text: &str) -> Program {
-    let loader = secmpc::loader().with_file(name, text.as_bytes().to_vec());
-    let c = secmpc::compiler::compile(std::path::Path::new(name), &loader);
-    c.program.unwrap_or_else(|| panic!("{}", secmpc::dsl::Renderer::plain().render_all(&c.sources, &c.diagnostics)))
-}
-
 fn percentile(sorted: &[Duration], p: f64) -> Duration {
     sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
 }
@@ -111,7 +105,8 @@ fn main() {
     println!("| task | phases | Controller::new | heap held | cycle median | cycle p99 |");
     println!("|---|---|---|---|---|---|");
     for k in [4, 16, 64, 256] {
-        measure(&format!("reach-{k}"), &compile_text("reach.seq", &reach_text(k)), 0.03);
+        let program = secmpc::compile_text("reach.seq", &reach_text(k)).unwrap_or_else(|e| panic!("{e}"));
+        measure(&format!("reach-{k}"), &program, 0.03);
     }
     for file in ["examples/push.seq", "examples/pick_place.seq", "examples/gates.seq"] {
         let program = secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}"));

@@ -57,7 +57,21 @@ pub fn compile_file(path: impl AsRef<Path>) -> Result<Program, CompileError> {
         return Program::from_json(&text)
             .map_err(|e| CompileError { rendered: format!("{}: {e}", path.display()), diagnostics: Vec::new() });
     }
-    let c = compile(path);
+    program_of(compile(path))
+}
+
+/// Compiles `.seq` text held in memory, under the file name `name` (with the standard
+/// library; relative imports and URDF paths resolve from the working directory).
+///
+/// # Errors
+/// The rendered diagnostics of text that does not compile.
+pub fn compile_text(name: &str, text: &str) -> Result<Program, CompileError> {
+    let loader = loader().with_file(name, text.as_bytes().to_vec());
+    program_of(compiler::compile(Path::new(name), &loader))
+}
+
+/// The program of a compilation, or its rendered diagnostics.
+fn program_of(c: Compilation) -> Result<Program, CompileError> {
     match c.program {
         Some(p) if !c.has_errors() => Ok(p),
         _ => Err(CompileError {

@@ -1,18 +1,13 @@
 //! The SECMPC controller against a perfect-tracking plant: completion, temporal consistency,
 //! backtracking, re-targeting, re-planning, DOFs, bad observations and time budgets.
 
-use std::path::Path;
-
 use secmpc::runtime::controller::{Command, Controller, CycleError, Observation, Settings, Warning};
 use secmpc::runtime::kin::{FrameTable, Kinematics};
 use secmpc::runtime::program::{EventKind, Pose, Program};
 use secmpc::sim::tracking::PerfectTracking;
 
 fn compile_text(name: &str, text: &str) -> Program {
-    let loader = secmpc::loader().with_file(name, text.as_bytes().to_vec());
-    let c = secmpc::compiler::compile(Path::new(name), &loader);
-    assert!(!c.has_errors(), "{}", secmpc::dsl::Renderer::plain().render_all(&c.sources, &c.diagnostics));
-    c.program.expect("program")
+    secmpc::compile_text(name, text).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn compile(path: &str) -> Program {

@@ -178,9 +178,7 @@ fn a_fast_reach_keeps_the_commanded_joint_speeds_within_the_limits() {
     // completes.
     let text = std::fs::read_to_string("examples/reach.seq").expect("reach.seq");
     let text = text.replace("import std.reach", "import std.reach\noptions { alpha = 0.0005 }");
-    let loader = secmpc::loader().with_file("fast_reach.seq", text.into_bytes());
-    let c = secmpc::compiler::compile(std::path::Path::new("fast_reach.seq"), &loader);
-    let program = c.program.expect("compiles");
+    let program = secmpc::compile_text("fast_reach.seq", &text).unwrap_or_else(|e| panic!("{e}"));
     let s = run(&program, &RunConfig::default(), |_| {}).expect("run");
     assert!(s.success, "{s:?}");
     assert!(s.joint_limit_ratio.velocity <= 1.0, "commanded {} of the speed limit", s.joint_limit_ratio.velocity);

@@ -29,7 +29,6 @@ use secmpc_runtime::nlp::Status;
 use secmpc_runtime::problems::timing::{TimingSettings, TimingSolver};
 use serde_json::{Value, json};
 
-use super::plant::compile_text;
 use super::plot::{BLUE, Figure, GREEN, GREY, Mark, ORANGE, Panel, Series};
 use super::{PaperError, Study, Table};
 use crate::runtime::controller::Settings;
@@ -264,7 +263,7 @@ pub fn closed_loop(x0: f64, v0: f64, cycle: f64, duration: f64) -> Result<Closed
     if !(substeps >= 1.0 && (substeps * DT - cycle).abs() < 1e-9 && duration.is_finite()) {
         return Err(PaperError::Invalid("the cycle time must be a positive multiple of 1 ms"));
     }
-    let program = compile_text("point1d.seq", &program_text(ALPHA))?;
+    let program = crate::compile_text("point1d.seq", &program_text(ALPHA))?;
     let mut plant = PerfectTracking::at(&program, Settings::default(), &[x0], &[v0], 0.0)?;
     let mut samples = vec![Sample { t: 0.0, x: x0, v: v0, a: 0.0 }];
     let mut reference = Vec::new();

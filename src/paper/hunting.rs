@@ -43,7 +43,6 @@ use secmpc_runtime::controller::Settings;
 use secmpc_runtime::program::{Pose, Program};
 use serde_json::{Value, json};
 
-use super::plant::compile_text;
 use super::plot::{BLUE, Figure, Mark, ORANGE, Panel, Series};
 use super::{PaperError, Study, Table};
 use crate::sim::tracking::PerfectTracking;
@@ -203,7 +202,7 @@ impl Stage {
     fn new(params: &Params, waypoints: &[[f64; 3]], range: std::ops::Range<usize>) -> Result<Self, PaperError> {
         let first = range.start;
         let list: Vec<(usize, [f64; 3])> = range.map(|i| (i, waypoints[i])).collect();
-        let program = compile_text("hunting.seq", &program_text(params, &list))?;
+        let program = crate::compile_text("hunting.seq", &program_text(params, &list))?;
         let objects = program
             .objects
             .iter()

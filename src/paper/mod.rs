@@ -25,7 +25,6 @@
 pub mod approach;
 pub mod hunting;
 pub mod needle;
-mod plant;
 pub mod plot;
 mod table;
 
@@ -60,9 +59,9 @@ pub enum PaperError {
     /// The embedded font could not be loaded.
     #[error("the embedded font cannot be loaded")]
     Font,
-    /// A generated program did not compile (rendered diagnostics).
+    /// A generated program did not compile.
     #[error("a generated program does not compile:\n{0}")]
-    Compile(String),
+    Compile(#[from] crate::CompileError),
     /// The controller could not be built.
     #[error(transparent)]
     Setup(#[from] SetupError),
