@@ -78,6 +78,25 @@ impl Pose {
     /// The identity transform.
     pub const IDENTITY: Pose = Pose { translation: [0.0; 3], rotation: [1.0, 0.0, 0.0, 0.0] };
 
+    /// The pose a fraction `w` ∈ [0, 1] of the way from `self` to `other`: the translation
+    /// linearly, the rotation by normalised linear interpolation of the quaternions (on the
+    /// shorter arc). Exact at `w = 0` and `w = 1`.
+    pub fn interpolate(&self, other: &Pose, w: f64) -> Pose {
+        let (a, b) = (self.rotation, other.rotation);
+        let sign = if a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>() < 0.0 { -1.0 } else { 1.0 };
+        let mut q = [0.0; 4];
+        for i in 0..4 {
+            q[i] = (1.0 - w) * a[i] + w * sign * b[i];
+        }
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let rotation = if norm > 1e-12 { q.map(|v| v / norm) } else { a };
+        let mut translation = [0.0; 3];
+        for i in 0..3 {
+            translation[i] = (1.0 - w) * self.translation[i] + w * other.translation[i];
+        }
+        Pose { translation, rotation }
+    }
+
     /// A pure translation.
     pub fn from_translation(t: [f64; 3]) -> Pose {
         Pose { translation: t, rotation: [1.0, 0.0, 0.0, 0.0] }

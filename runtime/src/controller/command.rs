@@ -6,6 +6,8 @@ use crate::eval::{ConstraintRef, Kind};
 use crate::nlp::SolveStats;
 use crate::problems::assembly::RowOrigin;
 use crate::program::Program;
+
+use super::StuckCause;
 use crate::spline::{CubicSpline, SplineError, hermite};
 
 /// The short path to execute: knots at absolute times with positions and velocities.
@@ -96,8 +98,12 @@ pub enum Warning {
     ObjectNotSeen { object: usize },
     /// The waypoint of this phase was missed; it is re-targeted.
     Retarget { phase: usize },
-    /// Backtracked from one program phase to another (running constraint `index` broke).
-    Backtrack { from: usize, to: usize, index: usize, violation: f64 },
+    /// Backtracked from one program phase to another: a running constraint broke, or the
+    /// phase was stuck (no feasible plan, or no progress).
+    Backtrack { from: usize, to: usize, cause: StuckCause },
+    /// The controller gave up on a phase: it is stuck and backtracking did not help. The robot
+    /// holds (a phase given up for an infeasible plan resumes when the plan is feasible again).
+    GaveUp { phase: usize, cause: StuckCause },
     /// The time to the waypoint kept growing (it runs away); the timing is frozen so the
     /// robot commits to arriving, and the waypoint is checked every cycle until then.
     Stalled { phase: usize },
@@ -162,12 +168,12 @@ impl Warning {
                 program.objects.get(object).map_or("?", |o| o.name.as_str())
             ),
             Warning::Retarget { phase: p } => format!("missed the waypoint of phase {}; re-targeting it", phase(p)),
-            Warning::Backtrack { from, to, index, violation } => format!(
-                "backtracking from phase {} to {}: running constraint {} violated by {violation:.3}",
-                phase(from),
-                phase(to),
-                constraint(ConstraintRef { phase: from, kind: Kind::Running, index })
-            ),
+            Warning::Backtrack { from, to, cause } => {
+                format!("backtracking from phase {} to {}: {}", phase(from), phase(to), cause.describe(program, from))
+            }
+            Warning::GaveUp { phase: p, cause } => {
+                format!("giving up on phase {} and holding: {}", phase(p), cause.describe(program, p))
+            }
             Warning::Stalled { phase: p } => {
                 format!("the waypoint of phase {} keeps running away; committing to the current timing", phase(p))
             }
@@ -222,6 +228,8 @@ pub struct Command {
     pub warnings: Vec<Warning>,
     /// Whether the command is the safe fallback (see [`Warning::Holding`]).
     pub holding: bool,
+    /// The controller gave up on the current phase and holds (see [`Warning::GaveUp`]).
+    pub gave_up: Option<StuckCause>,
     /// Phases progressed, backtracks and re-targets this cycle.
     pub progressed: usize,
     pub backtracks: usize,

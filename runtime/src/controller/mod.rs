@@ -2,15 +2,18 @@
 //!
 //! Every [`Controller::cycle`]:
 //! 1. *time shift*: `τ_κ −= δ` with δ the time since the last cycle;
-//! 2. *expected transition* (`τ_κ ≤ δ/2`, the cycle nearest to the planned arrival): progress
-//!    if every waypoint constraint of phase κ holds within θ̂ on the measured state — or, once
-//!    `τ_κ ≤ 0`, anywhere on the measured motion since the last cycle (a Hermite curve through
-//!    the two observations), so a waypoint passed at speed between two cycles counts — and
-//!    emit its events; otherwise, once `τ_κ ≤ 0`, re-target the waypoint (`τ_κ ← τ_init`, the
-//!    spline loops back);
-//! 3. *backtracking*: while a running constraint of phase κ is violated beyond θ̄, go to the
-//!    phase's restart target (default κ − 1) and re-initialise the timing; when done, a final
-//!    waypoint that no longer holds re-opens the last phase;
+//! 2. *the phase logic* ([`phases`], one state machine: facts → a pure decision → one place
+//!    that applies it): progress when the waypoint constraints of phase κ hold within θ̂ on the
+//!    measured state (or, once due, anywhere on the measured motion since the last cycle — a
+//!    Hermite curve through the two observations, against the objects interpolated between
+//!    their two sensed poses), checked from the cycle nearest the planned arrival
+//!    (`τ_κ ≤ δ/2`), and every cycle once the phase chases a moving waypoint, is overdue or
+//!    stalled; re-target a waypoint due and missed (`τ_κ ← τ_init`);
+//! 3. *backtracking*: to the phase's restart target (default κ − 1) when a running constraint
+//!    is violated beyond θ̄, or when the phase is stuck (no feasible plan for a while, or no
+//!    progress for several times its planned duration); after a few stuck attempts, or with
+//!    nowhere to go back to, the controller *gives up* and holds ([`Command::gave_up`]); when
+//!    done, a final waypoint that no longer holds re-opens the last phase;
 //! 4. *filter*: the start state is the old reference ξ*(T), pulled to within `r` of the
 //!    measured configuration;
 //! 5. the *waypoint problem* for the remaining phases (warm-started). Its motion cost starts
@@ -27,8 +30,11 @@
 //! 7. the *short path* tracking ξ* under the running constraints.
 //!
 //! When a sub-problem fails the controller keeps the last usable result; with nothing usable
-//! it finishes the last short path and holds. Bad observations are rejected before any state
-//! changes.
+//! it finishes the last short path and holds. An infeasible waypoint solution is never
+//! executed: only a solution whose leading waypoints are feasible is a plan (the near phases
+//! run while a far one is reported infeasible); without one the last plan is kept for
+//! [`PhaseRules::hold_after`], then the robot holds. Bad observations are rejected before any
+//! state changes.
 //!
 //! # Real-time
 //! Every problem of every window (one *template* per window composition) is built in
@@ -37,10 +43,14 @@
 //! the optional time budget.
 
 mod command;
+mod phases;
 
 use std::time::{Duration, Instant};
 
 pub use command::{Command, CycleStats, EmittedEvent, Reference, ShortPath, SubProblem, Warning};
+pub use phases::{PhaseRules, StuckCause};
+
+use phases::{PhaseState, Transition};
 
 use crate::eval::{ConstraintRef, Evaluator, Kind, State, Violation, initial_dofs};
 use crate::nlp::{self, NlpError, Solver, Status};
@@ -85,6 +95,8 @@ pub struct Settings {
     /// Iteration limit of the waypoint problem in the first cycle, which starts cold (every
     /// waypoint at the current configuration). Default 500.
     pub first_cycle_iterations: usize,
+    /// When a phase is stuck, and how often it is retried before the controller holds.
+    pub phase_rules: PhaseRules,
 }
 
 impl Default for Settings {
@@ -124,6 +136,7 @@ impl Default for Settings {
             cycle_budget: None,
             max_warnings: 32,
             first_cycle_iterations: 500,
+            phase_rules: PhaseRules::default(),
         }
     }
 }
@@ -188,8 +201,6 @@ struct Template {
     wp: WaypointProblem,
     wp_solver: Solver,
     wp_x: Vec<f64>,
-    /// Whether `wp_x` holds an accepted (feasible) solution for the current window.
-    wp_ok: bool,
     /// Function values and Jacobian of the waypoint problem, for reports.
     wp_values: Vec<f64>,
     wp_jac: Vec<f64>,
@@ -223,6 +234,9 @@ pub struct Controller {
     last_qdot: Vec<f64>,
     passage_q: Vec<f64>,
     passage_qdot: Vec<f64>,
+    /// The objects as sensed in the last cycle, and interpolated for the passage check.
+    last_objects: Vec<Pose>,
+    passage_objects: Vec<Pose>,
     active_template: Option<usize>,
     /// The virtual index of the last waypoint solve.
     solved_kappa: usize,
@@ -233,8 +247,15 @@ pub struct Controller {
     reference_start: f64,
     hold: CubicSpline,
     use_hold: bool,
-    stall_count: usize,
-    committed: bool,
+    /// The current attempt at phase κ (see [`phases`]).
+    phase_state: PhaseState,
+    /// The phase left backwards last and how often, since the controller last got past it.
+    stuck_at: Option<usize>,
+    attempts: usize,
+    /// The current phase's first waypoint when the attempt was first timed.
+    entry_waypoint: Vec<f64>,
+    /// Whether this cycle's waypoint solve gave a plan (see [`Controller::solve_waypoints`]).
+    accepted: bool,
     /// Waypoints per program phase from the last accepted solve (warm starts).
     phase_q: Vec<Vec<f64>>,
     /// Where the motion cost of the waypoint problem starts (see the module docs).
@@ -273,6 +294,11 @@ impl Controller {
         if !(settings.feasibility_tol > 0.0) || !(settings.stall_factor >= 0.0) || settings.max_warnings == 0 {
             return Err(SetupError::Setting("feasibility_tol > 0, stall_factor ≥ 0, max_warnings ≥ 1"));
         }
+        if !settings.phase_rules.is_valid() {
+            return Err(SetupError::Setting(
+                "phase rules: stuck_factor ≥ 1, stuck_min, infeasible_patience and hold_after ≥ 0 and finite",
+            ));
+        }
         let seq = Sequence::new(program);
         let o = program.options;
         let weights = WaypointWeights { motion: o.motion_weight, home: o.home_weight, slide: o.slide_weight };
@@ -292,7 +318,6 @@ impl Controller {
                 wp,
                 wp_solver,
                 wp_x: vec![0.0; wv],
-                wp_ok: false,
                 wp_values: vec![0.0; rows],
                 wp_jac: vec![0.0; nnz],
                 sp_values: vec![0.0; nlp::Problem::dims(&sp).rows()],
@@ -352,6 +377,8 @@ impl Controller {
             last_qdot: vec![0.0; n],
             passage_q: vec![0.0; n],
             passage_qdot: vec![0.0; n],
+            last_objects: program.objects.iter().map(|o| o.initial_pose).collect(),
+            passage_objects: program.objects.iter().map(|o| o.initial_pose).collect(),
             active_template: None,
             solved_kappa: 0,
             dofs: vec![0.0; dof_len],
@@ -360,8 +387,11 @@ impl Controller {
             reference_start: 0.0,
             hold: CubicSpline::with_capacity(n, 1),
             use_hold: false,
-            stall_count: 0,
-            committed: false,
+            phase_state: PhaseState::new(0.0),
+            stuck_at: None,
+            attempts: 0,
+            entry_waypoint: Vec::with_capacity(n),
+            accepted: false,
             phase_q: vec![Vec::new(); program.phases.len()],
             anchor: vec![0.0; n],
             x_ref: vec![0.0; n],
@@ -435,8 +465,21 @@ impl Controller {
         if self.done {
             self.hold_final(t);
         } else {
-            let wp_ok = self.solve_waypoints(obs, until(0.5));
-            self.solve_timing(t, delta, wp_ok, until(0.65));
+            self.accepted = self.solve_waypoints(obs, until(0.5));
+            let state = &mut self.phase_state;
+            if self.accepted {
+                state.infeasible_since = None;
+            } else if state.infeasible_since.is_none() {
+                state.infeasible_since = Some(t);
+            }
+            // An infeasible plan is never executed: the last feasible one is kept for a
+            // moment (a solve that needs another cycle), then the robot holds.
+            let hold_after = self.settings.phase_rules.hold_after;
+            if state.given_up.is_some() || state.infeasible_since.is_some_and(|s| t - s >= hold_after) {
+                self.hold_here(t);
+            } else if self.accepted {
+                self.solve_timing(t, delta, until(0.65));
+            }
         }
         self.solve_short_path(obs, t, until(0.95));
         self.fill_command(t);
@@ -502,6 +545,7 @@ impl Controller {
     }
 
     fn update_objects(&mut self, obs: &Observation<'_>) {
+        self.last_objects.copy_from_slice(&self.objects);
         for (o, pose) in obs.objects.iter().enumerate() {
             match pose {
                 Some(p) => {
@@ -527,6 +571,7 @@ impl Controller {
         self.anchor.copy_from_slice(obs.q);
         self.kappa = 0;
         self.done = false;
+        self.phase_state = PhaseState::new(obs.time);
         self.timing.reset();
     }
 
@@ -538,15 +583,14 @@ impl Controller {
     /// [`Controller::violation`] at a given joint state (the sensed objects, the current DOFs).
     fn violation_at(&mut self, q: &[f64], qdot: &[f64], phase: usize, kind: Kind) -> Violation {
         let state = State { q, qdot, dofs: &self.dofs, objects: &self.objects };
-        if self.checks.set_state(&state, Some(phase)).is_err() {
-            return Violation::default();
-        }
-        self.checks.worst_violation(&self.program, phase, kind)
+        worst_violation(&mut self.checks, &self.program, &state, phase, kind)
     }
 
     /// The smallest relative waypoint violation of phase `p` along the measured motion since
     /// the last cycle (`delta` ago): the cubic Hermite curve through the last and the current
-    /// `(q, q̇)`, at [`Settings::passage_samples`] interior points.
+    /// `(q, q̇)`, at [`Settings::passage_samples`] interior points, against the objects
+    /// interpolated between their last and current sensed poses (a target that moved between
+    /// the observations is met where it was when the robot passed).
     fn passage_violation(&mut self, obs: &Observation<'_>, p: usize, delta: f64) -> f64 {
         let samples = self.settings.passage_samples;
         let mut best = f64::INFINITY;
@@ -556,99 +600,169 @@ impl Controller {
                 let (q0, v0, q1, v1) = (self.last_q[j], self.last_qdot[j], obs.q[j], obs.qdot[j]);
                 (self.passage_q[j], self.passage_qdot[j], _) = hermite(q0, v0, q1, v1, delta, s);
             }
-            let (q, qdot) = (std::mem::take(&mut self.passage_q), std::mem::take(&mut self.passage_qdot));
-            let v = self.violation_at(&q, &qdot, p, Kind::Waypoint).relative;
-            (self.passage_q, self.passage_qdot) = (q, qdot);
-            best = best.min(v);
+            let w = s / delta;
+            for (o, (a, b)) in self.passage_objects.iter_mut().zip(self.last_objects.iter().zip(&self.objects)) {
+                *o = a.interpolate(b, w);
+            }
+            let state = State {
+                q: &self.passage_q,
+                qdot: &self.passage_qdot,
+                dofs: &self.dofs,
+                objects: &self.passage_objects,
+            };
+            best = best.min(worst_violation(&mut self.checks, &self.program, &state, p, Kind::Waypoint).relative);
         }
         best
     }
 
-    /// Steps 1–3: time shift, expected transition, backtracking.
+    /// Steps 1–3: the time shift, then the phase logic ([`phases`]): the facts it needs are
+    /// measured, [`phases::decide`] picks a transition and [`Controller::apply`] carries it out,
+    /// until the phase stays (a cycle can progress and then backtrack, or backtrack twice).
     fn manage_phases(&mut self, obs: &Observation<'_>, delta: f64) {
-        let tau_init = self.program.options.tau_init;
-        if !self.done && delta > 0.0 {
-            let remaining = self.timing.shift_time(delta);
-            // The waypoint is checked from the cycle nearest to its planned time on (a waypoint
-            // passed at speed v would otherwise be checked up to one cycle late, v·δ away);
-            // it is re-targeted only once its time has passed.
-            let due = remaining.is_some_and(|r| r <= 0.0);
-            let near = remaining.is_some_and(|r| r <= 0.5 * delta);
-            // A stalled phase (the waypoint recedes as fast as it is approached) is checked
-            // every cycle, so it completes as soon as the robot is within tolerance.
-            if near || self.committed {
-                // How early (> 0) or late (< 0) against the plan the waypoint is reached near
-                // its planned time; the next segment keeps the plan's timeline. (A stalled
-                // phase reached early starts the next segment now.)
-                let rem = remaining.filter(|_| near).unwrap_or(0.0);
-                let p = self.seq.phase(self.kappa);
-                let mut v = self.violation(obs, p, Kind::Waypoint).relative;
-                if v > 1.0 && (due || self.committed) {
-                    v = v.min(self.passage_violation(obs, p, delta));
-                }
-                if v <= 1.0 {
-                    for e in 0..self.program.phases[p].events.len() {
-                        if self.cmd.events.len() < self.cmd.events.capacity() {
-                            self.cmd.events.push(EmittedEvent { phase: p, event: e });
-                        }
-                    }
-                    self.anchor.copy_from_slice(&self.phase_q[p]);
-                    self.kappa += 1;
-                    self.cmd.progressed += 1;
-                    self.committed = false;
-                    self.stall_count = 0;
-                    if self.seq.is_done(self.kappa) {
-                        self.done = true;
-                    } else if self.timing.drop_first_segment().is_ok() {
-                        // Time past the reached waypoint counts against the next one; time
-                        // ahead of it is added.
-                        let _ = self.timing.shift_time(-rem);
-                        self.extend_timing_window();
-                    }
-                } else if due {
-                    self.retarget(p, tau_init);
-                }
-            }
-        }
-        if self.done {
-            let last = self.program.phases.len() - 1;
-            let raw = self.violation(obs, last, Kind::Waypoint).raw;
-            // A final waypoint that no longer holds (beyond the running tolerance) re-opens it.
-            if raw > self.program.options.running_tol {
-                self.done = false;
-                self.kappa = last;
-                self.anchor.copy_from_slice(obs.q);
-                self.timing.reset();
-            }
-        }
-        while !self.done {
-            let p = self.seq.phase(self.kappa);
-            let Violation { relative: v, index, raw } = self.violation(obs, p, Kind::Running);
-            if v <= 1.0 {
+        let remaining = if !self.done && delta > 0.0 { self.timing.shift_time(delta) } else { None };
+        let mut remaining = remaining;
+        // Each pass either stays, or moves κ; a bounded number of passes (a backtrack chain
+        // ends at the first phase, a progress happens at most once per cycle).
+        for pass in 0..=self.seq.len().max(1) + 2 {
+            let checks = if pass == 0 {
+                phases::checks(&self.phase_state, remaining, obs.time, delta)
+            } else {
+                phases::Checks { waypoint: false, passage: false }
+            };
+            let facts = self.facts(obs, delta, remaining, checks);
+            let transition = phases::decide(&self.phase_state, &facts, &self.settings.phase_rules);
+            if transition == Transition::Stay {
                 break;
             }
-            let Some(target) = self.seq.backtrack_target(self.kappa) else { break };
-            self.warn(Warning::Backtrack { from: p, to: self.seq.phase(target), index, violation: raw });
-            self.kappa = target;
-            self.anchor.copy_from_slice(obs.q);
-            self.cmd.backtracks += 1;
-            self.committed = false;
-            self.stall_count = 0;
-            self.timing.reset();
+            self.apply(transition, obs);
+            remaining = None;
+            if matches!(transition, Transition::GiveUp(_) | Transition::Resume) {
+                break;
+            }
         }
     }
 
-    /// Re-target the waypoint of phase p: `τ_κ ← τ_init` (the spline loops back).
-    fn retarget(&mut self, p: usize, tau_init: f64) {
+    /// What the phase logic needs to know this cycle (the waypoint only where `checks` asks).
+    fn facts(
+        &mut self,
+        obs: &Observation<'_>,
+        delta: f64,
+        remaining: Option<f64>,
+        checks: phases::Checks,
+    ) -> phases::Facts {
+        let p = self.seq.phase(self.kappa);
+        let final_broken = self.done && {
+            let last = self.program.phases.len() - 1;
+            self.violation(obs, last, Kind::Waypoint).raw > self.program.options.running_tol
+        };
+        let waypoint = (checks.waypoint && !self.done).then(|| {
+            let v = self.violation(obs, p, Kind::Waypoint).relative;
+            if v > 1.0 && checks.passage { v.min(self.passage_violation(obs, p, delta)) } else { v }
+        });
+        let running = if self.done { Violation::default() } else { self.violation(obs, p, Kind::Running) };
+        let mut recovery_target = None;
+        if running.relative > 1.0 {
+            let mut target = self.seq.backtrack_target(self.kappa);
+            while let Some(v) = target {
+                recovery_target = Some(v);
+                if self.violation(obs, self.seq.phase(v), Kind::Running).relative <= 1.0 {
+                    break;
+                }
+                target = self.seq.backtrack_target(v);
+            }
+        }
+        let next = self.kappa + 1;
+        let next_running_ok = !waypoint.is_some_and(|v| v <= 1.0)
+            || self.seq.is_done(next)
+            || self.violation(obs, self.seq.phase(next), Kind::Running).relative <= 1.0;
+        phases::Facts {
+            time: obs.time,
+            delta,
+            remaining,
+            waypoint,
+            running,
+            backtrack_target: self.seq.backtrack_target(self.kappa),
+            recovery_target,
+            next_running_ok,
+            attempts: if self.stuck_at == Some(self.kappa) { self.attempts } else { 0 },
+            done: self.done,
+            final_broken,
+        }
+    }
+
+    /// Carries out a transition with all of its resets: every transition but a re-target
+    /// begins a new attempt at the (new) phase, whose motion cost starts where it begins.
+    fn apply(&mut self, transition: Transition, obs: &Observation<'_>) {
+        let t = obs.time;
+        let p = self.seq.phase(self.kappa);
+        match transition {
+            Transition::Stay => {}
+            Transition::Progress { early } => {
+                for e in 0..self.program.phases[p].events.len() {
+                    if self.cmd.events.len() < self.cmd.events.capacity() {
+                        self.cmd.events.push(EmittedEvent { phase: p, event: e });
+                    }
+                }
+                self.anchor.copy_from_slice(&self.phase_q[p]);
+                self.kappa += 1;
+                self.cmd.progressed += 1;
+                self.phase_state = PhaseState::new(t);
+                if self.stuck_at.is_some_and(|s| self.kappa > s) {
+                    (self.stuck_at, self.attempts) = (None, 0);
+                }
+                if self.seq.is_done(self.kappa) {
+                    self.done = true;
+                } else if self.timing.drop_first_segment().is_ok() {
+                    // Time ahead of the plan is added to the next segment, so it keeps the
+                    // plan's timeline; time past it counts against the next waypoint.
+                    let _ = self.timing.shift_time(-early);
+                    self.extend_timing_window();
+                }
+            }
+            Transition::Retarget => self.retarget(p),
+            Transition::Backtrack { to, cause } => {
+                if self.stuck_at == Some(self.kappa) {
+                    self.attempts += 1;
+                } else {
+                    (self.stuck_at, self.attempts) = (Some(self.kappa), 1);
+                }
+                self.warn(Warning::Backtrack { from: p, to: self.seq.phase(to), cause });
+                self.kappa = to;
+                self.cmd.backtracks += 1;
+                self.begin_attempt(obs);
+            }
+            Transition::Reopen => {
+                self.done = false;
+                self.kappa = self.program.phases.len() - 1;
+                self.begin_attempt(obs);
+            }
+            Transition::GiveUp(cause) => {
+                self.phase_state.given_up = Some(cause);
+                self.warn(Warning::GaveUp { phase: p, cause });
+            }
+            Transition::Resume => self.begin_attempt(obs),
+        }
+    }
+
+    /// A new attempt at the current phase from the measured state, timed afresh.
+    fn begin_attempt(&mut self, obs: &Observation<'_>) {
+        self.anchor.copy_from_slice(obs.q);
+        self.phase_state = PhaseState::new(obs.time);
+        self.timing.reset();
+    }
+
+    /// Re-target the waypoint of phase p: `τ_κ ← τ_init` (the spline loops back). The attempt
+    /// goes on (its clock keeps running, so a phase that keeps missing becomes stuck).
+    fn retarget(&mut self, p: usize) {
         self.warn(Warning::Retarget { phase: p });
         self.anchor.copy_from_slice(&self.x_ref);
         self.cmd.retargets += 1;
-        self.committed = false;
-        self.stall_count = 0;
+        self.phase_state.committed = false;
+        self.phase_state.stall_count = 0;
         self.tau_scratch.clear();
         self.tau_scratch.extend_from_slice(self.timing.tau());
         if let Some(first) = self.tau_scratch.first_mut() {
-            *first = tau_init;
+            *first = self.program.options.tau_init;
         }
         self.vel_scratch.clear();
         self.vel_scratch.extend_from_slice(self.timing.velocities());
@@ -696,7 +810,9 @@ impl Controller {
         }
     }
 
-    /// Step 5. Returns whether usable waypoints are available.
+    /// Step 5. Returns whether the solution is a plan: feasible, or at least its first
+    /// waypoints are (a *feasible prefix*: the near phases can be executed while a far one has
+    /// no solution yet, which is then reported by name). Only a plan's waypoints are kept.
     fn solve_waypoints(&mut self, obs: &Observation<'_>, budget: Option<Duration>) -> bool {
         let t = self.seq.template(self.kappa);
         let offset = self.kappa - self.templates[t].start;
@@ -719,43 +835,53 @@ impl Controller {
             Ok(s) => s,
             Err(_) => {
                 self.warn(Warning::SolverFailure { problem: SubProblem::Waypoints });
-                return self.templates[t].wp_ok;
+                return false;
             }
         };
         self.cmd.stats.waypoints = Some(stats);
         self.note_time(SubProblem::Waypoints, &stats);
-        let feasible = stats.max_violation <= self.settings.feasibility_tol && stats.status != Status::NumericalFailure;
-        let tpl = &mut self.templates[t];
-        if feasible {
-            tpl.wp_ok = true;
-            let dofs_at = tpl.wp.dofs_offset();
-            let len = self.dofs.len();
-            self.dofs.copy_from_slice(&tpl.wp_x[dofs_at..dofs_at + len]);
-            for (i, &p) in tpl.wp.phases().iter().enumerate() {
-                self.phase_q[p].copy_from_slice(&tpl.wp_x[i * n..(i + 1) * n]);
-            }
+        let numerical = stats.status == Status::NumericalFailure;
+        let feasible = stats.max_violation <= self.settings.feasibility_tol && !numerical;
+        let planned = if feasible {
+            self.templates[t].wp.waypoints()
         } else {
-            let worst = self.worst_waypoint_row(t);
+            let (worst, prefix) = self.infeasibility(t);
             self.warn(Warning::WaypointInfeasible { worst, violation: stats.max_violation });
+            if numerical { 0 } else { prefix }
+        };
+        if planned == 0 {
+            return false;
         }
-        self.templates[t].wp_ok
+        let tpl = &self.templates[t];
+        let dofs_at = tpl.wp.dofs_offset();
+        let len = self.dofs.len();
+        self.dofs.copy_from_slice(&tpl.wp_x[dofs_at..dofs_at + len]);
+        for (i, &p) in tpl.wp.phases().iter().enumerate().take(planned) {
+            self.phase_q[p].copy_from_slice(&tpl.wp_x[i * n..(i + 1) * n]);
+        }
+        true
     }
 
-    /// The program constraint with the largest violation at the last waypoint solution.
-    fn worst_waypoint_row(&mut self, t: usize) -> Option<RowOrigin> {
+    /// The most violated program constraint (or tie) at the last waypoint solution, and how
+    /// many leading waypoints have all their rows within the feasibility tolerance.
+    fn infeasibility(&mut self, t: usize) -> (Option<RowOrigin>, usize) {
         let tpl = &mut self.templates[t];
+        let mut prefix = tpl.wp.waypoints();
         if nlp::Problem::eval(&mut tpl.wp, &tpl.wp_x, &mut tpl.wp_values, &mut tpl.wp_jac).is_err() {
-            return None;
+            return (None, 0);
         }
         let dims = nlp::Problem::dims(&tpl.wp);
         let mut worst: (f64, Option<RowOrigin>) = (0.0, None);
-        for (k, origin) in tpl.wp.origins().enumerate() {
+        for (k, (origin, waypoint)) in tpl.wp.origins().zip(tpl.wp.instance_waypoints()).enumerate() {
             let v = dims.violation(&tpl.wp_values, tpl.wp.rows_of(k));
+            if v > self.settings.feasibility_tol {
+                prefix = prefix.min(waypoint);
+            }
             if v > worst.0 {
                 worst = (v, Some(origin));
             }
         }
-        worst.1
+        (worst.1, prefix)
     }
 
     /// Carries the warm start into a template: robot waypoints from the last accepted solve
@@ -812,15 +938,11 @@ impl Controller {
             let _ = cur.wp_solver.set_multipliers(dual_scratch);
             cur.wp_solver.set_penalty(old.wp_solver.penalty());
         }
-        cur.wp_ok = false;
     }
 
     /// Step 6.
-    fn solve_timing(&mut self, t: f64, delta: f64, wp_ok: bool, budget: Option<Duration>) {
+    fn solve_timing(&mut self, t: f64, delta: f64, budget: Option<Duration>) {
         let Some(tpl_index) = self.active_template else { return };
-        if !wp_ok {
-            return;
-        }
         let n = self.n;
         let tpl = &self.templates[tpl_index];
         let w = tpl.wp.waypoints();
@@ -842,7 +964,7 @@ impl Controller {
                 .sum::<f64>()
                 .sqrt()
                 > self.program.options.filter_radius;
-        if !fresh && (self.committed || (tau0.is_some_and(|t0| t0 <= cutoff) && !moved)) {
+        if !fresh && (self.phase_state.committed || (tau0.is_some_and(|t0| t0 <= cutoff) && !moved)) {
             return;
         }
         self.timing.set_time_budget(budget);
@@ -861,18 +983,27 @@ impl Controller {
                 if matches!(stats.status, Status::NumericalFailure) {
                     self.warn(Warning::SolverFailure { problem: SubProblem::Timing });
                 }
-                // The stall detector: τ_κ growing while it should shrink by δ.
-                if let (Some(expected), Some(&new)) = (tau0, self.timing.tau().first()) {
-                    if !fresh && delta > 0.0 && new > expected + self.settings.stall_factor * delta {
-                        self.stall_count += 1;
-                        if self.stall_count >= self.settings.stall_cycles {
-                            self.committed = true;
-                            let p = self.seq.phase(self.kappa);
-                            self.warn(Warning::Stalled { phase: p });
-                        }
-                    } else {
-                        self.stall_count = 0;
+                let first = &self.waypoints_flat[..n];
+                if self.entry_waypoint.len() != n || self.phase_state.planned.is_none() {
+                    self.entry_waypoint.clear();
+                    self.entry_waypoint.extend_from_slice(first);
+                }
+                let drift = self.entry_waypoint.iter().zip(first).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+                let growth = match tau0 {
+                    Some(expected) if !fresh && delta > 0.0 => {
+                        self.timing.tau().first().map(|new| (new - expected) / delta)
                     }
+                    _ => None,
+                };
+                let rules = phases::TimingRules {
+                    stall_cycles: self.settings.stall_cycles,
+                    stall_factor: self.settings.stall_factor,
+                    moved: self.program.options.filter_radius,
+                };
+                let tau = self.timing.tau().first().copied().unwrap_or(0.0);
+                if self.phase_state.timed(tau, growth, drift, &rules) {
+                    let p = self.seq.phase(self.kappa);
+                    self.warn(Warning::Stalled { phase: p });
                 }
             }
             Err(_) => self.warn(Warning::SolverFailure { problem: SubProblem::Timing }),
@@ -887,6 +1018,22 @@ impl Controller {
         if q.len() == self.n
             && !self.use_hold
             && self.hold.set_to_rest(&self.x_ref, &self.v_ref, &[self.program.options.tau_init], q, &[]).is_ok()
+        {
+            self.use_hold = true;
+            self.reference_start = t;
+        }
+    }
+
+    /// Holding: the reference comes to rest where the robot is (set once per hold; a new
+    /// timing solve ends it).
+    fn hold_here(&mut self, t: f64) {
+        self.cmd.holding = true;
+        self.warn(Warning::Holding);
+        if !self.use_hold
+            && self
+                .hold
+                .set_to_rest(&self.x_ref, &self.v_ref, &[self.program.options.tau_init], &self.x_ref, &[])
+                .is_ok()
         {
             self.use_hold = true;
             self.reference_start = t;
@@ -1052,6 +1199,7 @@ impl Controller {
         self.cmd.phase_index = self.kappa;
         self.cmd.phase = self.seq.phase(self.kappa);
         self.cmd.done = self.done;
+        self.cmd.gave_up = self.phase_state.given_up;
         self.cmd.dofs.copy_from_slice(&self.dofs);
         let spline = if self.use_hold { &self.hold } else { self.timing.spline() };
         self.cmd.reference.spline.copy_from(spline);
@@ -1067,4 +1215,19 @@ impl Controller {
         }
         self.cmd.time_to_go = if self.done { 0.0 } else { self.timing.tau().iter().sum() };
     }
+}
+
+/// The most violated constraint of a kind of phase `phase` at a state (all zero when the state
+/// cannot be evaluated).
+fn worst_violation(
+    checks: &mut Evaluator,
+    program: &Program,
+    state: &State<'_>,
+    phase: usize,
+    kind: Kind,
+) -> Violation {
+    if checks.set_state(state, Some(phase)).is_err() {
+        return Violation::default();
+    }
+    checks.worst_violation(program, phase, kind)
 }

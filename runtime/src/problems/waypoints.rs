@@ -569,6 +569,12 @@ impl WaypointProblem {
         self.assembly.instances.iter().map(|inst| inst.origin)
     }
 
+    /// The waypoint (index in the window) of each row block, in the order of
+    /// [`WaypointProblem::origins`].
+    pub fn instance_waypoints(&self) -> impl Iterator<Item = usize> + '_ {
+        self.assembly.instances.iter().map(|inst| inst.context)
+    }
+
     /// The rows of instance `k` (same order as [`WaypointProblem::origins`]).
     pub fn rows_of(&self, k: usize) -> std::ops::Range<usize> {
         self.assembly.rows_of(k)
