@@ -1,0 +1,105 @@
+//! Reactive behaviour under perturbations the examples' own scenarios do not contain: targets
+//! that keep moving, an obstacle next to the path, a box turned under the gripper, a phase that
+//! can never be reached. Each case runs several seeds through the built-in plant.
+
+use secmpc::sim::sim::{RunConfig, Simulation, Summary};
+use secmpc_runtime::program::Program;
+
+fn example_with(file: &str, scenarios: &str) -> Program {
+    let text = std::fs::read_to_string(file).unwrap_or_else(|e| panic!("{file}: {e}"));
+    secmpc::compile_text(file, &format!("{text}\n{scenarios}")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn config(scenario: &str, seed: u64, duration: f64) -> RunConfig {
+    RunConfig { scenario: Some(scenario.to_string()), seed, duration, ..RunConfig::default() }
+}
+
+/// Runs to the end; returns the summary and the time each phase index was first reached.
+fn run_recording(program: &Program, config: RunConfig, mut each: impl FnMut(&Simulation)) -> (Summary, Vec<f64>) {
+    let mut sim = Simulation::new(program, config).unwrap_or_else(|e| panic!("{e}"));
+    let mut reached = vec![0.0];
+    while let Some(record) = sim.step().unwrap_or_else(|e| panic!("{e}")) {
+        let (index, time) = (record.command.phase_index, record.command.time);
+        while reached.len() <= index {
+            reached.push(time);
+        }
+        each(&sim);
+    }
+    (sim.summary(), reached)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn a_target_on_a_random_walk_is_caught_within_one_and_a_half_times_the_static_time() {
+    // t1 walks at σ = 0.05 m/√s for the whole run; the first phase completes while it moves.
+    let program = example_with("examples/reach.seq", "scenario walk { at 0 wander(t1, sigma: 0.05, duration: 60) }");
+    let (still, still_reached) = run_recording(&program, RunConfig::default(), |_| {});
+    assert!(still.success, "{still:?}");
+    let static_time = still_reached[1];
+    let mut times = Vec::new();
+    for seed in 0..9 {
+        let (s, reached) = run_recording(&program, config("walk", seed, 30.0), |_| {});
+        assert!(s.success, "seed {seed}: {s:?}");
+        times.push(reached[1]);
+    }
+    let m = median(times.clone());
+    assert!(m <= 1.5 * static_time, "median {m:.2} s against {static_time:.2} s static: {times:?}");
+}
+
+#[test]
+fn an_obstacle_that_breaks_the_clearance_on_every_approach_does_not_make_the_controller_oscillate() {
+    // The ball next to the path to t2 breaks the clearance as the hand passes: after a few
+    // backtracks the phase stays and the short path keeps the hand clear (issue 10, case 4).
+    let program = example_with(
+        "examples/obstacle.seq",
+        "scenario near { when enter reach#2.reach after 0.35 move(ball, to: (0.55, -0.13, 0.38)) }",
+    );
+    for seed in [0, 1, 2] {
+        let (s, _) = run_recording(&program, config("near", seed, 60.0), |_| {});
+        assert!(s.success, "seed {seed}: {s:?}");
+        assert!(s.backtracks <= 6, "seed {seed}: {s:?}");
+    }
+}
+
+#[test]
+fn a_box_turned_under_the_gripper_is_grasped_and_placed_and_never_carried_through_the_table() {
+    // Issue 10, case 3: red shifted and turned 0.33 s into the pre-grasp.
+    let program = example_with(
+        "examples/pick_place.seq",
+        "scenario turned { when enter grasp.pregrasp after 0.33 shift(red, by: (-0.04, -0.03, 0), yaw: -0.67) }",
+    );
+    let red = program.object_index("red").expect("red");
+    for seed in [53, 0, 1, 2] {
+        let mut lowest = f64::INFINITY;
+        let (s, _) = run_recording(&program, config("turned", seed, 60.0), |sim| {
+            lowest = lowest.min(sim.plant().object_poses()[red].translation[2]);
+        });
+        assert!(s.success, "seed {seed}: {s:?}");
+        // The box's centre never goes below the table top (z = 0; it rests at 0.025).
+        assert!(lowest > 0.0, "seed {seed}: red went down to z = {lowest:.3}");
+    }
+}
+
+#[test]
+fn a_far_phase_out_of_reach_does_not_freeze_the_near_ones_and_the_controller_gives_up_on_it() {
+    // t4 is 2 m away: the waypoint problem is infeasible from the start, but only at its
+    // last waypoint; the first three phases are executed, then the controller holds.
+    let text = std::fs::read_to_string("examples/reach.seq")
+        .expect("reach.seq")
+        .replace("object t4 shape sphere(0.02) at (0.3, 0.3, 0.5)", "object t4 shape sphere(0.02) at (2.3, 0.3, 0.5)");
+    let program = secmpc::compile_text("far.seq", &text).unwrap_or_else(|e| panic!("{e}"));
+    let mut gave_up = None;
+    let (s, reached) = run_recording(&program, RunConfig { duration: 30.0, ..RunConfig::default() }, |sim| {
+        gave_up = gave_up.or(sim.controller().command().gave_up.map(|_| sim.plant().time()));
+    });
+    assert!(!s.success, "{s:?}");
+    // The three reachable phases complete (the stuck fourth backtracks to the third a few
+    // times before the controller gives up, so the third is reached again).
+    assert_eq!(reached.len(), 4, "phase indices reached at {reached:?}: {s:?}");
+    assert!(reached[3] < 12.0, "the near phases took until {:.1} s", reached[3]);
+    assert!(gave_up.is_some(), "the controller never gave up: {s:?}");
+}
