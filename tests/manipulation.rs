@@ -39,3 +39,23 @@ fn a_placed_box_is_built_upon_a_three_box_stack() {
         assert!(off < 0.02, "{top:?} over {bottom:?}");
     }
 }
+
+#[test]
+fn a_placed_box_is_grasped_again_and_carried_on() {
+    // Attached, released, attached again, released: blue goes onto green, then onto red.
+    let text = STACK
+        .replace("grasp(gripper: panda.tcp, object: red)", "grasp(gripper: panda.tcp, object: blue)")
+        .replace("object: red, onto: blue", "object: blue, onto: red");
+    let program = secmpc::compile_text("regrasp.seq", &text).unwrap_or_else(|e| panic!("{e}"));
+    let mut last = None;
+    let s = run(&program, &RunConfig { duration: 90.0, ..RunConfig::default() }, |r| {
+        last = Some(r.plant.object_poses().to_vec());
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.success, "{s:?}");
+    assert_eq!(s.events, ["close", "open", "close", "open"]);
+    let poses = last.expect("cycles ran");
+    let [red, blue] = [0, 1].map(|o| poses[o].translation);
+    assert!((blue[2] - 0.075).abs() < 0.01, "blue at {blue:?}");
+    assert!(((blue[0] - red[0]).powi(2) + (blue[1] - red[1]).powi(2)).sqrt() < 0.02, "blue {blue:?} red {red:?}");
+}

@@ -64,6 +64,12 @@ pub struct PlantConfig {
     pub grasp_radius: f64,
     /// An object rests on a surface if its bottom is within this of the surface's top [m].
     pub support_tolerance: f64,
+    /// The largest force the robot exerts through contact [N] — its links and what it holds,
+    /// on the objects it touches (a Panda delivers about 30–50 N at the hand). A plant step
+    /// that would push harder is not taken: the robot stalls at the contact, as a
+    /// force-limited arm does, so a heavy box is not shoved along and a thin one is not
+    /// pressed through the table. Default 30 (a large value gives an arm of unlimited force).
+    pub max_contact_force: f64,
 }
 
 impl Default for PlantConfig {
@@ -84,13 +90,14 @@ impl Default for PlantConfig {
             passive_mass_factor: 100.0,
             grasp_radius: 0.06,
             support_tolerance: 0.005,
+            max_contact_force: 30.0,
         }
     }
 }
 
 impl PlantConfig {
     /// The settings [`PlantConfig::set`] knows, in declaration order.
-    pub const NAMES: [&'static str; 15] = [
+    pub const NAMES: [&'static str; 16] = [
         "dt",
         "joint_bandwidth",
         "drone_bandwidth",
@@ -106,6 +113,7 @@ impl PlantConfig {
         "passive_mass_factor",
         "grasp_radius",
         "support_tolerance",
+        "max_contact_force",
     ];
 
     /// Sets one setting by its field name (`secmpc run --plant delay=0.02`).
@@ -132,6 +140,7 @@ impl PlantConfig {
             "passive_mass_factor" => &mut self.passive_mass_factor,
             "grasp_radius" => &mut self.grasp_radius,
             "support_tolerance" => &mut self.support_tolerance,
+            "max_contact_force" => &mut self.max_contact_force,
             _ => return Err(PlantError::UnknownSetting(name.to_string())),
         };
         *slot = value;
@@ -187,6 +196,11 @@ pub struct Plant {
     rng: StdRng,
     q_ref: Vec<f64>,
     qd_ref: Vec<f64>,
+    /// The joints before the current step (restored when the step would push too hard).
+    q_before: Vec<f64>,
+    /// The largest contact force the robot exerted so far [N], and the steps it stalled.
+    peak_contact_force: f64,
+    stalled_steps: u64,
 }
 
 /// A plant that cannot be built.
@@ -276,8 +290,13 @@ impl Plant {
     /// # Errors
     /// Invalid settings, or a program without robot joints.
     pub fn new(program: &Program, config: PlantConfig, seed: u64) -> Result<Self, PlantError> {
-        if !(config.dt > 0.0 && config.dt <= 0.01 && config.joint_bandwidth > 0.0 && config.delay >= 0.0) {
-            return Err(PlantError::Setting("dt in (0, 0.01], joint_bandwidth > 0, delay ≥ 0"));
+        if !(config.dt > 0.0
+            && config.dt <= 0.01
+            && config.joint_bandwidth > 0.0
+            && config.delay >= 0.0
+            && config.max_contact_force > 0.0)
+        {
+            return Err(PlantError::Setting("dt in (0, 0.01], joint_bandwidth > 0, delay ≥ 0, max_contact_force > 0"));
         }
         let n = program.joints.len();
         if n == 0 {
@@ -389,6 +408,9 @@ impl Plant {
             qdot: vec![0.0; n],
             q_ref: q.clone(),
             qd_ref: vec![0.0; n],
+            q_before: vec![0.0; n],
+            peak_contact_force: 0.0,
+            stalled_steps: 0,
             q,
             robot_bodies,
             poses: program.objects.iter().map(|o| o.initial_pose).collect(),
@@ -573,6 +595,7 @@ impl Plant {
             path.sample(self.time - self.config.delay + dt, &mut self.q_ref, &mut self.qd_ref);
         }
         let noise = Normal::new(0.0, self.config.joint_noise.max(0.0)).ok();
+        self.q_before.copy_from_slice(&self.q);
         if self.time < self.held_until {
             self.qdot.fill(0.0);
         } else if self.drone {
@@ -635,6 +658,15 @@ impl Plant {
             }
         }
         self.world.step();
+        // The force limit: a step in which the robot pushed harder than it can is undone (the
+        // objects moved by one step of it at most); the robot stalls at the contact.
+        let force = self.robot_contact_impulse() / dt;
+        self.peak_contact_force = self.peak_contact_force.max(force.min(self.config.max_contact_force));
+        if force > self.config.max_contact_force {
+            self.q.copy_from_slice(&self.q_before);
+            self.qdot.fill(0.0);
+            self.stalled_steps += 1;
+        }
         for (o, body) in self.objects.iter().enumerate() {
             if let Body::Dynamic(h) = body
                 && !self.removed[o]
@@ -646,6 +678,39 @@ impl Plant {
         }
         self.steps += 1;
         self.time = self.steps as f64 * dt;
+    }
+
+    /// The contact impulse of the last step between what the robot moves (its link bodies and
+    /// the objects it holds) and the dynamic objects it touches [N·s].
+    fn robot_contact_impulse(&self) -> f64 {
+        let colliders = &self.world.colliders;
+        let pusher = |c| {
+            let Some(body) = colliders.get(c).and_then(|c| c.parent()) else { return false };
+            self.robot_bodies.iter().any(|&(_, h)| h == body)
+                || self.grasped.iter().any(|g| matches!(self.objects[g.0], Body::Dynamic(h) if h == body))
+        };
+        let dynamic = |c| {
+            colliders
+                .get(c)
+                .and_then(|c| c.parent())
+                .and_then(|b| self.world.bodies.get(b))
+                .is_some_and(|b| b.is_dynamic())
+        };
+        self.world
+            .contact_pairs()
+            .filter(|p| (pusher(p.collider1) && dynamic(p.collider2)) || (pusher(p.collider2) && dynamic(p.collider1)))
+            .map(|p| p.total_impulse_magnitude())
+            .sum()
+    }
+
+    /// The largest contact force the robot has exerted [N] (at most `max_contact_force`).
+    pub fn peak_contact_force(&self) -> f64 {
+        self.peak_contact_force
+    }
+
+    /// Plant steps in which the robot stalled at a contact (its force limit).
+    pub fn stalled_steps(&self) -> u64 {
+        self.stalled_steps
     }
 
     /// A random draw for scripted perturbations, from the plant's seeded generator.
