@@ -34,7 +34,8 @@ use crate::program::{ArrayPair, Program};
 /// wall-time budget of one cycle [s]; the other settings are those of the runtime's
 /// `Settings` by name: `feasibility_tol`, `stall_cycles`, `stall_factor`, `passage_samples`,
 /// `max_warnings`, `first_cycle_iterations`, `waypoint_max_iterations`,
-/// `short_path_max_iterations`. Raises `ValueError` for an invalid setting or program,
+/// `short_path_max_iterations`, and the phase rules `stuck_factor`, `stuck_min` [s],
+/// `infeasible_patience` [s], `hold_after` [s], `max_attempts`. Raises `ValueError` for an invalid setting or program,
 /// `TypeError` for an unknown keyword.
 #[pyclass(module = "secmpc")]
 #[derive(Debug)]
@@ -52,7 +53,7 @@ pub struct Controller {
 }
 
 /// The settings a `Controller` accepts as keyword arguments, besides `cycle_budget`.
-const SETTINGS: [&str; 8] = [
+const SETTINGS: [&str; 13] = [
     "feasibility_tol",
     "stall_cycles",
     "stall_factor",
@@ -61,6 +62,11 @@ const SETTINGS: [&str; 8] = [
     "first_cycle_iterations",
     "waypoint_max_iterations",
     "short_path_max_iterations",
+    "stuck_factor",
+    "stuck_min",
+    "infeasible_patience",
+    "hold_after",
+    "max_attempts",
 ];
 
 /// The runtime settings with `cycle_budget` [s] and the keyword overrides applied.
@@ -85,6 +91,11 @@ fn settings(cycle_budget: Option<f64>, overrides: Option<&Bound<'_, PyDict>>) ->
             "first_cycle_iterations" => s.first_cycle_iterations = value.extract()?,
             "waypoint_max_iterations" => s.waypoint_nlp.max_iterations = value.extract()?,
             "short_path_max_iterations" => s.short_path_nlp.max_iterations = value.extract()?,
+            "stuck_factor" => s.phase_rules.stuck_factor = value.extract()?,
+            "stuck_min" => s.phase_rules.stuck_min = value.extract()?,
+            "infeasible_patience" => s.phase_rules.infeasible_patience = value.extract()?,
+            "hold_after" => s.phase_rules.hold_after = value.extract()?,
+            "max_attempts" => s.phase_rules.max_attempts = value.extract()?,
             _ => {
                 return Err(PyTypeError::new_err(format!(
                     "Controller() got an unexpected keyword argument `{name}` (settings: cycle_budget, {})",
@@ -258,6 +269,7 @@ impl Controller {
             done: cmd.done,
             time_to_go: cmd.time_to_go,
             holding: cmd.holding,
+            gave_up: cmd.gave_up.map(|c| c.describe(&this.program, cmd.phase)),
             stats: cmd.stats,
             events: cmd.events.clone(),
             warnings: cmd.warnings.clone(),
@@ -283,7 +295,7 @@ impl Controller {
 
 /// What one cycle commands: the phase, the events to execute, the short path to follow.
 ///
-/// `done`, `phase`, `phase_index`, `time`, `time_to_go`, `holding`, `events`, `warnings` and
+/// `done`, `phase`, `phase_index`, `time`, `time_to_go`, `holding`, `gave_up`, `events`, `warnings` and
 /// `stats` are values. `path` and `sample` read the controller's latest short path: after
 /// the controller's next cycle they raise `RuntimeError`.
 #[pyclass(frozen, module = "secmpc")]
@@ -298,6 +310,8 @@ pub struct Command {
     done: bool,
     time_to_go: f64,
     holding: bool,
+    /// Why the controller gave up on the phase (and holds), if it did.
+    gave_up: Option<String>,
     stats: CycleStats,
     events: Vec<EmittedEvent>,
     warnings: Vec<Warning>,
@@ -377,6 +391,13 @@ impl Command {
     #[getter]
     fn holding(&self) -> bool {
         self.holding
+    }
+
+    /// Why the controller gave up on the current phase and holds — stuck, and backtracking
+    /// did not help (e.g. a target out of reach) — or `None`.
+    #[getter]
+    fn gave_up(&self) -> Option<&str> {
+        self.gave_up.as_deref()
     }
 
     /// Events of the phases completed this cycle, in order: `[(name, [frame names])]`, e.g.

@@ -33,3 +33,21 @@ def test_the_plan_shrinks_as_the_robot_follows_it(reach, tracker):
     second = robot.step(0.1).time_to_go
     assert first > 1.0
     assert abs((first - second) - 0.1) < 0.05, (first, second)
+
+
+def test_a_target_out_of_reach_is_given_up_and_named(reach, tracker):
+    """The last target moved 2 m away: the near phases run, then the controller holds and
+    says why (``cmd.gave_up``); the phase rules are keyword settings."""
+    robot = tracker(reach, infeasible_patience=0.5, max_attempts=1)
+    pos, quat = robot.objects["t4"]
+    robot.objects["t4"] = (pos + np.array([2.0, 0.0, 0.0]), quat)
+    reached, cmd = set(), None
+    while robot.time < 20.0:
+        cmd = robot.step(0.05)
+        reached.add(cmd.phase)
+        if cmd.gave_up is not None:
+            break
+    assert cmd is not None and cmd.gave_up is not None, f"never gave up; phase {cmd.phase}"
+    assert "feasible" in cmd.gave_up
+    assert cmd.phase == "reach#4.reach" and cmd.holding
+    assert reached == set(reach.phases)

@@ -85,7 +85,8 @@ class Controller:
     ``cycle_budget``: optional wall-time budget of one cycle [s]. Other settings by name:
     ``feasibility_tol``, ``stall_cycles``, ``stall_factor``, ``passage_samples``,
     ``max_warnings``, ``first_cycle_iterations``, ``waypoint_max_iterations``,
-    ``short_path_max_iterations``. ``ValueError`` for an invalid setting or program,
+    ``short_path_max_iterations``, and the phase rules ``stuck_factor``, ``stuck_min``,
+    ``infeasible_patience``, ``hold_after``, ``max_attempts``. ``ValueError`` for an invalid setting or program,
     ``TypeError`` for an unknown keyword."""
 
     def __new__(cls, program: Program, cycle_budget: Optional[float] = None, **settings: float) -> Controller: ...
@@ -133,6 +134,10 @@ class Command:
     @property
     def holding(self) -> bool:
         """No usable plan: finishing the last short path, then holding."""
+    @property
+    def gave_up(self) -> Optional[str]:
+        """Why the controller gave up on the current phase and holds (stuck, and backtracking
+        did not help, e.g. a target out of reach), or ``None``."""
     @property
     def events(self) -> List[Tuple[str, List[str]]]:
         """Events of the phases completed this cycle: ``[(name, [frame names])]``, e.g.
