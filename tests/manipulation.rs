@@ -1,4 +1,4 @@
-//! Multi-step manipulation: objects placed and then built upon.
+//! Multi-step manipulation: objects placed and then built upon, several objects rearranged.
 
 use secmpc::sim::sim::{RunConfig, run};
 
@@ -41,21 +41,25 @@ fn a_placed_box_is_built_upon_a_three_box_stack() {
 }
 
 #[test]
-fn a_placed_box_is_grasped_again_and_carried_on() {
-    // Attached, released, attached again, released: blue goes onto green, then onto red.
-    let text = STACK
-        .replace("grasp(gripper: panda.tcp, object: red)", "grasp(gripper: panda.tcp, object: blue)")
-        .replace("object: red, onto: blue", "object: blue, onto: red");
-    let program = secmpc::compile_text("regrasp.seq", &text).unwrap_or_else(|e| panic!("{e}"));
-    let mut last = None;
-    let s = run(&program, &RunConfig { duration: 90.0, ..RunConfig::default() }, |r| {
-        last = Some(r.plant.object_poses().to_vec());
-    })
-    .unwrap_or_else(|e| panic!("{e}"));
-    assert!(s.success, "{s:?}");
-    assert_eq!(s.events, ["close", "open", "close", "open"]);
-    let poses = last.expect("cycles ran");
-    let [red, blue] = [0, 1].map(|o| poses[o].translation);
-    assert!((blue[2] - 0.075).abs() < 0.01, "blue at {blue:?}");
-    assert!(((blue[0] - red[0]).powi(2) + (blue[1] - red[1]).powi(2)).sqrt() < 0.02, "blue {blue:?} red {red:?}");
+fn four_boxes_are_rearranged_onto_thin_pads_that_stay_on_the_table() {
+    // Issue 17, case 3: each box onto its own 2 cm pad. The robot pushes with a bounded force,
+    // so no pad is pressed through the table and nothing is followed below it.
+    let program = secmpc::compile_file("examples/rearrange.seq").unwrap_or_else(|e| panic!("{e}"));
+    for seed in [0, 1] {
+        let mut lowest = f64::INFINITY;
+        let mut last = None;
+        let s = run(&program, &RunConfig { seed, duration: 120.0, ..RunConfig::default() }, |r| {
+            lowest = r.plant.object_poses().iter().map(|p| p.translation[2]).fold(lowest, f64::min);
+            last = Some(r.plant.object_poses().to_vec());
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(s.success, "seed {seed}: {s:?}");
+        assert!(lowest > 0.005, "seed {seed}: an object went down to z = {lowest:.3}");
+        let poses = last.expect("cycles ran");
+        for (name, pad) in [("a", "pad_a"), ("b", "pad_b"), ("c", "pad_c"), ("d", "pad_d")] {
+            let [o, p] = [name, pad].map(|n| poses[program.object_index(n).expect(n)].translation);
+            let off = ((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2)).sqrt();
+            assert!(off < 0.03 && (o[2] - 0.045).abs() < 0.01, "seed {seed}: {name} at {o:?} over {pad} at {p:?}");
+        }
+    }
 }

@@ -103,3 +103,31 @@ fn a_far_phase_out_of_reach_does_not_freeze_the_near_ones_and_the_controller_giv
     assert!(reached[3] < 12.0, "the near phases took until {:.1} s", reached[3]);
     assert!(gave_up.is_some(), "the controller never gave up: {s:?}");
 }
+
+#[test]
+fn a_force_limited_robot_does_not_shove_a_heavy_box() {
+    // push.seq with red 40× denser (≈ 4 kg: 16 N of friction) is pushed; 400× (≈ 43 kg,
+    // 170 N) is more than the 50 N the robot can push with: it stalls at the contact, and
+    // red stays where it is. With an arm of unlimited force, the same box is shoved along.
+    let program = secmpc::compile_file("examples/push.seq").unwrap_or_else(|e| panic!("{e}"));
+    let red = program.object_index("red").expect("red");
+    let start = program.objects[red].initial_pose.translation;
+    let moved = |density: f64, force: f64| {
+        let mut config = RunConfig { duration: 12.0, ..RunConfig::default() };
+        config.plant.density = density;
+        config.plant.max_contact_force = force;
+        let mut sim = Simulation::new(&program, config).unwrap_or_else(|e| panic!("{e}"));
+        while sim.step().unwrap_or_else(|e| panic!("{e}")).is_some() {}
+        let p = sim.plant().object_poses()[red].translation;
+        let d = ((p[0] - start[0]).powi(2) + (p[1] - start[1]).powi(2)).sqrt();
+        (d, sim.plant().peak_contact_force(), sim.plant().stalled_steps(), sim.summary())
+    };
+    let (light, ..) = moved(20_000.0, 50.0);
+    assert!(light > 0.05, "a 4 kg box is pushed: moved {light:.3} m");
+    let (heavy, peak, stalled, summary) = moved(200_000.0, 50.0);
+    assert!(heavy < 0.01, "a 43 kg box stays: moved {heavy:.3} m ({summary:?})");
+    assert!(stalled > 0 && peak <= 50.0, "stalled {stalled} steps, peak {peak:.1} N");
+    assert!(!summary.success);
+    let (unlimited, ..) = moved(200_000.0, 1e9);
+    assert!(unlimited > 0.05, "an arm of unlimited force shoves it: moved {unlimited:.3} m");
+}

@@ -68,7 +68,7 @@ pub struct PlantConfig {
     /// on the objects it touches (a Panda delivers about 30–50 N at the hand). A plant step
     /// that would push harder is not taken: the robot stalls at the contact, as a
     /// force-limited arm does, so a heavy box is not shoved along and a thin one is not
-    /// pressed through the table. Default 30 (a large value gives an arm of unlimited force).
+    /// pressed through the table. Default 50 (a large value gives an arm of unlimited force).
     pub max_contact_force: f64,
 }
 
@@ -90,7 +90,7 @@ impl Default for PlantConfig {
             passive_mass_factor: 100.0,
             grasp_radius: 0.06,
             support_tolerance: 0.005,
-            max_contact_force: 30.0,
+            max_contact_force: 50.0,
         }
     }
 }
@@ -157,6 +157,9 @@ enum Body {
     Marker(Option<RigidBodyHandle>),
 }
 
+/// The time over which the robot's contact force is averaged for its force limit [s].
+const CONTACT_FORCE_WINDOW: f64 = 0.02;
+
 /// A scripted random walk of an object.
 #[derive(Debug, Clone, Copy)]
 struct Walk {
@@ -198,9 +201,12 @@ pub struct Plant {
     qd_ref: Vec<f64>,
     /// The joints before the current step (restored when the step would push too hard).
     q_before: Vec<f64>,
-    /// The largest contact force the robot exerted so far [N], and the steps it stalled.
+    /// The robot's sustained contact force [N], the largest so far, and the steps it stalled.
+    contact_force: f64,
     peak_contact_force: f64,
     stalled_steps: u64,
+    /// The objects the robot touched in the last step (a reused buffer).
+    touched: Vec<usize>,
 }
 
 /// A plant that cannot be built.
@@ -409,8 +415,10 @@ impl Plant {
             q_ref: q.clone(),
             qd_ref: vec![0.0; n],
             q_before: vec![0.0; n],
+            contact_force: 0.0,
             peak_contact_force: 0.0,
             stalled_steps: 0,
+            touched: Vec::new(),
             q,
             robot_bodies,
             poses: program.objects.iter().map(|o| o.initial_pose).collect(),
@@ -659,14 +667,34 @@ impl Plant {
         }
         self.world.step();
         // The force limit: a step in which the robot pushed harder than it can is undone (the
-        // objects moved by one step of it at most); the robot stalls at the contact.
-        let force = self.robot_contact_impulse() / dt;
-        self.peak_contact_force = self.peak_contact_force.max(force.min(self.config.max_contact_force));
-        if force > self.config.max_contact_force {
-            self.q.copy_from_slice(&self.q_before);
+        // objects moved by one step of it at most) and reversed; the robot stalls at the
+        // contact.
+        let mut touched = std::mem::take(&mut self.touched);
+        // The sustained force: low-passed over CONTACT_FORCE_WINDOW, so the impulse of an
+        // impact (a kinematic link meeting a box at speed) does not count as a push.
+        let force = self.robot_contact_impulse(&mut touched) / dt;
+        self.contact_force += (dt / CONTACT_FORCE_WINDOW).min(1.0) * (force - self.contact_force);
+        self.peak_contact_force = self.peak_contact_force.max(self.contact_force.min(self.config.max_contact_force));
+        if self.contact_force > self.config.max_contact_force {
+            // It yields: back by the step it tried (so a jammed contact eases instead of
+            // locking the arm), at rest; what it pushed is put back where it was.
+            for (q, before) in self.q.iter_mut().zip(&self.q_before) {
+                *q = before - (*q - before);
+            }
             self.qdot.fill(0.0);
+            for &o in &touched {
+                if let Body::Dynamic(h) = self.objects[o]
+                    && let Some(b) = self.world.bodies.get_mut(h)
+                {
+                    let (t, r) = pose_parts(&self.poses[o]);
+                    b.set_position(to_pose(&t, &r), true);
+                    b.set_linvel(rapier3d_f64::math::Vector::ZERO, true);
+                    b.set_angvel(rapier3d_f64::math::Vector::ZERO, true);
+                }
+            }
             self.stalled_steps += 1;
         }
+        self.touched = touched;
         for (o, body) in self.objects.iter().enumerate() {
             if let Body::Dynamic(h) = body
                 && !self.removed[o]
@@ -681,29 +709,41 @@ impl Plant {
     }
 
     /// The contact impulse of the last step between what the robot moves (its link bodies and
-    /// the objects it holds) and the dynamic objects it touches [N·s].
-    fn robot_contact_impulse(&self) -> f64 {
+    /// the objects it holds) and the dynamic objects it touches [N·s]; the objects it touches
+    /// are listed in `touched`.
+    fn robot_contact_impulse(&self, touched: &mut Vec<usize>) -> f64 {
+        touched.clear();
         let colliders = &self.world.colliders;
+        let body_of = |c| colliders.get(c).and_then(|c: &rapier3d_f64::prelude::Collider| c.parent());
         let pusher = |c| {
-            let Some(body) = colliders.get(c).and_then(|c| c.parent()) else { return false };
+            let Some(body) = body_of(c) else { return false };
             self.robot_bodies.iter().any(|&(_, h)| h == body)
                 || self.grasped.iter().any(|g| matches!(self.objects[g.0], Body::Dynamic(h) if h == body))
         };
-        let dynamic = |c| {
-            colliders
-                .get(c)
-                .and_then(|c| c.parent())
-                .and_then(|b| self.world.bodies.get(b))
-                .is_some_and(|b| b.is_dynamic())
+        let dynamic_object = |c| {
+            let body = body_of(c)?;
+            self.world.bodies.get(body).filter(|b| b.is_dynamic())?;
+            self.objects.iter().position(|o| matches!(o, Body::Dynamic(h) if *h == body))
         };
-        self.world
-            .contact_pairs()
-            .filter(|p| (pusher(p.collider1) && dynamic(p.collider2)) || (pusher(p.collider2) && dynamic(p.collider1)))
-            .map(|p| p.total_impulse_magnitude())
-            .sum()
+        let mut impulse = 0.0;
+        for p in self.world.contact_pairs() {
+            let other = if pusher(p.collider1) {
+                dynamic_object(p.collider2)
+            } else if pusher(p.collider2) {
+                dynamic_object(p.collider1)
+            } else {
+                None
+            };
+            if let Some(o) = other {
+                impulse += p.total_impulse_magnitude();
+                touched.push(o);
+            }
+        }
+        impulse
     }
 
-    /// The largest contact force the robot has exerted [N] (at most `max_contact_force`).
+    /// The largest sustained contact force the robot has exerted [N] (averaged over 20 ms; at
+    /// most `max_contact_force`).
     pub fn peak_contact_force(&self) -> f64 {
         self.peak_contact_force
     }
