@@ -612,6 +612,7 @@ impl<'a> Checker<'a> {
                 ClauseKind::Shape(_) => "shape",
                 ClauseKind::Home(_) => "home",
                 ClauseKind::Limits(..) => "limits",
+                ClauseKind::MaxAcceleration(_) => "max_acceleration",
             };
             if !allowed.contains(&name) {
                 self.diags.push(Diagnostic::error(

@@ -1,4 +1,5 @@
-//! Robot declarations: `robot NAME = MODEL(...) [at ...] [home (...)] [limits [lo, hi]]`.
+//! Robot declarations: `robot NAME = MODEL(...) [at ...] [home (...)] [limits [lo, hi]]
+//! [max_acceleration (...)]`.
 //!
 //! Every model is first a [`LinkTree`] — links in tree order with the joint that moves each —
 //! whether it comes from a URDF file ([`crate::urdf::parse_urdf`]) or is built in
@@ -54,6 +55,8 @@ pub struct TreeJoint {
     pub upper: f64,
     /// Speed limit [rad/s or m/s]; infinite when not given.
     pub max_velocity: f64,
+    /// Acceleration limit [rad/s² or m/s²]; infinite when not given.
+    pub max_acceleration: f64,
     /// `Some`: the joint follows another and is no configuration coordinate.
     pub mimic: Option<TreeMimic>,
 }
@@ -78,13 +81,19 @@ pub enum Builtin {
     Quadrotor,
 }
 
+/// The quadrotor's acceleration limit [m/s²]: the norm of the acceleration the built-in
+/// plant's vehicle can produce (`PlantConfig::drone_max_accel`). The plan limits each axis to
+/// `8/√3 ≈ 4.62` m/s², so that the box of per-axis limits lies inside that ball.
+pub const QUADROTOR_MAX_ACCELERATION: f64 = 8.0;
+
 /// The link tree of a built-in robot: `base`, then one stage per axis (`x_stage`,
 /// `y_stage`, …), the last one named `body` and carrying the shape. Joints are named `x`,
-/// `y`, `z` and share the position limits `[lo, hi]` [m].
+/// `y`, `z` and share the position limits `[lo, hi]` [m]; the quadrotor's have the
+/// acceleration limit [`QUADROTOR_MAX_ACCELERATION`]` / √3`, a point's none.
 pub fn builtin(model: Builtin, (lo, hi): (f64, f64)) -> LinkTree {
-    let dim = match model {
-        Builtin::Point { dim } => dim as usize,
-        Builtin::Quadrotor => 3,
+    let (dim, max_acceleration) = match model {
+        Builtin::Point { dim } => (dim as usize, f64::INFINITY),
+        Builtin::Quadrotor => (3, QUADROTOR_MAX_ACCELERATION / 3.0_f64.sqrt()),
     };
     let mut links =
         vec![Link { name: "base".into(), parent: None, origin: Pose::IDENTITY, joint: None, shapes: Vec::new() }];
@@ -107,6 +116,7 @@ pub fn builtin(model: Builtin, (lo, hi): (f64, f64)) -> LinkTree {
                 lower: lo,
                 upper: hi,
                 max_velocity: f64::INFINITY,
+                max_acceleration,
                 mimic: None,
             }),
             shapes: if last { vec![Shape { geometry, origin: Pose::IDENTITY }] } else { Vec::new() },
@@ -125,7 +135,8 @@ impl<'a> Checker<'a> {
         let mut base = Pose::IDENTITY;
         let mut home: Option<(Vec<f64>, Span)> = None;
         let mut limits: Option<(f64, f64)> = None;
-        for c in self.unique_clauses(&r.clauses, &["at", "home", "limits"], "a robot") {
+        let mut max_acceleration: Option<(Vec<f64>, Span)> = None;
+        for c in self.unique_clauses(&r.clauses, &["at", "home", "limits", "max_acceleration"], "a robot") {
             match &c.kind {
                 ClauseKind::At { position, rotation } => base = self.placement(position, rotation.as_ref())?,
                 ClauseKind::Home(values) => {
@@ -134,6 +145,23 @@ impl<'a> Checker<'a> {
                         v.push(self.number(e, "a home joint position", false)?);
                     }
                     home = Some((v, c.span));
+                }
+                ClauseKind::MaxAcceleration(values) => {
+                    let mut v = Vec::new();
+                    for e in values {
+                        let a = self.number(e, "an acceleration limit", false)?;
+                        if !(a > 0.0) {
+                            self.diags.push(Diagnostic::error(
+                                "invalid-value",
+                                format!("an acceleration limit must be > 0, got {a}"),
+                                e.span,
+                                "not a positive limit",
+                            ));
+                            return None;
+                        }
+                        v.push(a);
+                    }
+                    max_acceleration = Some((v, c.span));
                 }
                 ClauseKind::Limits(lo, hi) => {
                     let (l, h) = (self.number(lo, "a joint limit", false)?, self.number(hi, "a joint limit", false)?);
@@ -157,6 +185,9 @@ impl<'a> Checker<'a> {
         let links = self.add_link_tree(&tree, &r.name.name, base, r.name.span);
         let joints: Vec<usize> = (first_joint..self.out.scene.joints.len()).collect();
         self.set_home(&joints, home, r);
+        if let Some((values, span)) = max_acceleration {
+            self.set_max_acceleration(&joints, &values, span, r);
+        }
         let base_frame = links.first().map_or(0, |(_, f)| *f);
         let name = r.name.name.clone();
         self.out.scene.robots.push(RobotIr { name, model, base_frame, joints, links, span: r.name.span });
@@ -315,6 +346,7 @@ impl<'a> Checker<'a> {
                     lower: j.lower,
                     upper: j.upper,
                     max_velocity: j.max_velocity,
+                    max_acceleration: j.max_acceleration,
                     home: 0.0,
                     frame: 0,
                 });
@@ -354,6 +386,38 @@ impl<'a> Checker<'a> {
         links
     }
 
+    /// Acceleration limits from `max_acceleration (...)` [rad/s² or m/s²]: one value for every
+    /// joint, or one per joint in order (replacing the description's).
+    fn set_max_acceleration(&mut self, joints: &[usize], values: &[f64], span: Span, r: &ast::Robot) {
+        if values.len() != 1 && values.len() != joints.len() {
+            let d = Diagnostic::error(
+                "wrong-arity",
+                format!(
+                    "`{}` has {} joints but `max_acceleration` gives {} values",
+                    r.name.name,
+                    joints.len(),
+                    values.len()
+                ),
+                span,
+                format!("expected 1 or {} values", joints.len()),
+            )
+            .with_help(self.joint_order(joints));
+            self.diags.push(d);
+            return;
+        }
+        for (k, &j) in joints.iter().enumerate() {
+            self.out.scene.joints[j].max_acceleration = values[k.min(values.len() - 1)];
+        }
+    }
+
+    /// "joints in order: a, b, …", the help of a clause with one value per joint.
+    fn joint_order(&self, joints: &[usize]) -> String {
+        format!(
+            "joints in order: {}",
+            joints.iter().map(|&j| member_path(&self.out.scene.joints[j].name)).collect::<Vec<_>>().join(", ")
+        )
+    }
+
     /// Home positions: given (checked against count and limits), or 0 clamped into the limits.
     fn set_home(&mut self, joints: &[usize], home: Option<(Vec<f64>, Span)>, r: &ast::Robot) {
         match home {
@@ -371,14 +435,7 @@ impl<'a> Checker<'a> {
                             span,
                             format!("expected {} values", joints.len()),
                         )
-                        .with_help(format!(
-                            "joints in order: {}",
-                            joints
-                                .iter()
-                                .map(|&j| member_path(&self.out.scene.joints[j].name))
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        )),
+                        .with_help(self.joint_order(joints)),
                     );
                     return;
                 }

@@ -168,7 +168,7 @@ fn resolve_mimics(links: &mut [Link], xml_of_link: &[Option<&JointXml>]) -> Resu
     for (l, m) in resolved {
         let Some(j) = links[l].joint.as_mut() else { continue };
         j.mimic = Some(m);
-        let (lo, hi, v) = (j.lower, j.upper, j.max_velocity);
+        let (lo, hi, v, acc) = (j.lower, j.upper, j.max_velocity, j.max_acceleration);
         let name = j.name.clone();
         let Some(d) = links[m.driver_link].joint.as_mut() else { continue };
         if m.multiplier == 0.0 {
@@ -182,6 +182,7 @@ fn resolve_mimics(links: &mut [Link], xml_of_link: &[Option<&JointXml>]) -> Resu
         d.lower = d.lower.max(a);
         d.upper = d.upper.min(b);
         d.max_velocity = d.max_velocity.min(v / m.multiplier.abs());
+        d.max_acceleration = d.max_acceleration.min(acc / m.multiplier.abs());
         if !(d.lower <= d.upper) {
             return Err(format!("the limits of mimic joint `{name}` leave its driver `{}` no range", d.name));
         }
@@ -258,7 +259,22 @@ fn read_joint(j: Node<'_, '_>, link_index: &HashMap<&str, usize>, line: u32) -> 
             }
             let velocity = limit.map_or(Ok(0.0), |l| number_attr(l, "velocity", 0.0)).map_err(err)?;
             let max_velocity = if velocity > 0.0 { velocity } else { f64::INFINITY };
-            Some(TreeJoint { name: name.to_string(), kind, axis, lower, upper, max_velocity, mimic: None })
+            // `acceleration` is secmpc's extension of `<limit>` (other readers ignore it).
+            let acceleration = limit.map_or(Ok(0.0), |l| number_attr(l, "acceleration", 0.0)).map_err(err)?;
+            if acceleration < 0.0 {
+                return Err(err(format!("<limit acceleration> must be > 0, got {acceleration}")));
+            }
+            let max_acceleration = if acceleration > 0.0 { acceleration } else { f64::INFINITY };
+            Some(TreeJoint {
+                name: name.to_string(),
+                kind,
+                axis,
+                lower,
+                upper,
+                max_velocity,
+                max_acceleration,
+                mimic: None,
+            })
         }
     };
     Ok(JointXml { name: name.to_string(), line, parent, child, origin, joint, mimic })

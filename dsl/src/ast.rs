@@ -164,6 +164,8 @@ pub enum ClauseKind {
     Home(Vec<Expr>),
     /// `limits [lo, hi]`
     Limits(Expr, Expr),
+    /// `max_acceleration (a1, a2, ...)` or `max_acceleration (a)` for every joint
+    MaxAcceleration(Vec<Expr>),
 }
 
 /// `macro push(tool: frame, standoff = 0.03) { ... }`.

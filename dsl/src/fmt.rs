@@ -376,6 +376,10 @@ fn clauses(cs: &[Clause]) -> String {
                 let items: Vec<String> = v.iter().map(expr).collect();
                 s.push_str(&format!("home ({})", items.join(", ")));
             }
+            ClauseKind::MaxAcceleration(v) => {
+                let items: Vec<String> = v.iter().map(expr).collect();
+                s.push_str(&format!("max_acceleration ({})", items.join(", ")));
+            }
             ClauseKind::Limits(lo, hi) => s.push_str(&format!("limits [{}, {}]", expr(lo), expr(hi))),
         }
     }

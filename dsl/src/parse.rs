@@ -258,9 +258,40 @@ fn syntax_hint(expected: &[&str], text: &str, pos: usize) -> Option<String> {
 
 /// Words reserved by the grammar (kept in sync with `keyword` in grammar.pest; a test checks).
 pub const KEYWORDS: &[&str] = &[
-    "import", "options", "robot", "frame", "macro", "skeleton", "scenario", "dof", "let", "phase", "waypoint",
-    "running", "minimize", "mode", "attached", "slides", "released", "emit", "restart", "repeat", "at", "on", "to",
-    "in", "shape", "home", "limits", "scale", "tol", "weight", "when", "enter", "after",
+    "import",
+    "options",
+    "robot",
+    "frame",
+    "macro",
+    "skeleton",
+    "scenario",
+    "dof",
+    "let",
+    "phase",
+    "waypoint",
+    "running",
+    "minimize",
+    "mode",
+    "attached",
+    "slides",
+    "released",
+    "emit",
+    "restart",
+    "repeat",
+    "at",
+    "on",
+    "to",
+    "in",
+    "shape",
+    "home",
+    "limits",
+    "max_acceleration",
+    "scale",
+    "tol",
+    "weight",
+    "when",
+    "enter",
+    "after",
 ];
 
 /// What the user wrote at `pos`: a quoted word or character, or "end of file".
@@ -331,6 +362,7 @@ fn describe(rule: Rule) -> Option<&'static str> {
         Rule::shape_clause | Rule::kw_shape => "`shape`",
         Rule::home_clause | Rule::kw_home => "`home`",
         Rule::limits_clause | Rule::kw_limits => "`limits`",
+        Rule::max_acceleration_clause | Rule::kw_max_acceleration => "`max_acceleration`",
         Rule::constraint_opt | Rule::kw_scale => "`scale`",
         Rule::kw_tol => "`tol`",
         Rule::kw_weight => "`weight`",
@@ -402,6 +434,7 @@ fn is_token(rule: Rule) -> bool {
             | Rule::kw_shape
             | Rule::kw_home
             | Rule::kw_limits
+            | Rule::kw_max_acceleration
             | Rule::kw_scale
             | Rule::kw_tol
             | Rule::kw_weight
@@ -524,6 +557,7 @@ impl Builder {
             }
             Rule::shape_clause => ClauseKind::Shape(self.call(first(pair))),
             Rule::home_clause => ClauseKind::Home(kids(pair).map(|e| self.expr(e)).collect()),
+            Rule::max_acceleration_clause => ClauseKind::MaxAcceleration(kids(pair).map(|e| self.expr(e)).collect()),
             Rule::limits_clause => {
                 let mut it = kids(pair);
                 let lo = self.expr(next(&mut it));

@@ -145,6 +145,10 @@ pub struct Joint {
     /// Speed limit [rad/s or m/s]; infinite if unknown.
     #[serde(with = "ext_f64")]
     pub max_velocity: f64,
+    /// Acceleration limit `|q̈| ≤ max_acceleration` [rad/s² or m/s²]; infinite if unknown
+    /// (and in files written before the field existed, which still load).
+    #[serde(with = "ext_f64", default = "unlimited", skip_serializing_if = "is_unlimited")]
+    pub max_acceleration: f64,
     /// Home position, the target of the home pull in the waypoint problem.
     pub home: f64,
     /// The frame this joint moves.
@@ -803,6 +807,16 @@ pub enum Op {
     PoseDiff,
 }
 
+/// The default of a limit a file does not give: none (`+∞`).
+fn unlimited() -> f64 {
+    f64::INFINITY
+}
+
+/// Whether a limit is none (not written, so files without limits read as before).
+fn is_unlimited(v: &f64) -> bool {
+    *v == f64::INFINITY
+}
+
 /// Serde for an f64 that may be infinite: JSON numbers, or the strings `"inf"` / `"-inf"`.
 mod ext_f64 {
     use serde::{Deserialize, Deserializer, Serializer};
@@ -950,6 +964,14 @@ impl Program {
         self.objects.iter().position(|o| o.name == name)
     }
 
+    /// One limit of every joint in configuration order (`limit` reads it, e.g.
+    /// `|j| j.max_velocity`; `+∞` where a joint has none), or `None` if no joint has one.
+    #[must_use]
+    pub fn joint_limit(&self, limit: impl Fn(&Joint) -> f64) -> Option<Vec<f64>> {
+        let values: Vec<f64> = self.joints.iter().map(limit).collect();
+        values.iter().any(|v| v.is_finite()).then_some(values)
+    }
+
     /// Checks every index and every graph, so the runtime can trust the program.
     ///
     /// # Errors
@@ -987,7 +1009,12 @@ impl Program {
             if j.frame >= nf || self.scene.frames[j.frame].joint != Some(i) {
                 return bad(format!("joint `{}` does not match its frame", j.name));
             }
-            if (norm - 1.0).abs() > 1e-9 || !(j.lower <= j.upper) || j.home.is_nan() || !(j.max_velocity > 0.0) {
+            if (norm - 1.0).abs() > 1e-9
+                || !(j.lower <= j.upper)
+                || j.home.is_nan()
+                || !(j.max_velocity > 0.0)
+                || !(j.max_acceleration > 0.0)
+            {
                 return bad(format!("joint `{}` has an invalid axis, limits or home", j.name));
             }
         }

@@ -2,7 +2,8 @@
 //! contact and friction (rapier), grasping, sensing noise, and the scripted perturbations.
 //!
 //! *Robot.* Every joint follows the commanded reference with a PD law at `dt` (1 kHz):
-//! `q̈ = k_p (q_ref(t − d) − q) + k_d (q̇_ref(t − d) − q̇)`, integrated semi-implicitly, with
+//! `q̈ = sat(k_p (q_ref(t − d) − q) + k_d (q̇_ref(t − d) − q̇))`, saturated at the joint's
+//! acceleration limit as a drive's current limit would, integrated semi-implicitly, with
 //! speed and position limits, an optional command delay d and joint-acceleration noise. A
 //! quadrotor is a point mass: the same PD law with its acceleration norm limited, minus drag.
 //!
@@ -169,6 +170,8 @@ pub struct Plant {
     lower: Vec<f64>,
     upper: Vec<f64>,
     vmax: Vec<f64>,
+    /// Acceleration limits [rad/s² or m/s²] (`+∞`: none).
+    amax: Vec<f64>,
     /// Kinematic bodies of robot frames: (frame, body).
     robot_bodies: Vec<(usize, RigidBodyHandle)>,
     objects: Vec<Body>,
@@ -386,6 +389,7 @@ impl Plant {
             lower: program.joints.iter().map(|j| j.lower).collect(),
             upper: program.joints.iter().map(|j| j.upper).collect(),
             vmax: program.joints.iter().map(|j| j.max_velocity).collect(),
+            amax: program.joints.iter().map(|j| j.max_acceleration).collect(),
             qdot: vec![0.0; n],
             q_ref: q.clone(),
             qd_ref: vec![0.0; n],
@@ -592,7 +596,8 @@ impl Plant {
             let (kp, kd) = (w * w, 2.0 * w);
             for j in 0..self.n {
                 let disturbance = noise.as_ref().map_or(0.0, |d| d.sample(&mut self.rng));
-                let a = kp * (self.q_ref[j] - self.q[j]) + kd * (self.qd_ref[j] - self.qdot[j]) + disturbance;
+                let drive = kp * (self.q_ref[j] - self.q[j]) + kd * (self.qd_ref[j] - self.qdot[j]);
+                let a = drive.clamp(-self.amax[j], self.amax[j]) + disturbance;
                 self.qdot[j] = (self.qdot[j] + a * dt).clamp(-self.vmax[j], self.vmax[j]);
                 self.q[j] += self.qdot[j] * dt;
                 if self.q[j] < self.lower[j] || self.q[j] > self.upper[j] {

@@ -9,9 +9,10 @@
 //! are done and the final waypoint constraints hold on the plant's *true* state (for a
 //! repeating skeleton: after the requested number of laps).
 
-use secmpc_runtime::controller::{Command, Controller, Observation, Settings, Warning};
+use secmpc_runtime::controller::{Command, Controller, Observation, Settings, ShortPath, Warning};
 use secmpc_runtime::eval::{Evaluator, Kind, State};
-use secmpc_runtime::program::{Action, Pose, Program, ScenarioEvent, Trigger};
+use secmpc_runtime::program::{Action, Joint, Pose, Program, ScenarioEvent, Trigger};
+use secmpc_runtime::spline::hermite;
 
 use crate::plant::{Plant, PlantConfig, PlantError};
 
@@ -87,11 +88,60 @@ pub struct Summary {
     pub cycle_us: CycleTimes,
 }
 
-/// The largest `|q̇_j| / limit_j` of the commanded short paths over a run (joints with a
-/// finite speed limit; ≤ 1: within the limits).
+/// The commanded short paths against the joints' limits over a run (≤ 1: within the limits;
+/// joints without a limit do not count).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct JointLimitRatio {
+    /// The largest `|q̇_j| / max_velocity_j`.
     pub velocity: f64,
+    /// The largest `|q̈_j| / max_acceleration_j`.
+    pub acceleration: f64,
+}
+
+impl JointLimitRatio {
+    /// The ratios of one short path as the plant follows it: a cubic Hermite piece between
+    /// consecutive knots (`ShortPath::sample`). On a piece of length `h` the acceleration is
+    /// linear, so its largest magnitude is at an end (`s = 0` or `h`); the velocity is
+    /// quadratic, `q̇(s) = v_0 + a_0 s + ½ j s²` with `j = (a_h − a_0)/h`, so its largest
+    /// magnitude is at an end or at the stationary point `s* = −a_0/j` if that lies inside.
+    #[must_use]
+    pub fn of_path(path: &ShortPath, joints: &[Joint]) -> Self {
+        let n = joints.len();
+        let mut out = Self::default();
+        if n == 0 || path.positions.len() < path.len() * n || path.velocities.len() < path.len() * n {
+            return out;
+        }
+        let ratio = |value: f64, limit: f64| if limit.is_finite() { value.abs() / limit } else { 0.0 };
+        for (k, joint) in joints.iter().enumerate() {
+            if path.len() == 1 {
+                out.velocity = out.velocity.max(ratio(path.velocities[k], joint.max_velocity));
+            }
+            for i in 1..path.len() {
+                let h = path.times[i] - path.times[i - 1];
+                if !(h > 0.0) {
+                    continue;
+                }
+                let (p0, v0) = (path.positions[(i - 1) * n + k], path.velocities[(i - 1) * n + k]);
+                let (p1, v1) = (path.positions[i * n + k], path.velocities[i * n + k]);
+                let (_, _, a0) = hermite(p0, v0, p1, v1, h, 0.0);
+                let (_, _, a1) = hermite(p0, v0, p1, v1, h, h);
+                let jerk = (a1 - a0) / h;
+                let mut v = v0.abs().max(v1.abs());
+                if jerk != 0.0 && (0.0..h).contains(&(-a0 / jerk)) {
+                    v = v.max(hermite(p0, v0, p1, v1, h, -a0 / jerk).1.abs());
+                }
+                out.velocity = out.velocity.max(ratio(v, joint.max_velocity));
+                out.acceleration = out.acceleration.max(ratio(a0.abs().max(a1.abs()), joint.max_acceleration));
+            }
+        }
+        out
+    }
+
+    /// The larger of each ratio.
+    #[must_use]
+    pub fn max(self, other: Self) -> Self {
+        Self { velocity: self.velocity.max(other.velocity), acceleration: self.acceleration.max(other.acceleration) }
+    }
 }
 
 impl Summary {
@@ -273,15 +323,8 @@ impl Simulation {
         }
         let running = violation(&self.program, &mut self.checks, &self.plant, &cmd.dofs, cmd.phase, Kind::Running)?;
         summary.running_violation = summary.running_violation.max(running);
-        let joints = &self.program.joints;
-        for v in cmd.path.velocities.chunks(joints.len().max(1)) {
-            for (vj, joint) in v.iter().zip(joints) {
-                if joint.max_velocity.is_finite() && joint.max_velocity > 0.0 {
-                    let ratio = vj.abs() / joint.max_velocity;
-                    summary.joint_limit_ratio.velocity = summary.joint_limit_ratio.velocity.max(ratio);
-                }
-            }
-        }
+        let path_ratio = JointLimitRatio::of_path(&cmd.path, &self.program.joints);
+        summary.joint_limit_ratio = summary.joint_limit_ratio.max(path_ratio);
         self.plant.command(&cmd.path);
         let mut success = false;
         if let Some(repeat_from) = self.program.repeat_from {

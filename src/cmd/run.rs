@@ -172,6 +172,8 @@ fn print_summary(file: &str, s: &Summary) {
     let _ = writeln!(t, "  final violation    {:.3} (of the tolerance)", s.final_violation);
     let _ = writeln!(t, "  running violation  {:.3} (worst cycle, of the tolerance)", s.running_violation);
     let _ = writeln!(t, "  joint speed        {:.3} (fastest commanded, of the limit)", s.joint_limit_ratio.velocity);
+    let _ =
+        writeln!(t, "  joint acceleration {:.3} (largest commanded, of the limit)", s.joint_limit_ratio.acceleration);
     let _ = writeln!(
         t,
         "  cycle time         median {:.0} µs, p99 {:.0} µs, max {:.0} µs ({} cycles)",

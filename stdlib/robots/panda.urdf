@@ -16,7 +16,9 @@
   Each DH row becomes a joint origin: translate a along x, rotate alpha about x, translate
   d along z (for joint 5 the y offset 0.384 is d expressed in the rotated frame). The hand is
   mounted on the flange rotated -pi/4 about z; the tool centre point (tcp) is 0.1034 m past
-  the flange. Joint position and velocity limits are Franka's datasheet values. The fingers
+  the flange. Joint position and velocity limits are Franka's datasheet values, and so are the
+  acceleration limits (q''max = 15, 7.5, 10, 12.5, 15, 20, 20 rad/s^2), written as secmpc's
+  `acceleration` attribute of <limit> (other URDF readers ignore it). The fingers
   are fixed at an opening of 2 x 0.04 m: the gripper is actuated by the host through events,
   not by the controller. Collision geometry is a coarse set of capsules and boxes.
 -->
@@ -33,7 +35,7 @@
     <child link="link1"/>
     <origin xyz="0 0 0.333" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.8973" upper="2.8973" effort="87" velocity="2.175"/>
+    <limit lower="-2.8973" upper="2.8973" effort="87" velocity="2.175" acceleration="15"/>
   </joint>
   <link name="link1">
     <collision>
@@ -47,7 +49,7 @@
     <child link="link2"/>
     <origin xyz="0 0 0" rpy="-1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.7628" upper="1.7628" effort="87" velocity="2.175"/>
+    <limit lower="-1.7628" upper="1.7628" effort="87" velocity="2.175" acceleration="7.5"/>
   </joint>
   <link name="link2">
     <collision>
@@ -61,7 +63,7 @@
     <child link="link3"/>
     <origin xyz="0 -0.316 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.8973" upper="2.8973" effort="87" velocity="2.175"/>
+    <limit lower="-2.8973" upper="2.8973" effort="87" velocity="2.175" acceleration="10"/>
   </joint>
   <link name="link3">
     <collision>
@@ -75,7 +77,7 @@
     <child link="link4"/>
     <origin xyz="0.0825 0 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.0718" upper="-0.0698" effort="87" velocity="2.175"/>
+    <limit lower="-3.0718" upper="-0.0698" effort="87" velocity="2.175" acceleration="12.5"/>
   </joint>
   <link name="link4">
     <collision>
@@ -89,7 +91,7 @@
     <child link="link5"/>
     <origin xyz="-0.0825 0.384 0" rpy="-1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.8973" upper="2.8973" effort="12" velocity="2.61"/>
+    <limit lower="-2.8973" upper="2.8973" effort="12" velocity="2.61" acceleration="15"/>
   </joint>
   <link name="link5">
     <collision>
@@ -103,7 +105,7 @@
     <child link="link6"/>
     <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.0175" upper="3.7525" effort="12" velocity="2.61"/>
+    <limit lower="-0.0175" upper="3.7525" effort="12" velocity="2.61" acceleration="20"/>
   </joint>
   <link name="link6">
     <collision>
@@ -117,7 +119,7 @@
     <child link="link7"/>
     <origin xyz="0.088 0 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.8973" upper="2.8973" effort="12" velocity="2.61"/>
+    <limit lower="-2.8973" upper="2.8973" effort="12" velocity="2.61" acceleration="20"/>
   </joint>
   <link name="link7">
     <collision>

@@ -302,17 +302,18 @@ impl Controller {
                 sp_x: vec![0.0; sv],
             });
         }
-        // The joints' speed limits bound the timing-optimal reference (eq. 17 with its
-        // velocity constraints), unless the settings give limits of their own.
-        let speeds: Vec<f64> = program.joints.iter().map(|j| j.max_velocity).collect();
-        let vmax = settings
+        // The joints' speed and acceleration limits bound the timing-optimal reference (eq. 17
+        // with its limit constraints), unless the settings give limits of their own.
+        let vmax =
+            settings.timing.vmax.clone().or_else(|| program.joint_limit(|j| j.max_velocity).map(Limit::PerDimension));
+        let amax = settings
             .timing
-            .vmax
+            .amax
             .clone()
-            .or_else(|| speeds.iter().all(|v| v.is_finite() && *v > 0.0).then_some(Limit::PerDimension(speeds)));
+            .or_else(|| program.joint_limit(|j| j.max_acceleration).map(Limit::PerDimension));
         let mut timing = TimingSolver::new(
             n,
-            TimingSettings { alpha: o.alpha, tau_max: o.tau_max, vmax, ..settings.timing.clone() },
+            TimingSettings { alpha: o.alpha, tau_max: o.tau_max, vmax, amax, ..settings.timing.clone() },
         )?;
         timing.prepare(max_window)?;
         let steps = templates.iter().map(|t| t.sp.steps()).max().unwrap_or(1);

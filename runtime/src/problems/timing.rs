@@ -38,6 +38,7 @@ use crate::nlp::{self, Dims, EvalError, NlpError, Problem, SolveStats, Solver, S
 use crate::spline::{CubicSpline, SplineError};
 
 /// A velocity or acceleration limit: one value for every dimension, or one per dimension.
+/// A limit of `+∞` leaves its dimension unbounded (its rows are always satisfied).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Limit {
     /// The same limit in every dimension.
@@ -50,7 +51,7 @@ impl Limit {
     /// The limit of each of `dim` dimensions.
     ///
     /// # Errors
-    /// A per-dimension limit of the wrong length, or a limit that is not finite and positive.
+    /// A per-dimension limit of the wrong length, or a limit that is not positive (or NaN).
     pub fn resolve(&self, what: &'static str, dim: usize) -> Result<Vec<f64>, TimingError> {
         let values = match self {
             Self::Uniform(v) => vec![*v; dim],
@@ -59,7 +60,7 @@ impl Limit {
                 return Err(TimingError::WrongLength { what, expected: dim, got: v.len() });
             }
         };
-        match values.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+        match values.iter().position(|v| !(*v > 0.0)) {
             Some(index) => Err(TimingError::InvalidLimit { what, index, value: values[index] }),
             None => Ok(values),
         }
@@ -147,8 +148,8 @@ pub enum TimingError {
     /// The initial duration of [`ColdStart::Constant`] is not finite and positive.
     #[error("the cold-start duration must be finite and > 0, got {0}")]
     InvalidColdStart(f64),
-    /// A limit is not finite and positive.
-    #[error("{what}[{index}] = {value}: limits must be finite and > 0")]
+    /// A limit is not positive (`+∞`: none).
+    #[error("{what}[{index}] = {value}: limits must be > 0 (inf: none)")]
     InvalidLimit {
         /// `vmax` or `amax`.
         what: &'static str,
