@@ -5,7 +5,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
 
-use secmpc::sim::sim::{RunConfig, Summary, run};
+use secmpc::runtime::program::Joint;
+use secmpc::sim::sim::{JointLimitRatio, RunConfig, Summary, run};
 
 fn run_example(file: &str, scenario: Option<&str>, seed: u64) -> Summary {
     let program = secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}"));
@@ -171,20 +172,54 @@ fn the_log_is_valid_mcap_with_the_expected_channels() {
     assert!(Path::new(&path).metadata().is_ok_and(|m| m.len() > 10_000));
 }
 
+/// An example with one piece of its text replaced (the edit must apply).
+fn edited(file: &str, from: &str, to: &str) -> secmpc::runtime::program::Program {
+    let text = std::fs::read_to_string(file).expect("example");
+    assert!(text.contains(from), "{file} has {from}");
+    secmpc::compile_text(file, &text.replace(from, to)).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The commanded short paths of a run measured against `joints`' limits, independently of
+/// the summary (cubic Hermite pieces, as the plant samples them).
+fn measured_ratio(program: &secmpc::runtime::program::Program, joints: &[Joint]) -> (Summary, JointLimitRatio) {
+    let mut worst = JointLimitRatio::default();
+    let s = run(program, &RunConfig::default(), |r| {
+        worst = worst.max(JointLimitRatio::of_path(&r.command.path, joints));
+    })
+    .expect("run");
+    (s, worst)
+}
+
 #[test]
-fn a_fast_reach_keeps_the_commanded_joint_speeds_within_the_limits() {
-    // α = 0.0005 asks for a plan far faster than the Panda's 2.175 rad/s joints: the timing
-    // problem is bounded by the URDF's speed limits, so the plant can follow and every phase
-    // completes.
-    let text = std::fs::read_to_string("examples/reach.seq").expect("reach.seq");
-    let text = text.replace("import std.reach", "import std.reach\noptions { alpha = 0.0005 }");
-    let program = secmpc::compile_text("fast_reach.seq", &text).unwrap_or_else(|e| panic!("{e}"));
-    let s = run(&program, &RunConfig::default(), |_| {}).expect("run");
+fn a_fast_reach_keeps_the_commanded_joint_speeds_and_accelerations_within_the_limits() {
+    // α = 0.0005 asks for a plan far faster than the Panda's 2.175 rad/s and 7.5-20 rad/s²
+    // joints: the timing problem and the short path are bounded by the URDF's speed and
+    // acceleration limits, so the plant can follow and every phase completes.
+    let program = edited("examples/reach.seq", "import std.reach", "import std.reach\noptions { alpha = 0.0005 }");
+    assert_eq!(program.joints[1].max_acceleration, 7.5, "the stdlib Panda carries Franka's limits");
+    let (s, measured) = measured_ratio(&program, &program.joints);
     assert!(s.success, "{s:?}");
-    assert!(s.joint_limit_ratio.velocity <= 1.0, "commanded {} of the speed limit", s.joint_limit_ratio.velocity);
-    assert!(
-        s.joint_limit_ratio.velocity > 0.5,
-        "the limits should be nearly reached: {}",
-        s.joint_limit_ratio.velocity
-    );
+    assert_eq!(s.joint_limit_ratio, measured);
+    let JointLimitRatio { velocity, acceleration } = measured;
+    assert!(velocity <= 1.0 && acceleration <= 1.0, "commanded {measured:?} of the limits");
+    assert!(velocity > 0.5 && acceleration > 0.5, "the limits should be nearly reached: {measured:?}");
+    // Negative control: without the acceleration limits in the plan, the same task commands
+    // more than Franka's accelerations.
+    let mut unlimited = program.clone();
+    for j in &mut unlimited.joints {
+        j.max_acceleration = f64::INFINITY;
+    }
+    let (_, measured) = measured_ratio(&unlimited, &program.joints);
+    assert!(measured.acceleration > 1.2, "{measured:?}");
+}
+
+#[test]
+fn a_fast_quadrotor_respects_its_acceleration_limit_and_completes_its_laps() {
+    // α = 0.005 asks for more than the vehicle's 8 m/s²: planned within 8/√3 per axis (a box
+    // inside the plant's ball), the quadrotor follows and flies its laps.
+    let program = edited("examples/gates.seq", "alpha = 0.25", "alpha = 0.005");
+    let (s, measured) = measured_ratio(&program, &program.joints);
+    assert!(s.success && s.laps >= 2, "{s:?}");
+    assert!(measured.acceleration <= 1.0 && measured.acceleration > 0.5, "{measured:?}");
+    assert!(s.retargets < 20, "{s:?}");
 }

@@ -42,7 +42,7 @@ be written `name: frame`, without a default.",
         "event beep(volume = 3)   // write `event beep(source: frame)`";
     "bad-urdf" => "The robot's URDF file was read but could not be understood: it is not well-formed XML, or a joint \
 or link is missing something the compiler needs (a joint's parent or child link, an axis of length zero, a joint \
-loop). The message names the element and its line.",
+loop), or a limit is invalid (a negative `<limit acceleration>`). The message names the element and its line.",
         "robot r = urdf(\"broken.urdf\")";
     "cyclic-definition" => "A top-level definition depends on itself, directly or through others: a frame placed on \
 itself, or a `let` that uses its own name. Globals may be used before they are declared, but the chain must end.",
@@ -97,7 +97,7 @@ constants, `let`s of constants, and positions of frames.",
 file as UTF-8.",
         "let x = 1 <byte 0xff>";
     "invalid-value" => "A value is outside what it may be: an option outside its domain, a home position outside the \
-joint limits, joint limits with lower >= upper, a negative trigger time, a `repeat` count that is not a whole \
+joint limits, joint limits with lower >= upper, an acceleration limit (`max_acceleration`) that is not > 0, a negative trigger time, a `repeat` count that is not a whole \
 number from 1 to 100, a point robot with other than 1, 2 or 3 dimensions. The message says what is allowed.",
         "options {\n  horizon = -1\n}";
     "mesh-skipped" => "A warning: the URDF gives collision shapes as meshes, which secmpc does not use (it measures \
@@ -218,8 +218,8 @@ not have (the joint is then an independent one, as Pinocchio reads it). Kinemati
     "wrong-arguments" => "A robot model gets the wrong arguments: `urdf` takes one path in quotes, `point` its \
 dimension, `quadrotor` nothing.",
         "robot bot = point()";
-    "wrong-arity" => "A robot's `home` gives a different number of values than the robot has joints. The help \
-lists the joints in order.",
+    "wrong-arity" => "A robot's `home` gives a different number of values than the robot has joints, or its \
+`max_acceleration` neither one value (for every joint) nor one per joint. The help lists the joints in order.",
         "robot bot = point(2) home (1, 2, 3)";
 }
 

@@ -55,6 +55,27 @@ fn scan_optimum(x0: f64, v0: f64, alpha: f64) -> f64 {
     0.5 * (a + b)
 }
 
+/// With a small α a rest-to-rest piece is as fast as its acceleration limit allows: its
+/// acceleration is `±6Δ_j/τ²` at its ends, so `τ* = max_j √(6|Δ_j|/amax_j)` — here
+/// `√(6·1/2) = √3` s from the first dimension (the second needs `√(6·2/8) ≈ 1.22` s, and an
+/// unlimited third none).
+#[test]
+fn an_active_acceleration_limit_gives_the_hand_computed_duration() {
+    let amax = Limit::PerDimension(vec![2.0, 8.0, f64::INFINITY]);
+    let settings = TimingSettings { alpha: 1e-4, amax: Some(amax), ..Default::default() };
+    let mut t = TimingSolver::new(3, settings).expect("valid");
+    let stats = t.solve(&[0.0; 3], &[0.0; 3], &[1.0, -2.0, 4.0]).expect("solve");
+    assert_eq!(stats.status, Status::Converged);
+    assert_close(3f64.sqrt(), t.tau()[0], 1e-6, 0.0, "τ* = √(6Δ/amax)");
+    let (_, a) = sampled_maxima(&t, 3);
+    assert_close(2.0, a[0], 1e-5, 0.0, "the limit is reached");
+    assert!(a[1] < 8.0, "{a:?}");
+    // Without the limit the piece is much faster.
+    let mut free = solver(3, 1e-4);
+    free.solve(&[0.0; 3], &[0.0; 3], &[1.0, -2.0, 4.0]).expect("solve");
+    assert!(free.tau()[0] < 0.5 * t.tau()[0], "{:?}", free.tau());
+}
+
 #[test]
 fn moving_start_1d_matches_dense_scan() {
     // The reference's probe values: α = 0.25, waypoint 0.

@@ -450,7 +450,42 @@ fn violation(
 
 #[cfg(test)]
 mod tests {
-    use super::laps_completed;
+    use super::{JointLimitRatio, ShortPath, laps_completed};
+    use secmpc_runtime::program::{Joint, JointKind};
+
+    fn joint(max_velocity: f64, max_acceleration: f64) -> Joint {
+        Joint {
+            name: "j".into(),
+            kind: JointKind::Revolute,
+            axis: [0.0, 0.0, 1.0],
+            lower: -10.0,
+            upper: 10.0,
+            max_velocity,
+            max_acceleration,
+            home: 0.0,
+            frame: 1,
+        }
+    }
+
+    #[test]
+    fn limit_ratios_are_the_hermite_pieces_extremes() {
+        // Rest to rest over 1 s in one piece: q̇ = 6s(1 − s) peaks at 1.5 rad/s inside it,
+        // q̈ = 6 − 12s is ±6 rad/s² at its ends.
+        let path = ShortPath { times: vec![2.0, 3.0], positions: vec![0.0, 1.0], velocities: vec![0.0, 0.0] };
+        let r = JointLimitRatio::of_path(&path, &[joint(3.0, 8.0)]);
+        assert!((r.velocity - 0.5).abs() < 1e-12 && (r.acceleration - 0.75).abs() < 1e-12, "{r:?}");
+        // A constant 3 rad/s² from rest, sampled at 0.1 s with exact knot velocities.
+        let times: Vec<f64> = (0..=10).map(|s| 0.1 * f64::from(s)).collect();
+        let path = ShortPath {
+            positions: times.iter().map(|t| 1.5 * t * t).collect(),
+            velocities: times.iter().map(|t| 3.0 * t).collect(),
+            times,
+        };
+        let r = JointLimitRatio::of_path(&path, &[joint(6.0, 4.0)]);
+        assert!((r.velocity - 0.5).abs() < 1e-12 && (r.acceleration - 0.75).abs() < 1e-9, "{r:?}");
+        // A joint without limits does not count.
+        assert_eq!(JointLimitRatio::of_path(&path, &[joint(f64::INFINITY, f64::INFINITY)]), JointLimitRatio::default());
+    }
 
     #[test]
     fn laps_follow_the_phase_index_through_backtracks() {

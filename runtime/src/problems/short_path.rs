@@ -5,7 +5,8 @@
 //! ```text
 //! minimise  Σ_{t=1..T} dt |q_t − ξ*(t·dt)|²  +  w dt Σ_{t=0..T−1} |(q_{t+1} − 2q_t + q_{t−1}) / dt²|²
 //! subject to the running constraints of phase k(t) at q_t (velocities (q_t − q_{t−1})/dt),
-//!            joint limits,
+//!            joint position limits, and the joints' speed and acceleration limits along the
+//!            commanded path,
 //! ```
 //! with `w` the program's `path_smoothness` (eq. 18's α), `q_0` the start configuration and
 //! `q_{−1} = q_0 − dt·v_0 + ½dt²·a_0` with the reference's start velocity and acceleration (the
@@ -14,6 +15,18 @@
 //! phases are present at every step and switched on or off by the phase timing, so the
 //! sparsity pattern is fixed. Objects attached at the current phase move with their frame;
 //! all others stay at their sensed poses; DOFs are held at the waypoint solution.
+//!
+//! # Speed and acceleration limits
+//! The host executes the path as the controller commands it: cubic Hermite pieces between the
+//! knots `p_0 = q_0, p_t = q_t` (`ShortPath::sample`) with the knot velocities `u_0 = v_0`,
+//! `u_t = (q_{t+1} − q_{t−1}) / 2dt` and `u_T = (q_T − q_{T−1}) / dt`. All of these are linear
+//! in the variables, and so are the limits that make the whole piece respect
+//! `|q̇_j| ≤ vmax_j`, `|q̈_j| ≤ amax_j` (as in the timing problem): the acceleration is linear
+//! on a piece, so it is bounded by its values at the two ends; the velocity is a quadratic
+//! Bézier curve with control points `u_t`, `3(p_{t+1} − p_t)/dt − u_t − u_{t+1}`, `u_{t+1}`,
+//! so it is bounded by them. Each bound is a pair of rows `±e(x)/((1 − m)·limit) − 1 ≤ 0`
+//! (`m` = [`LIMIT_MARGIN`]) after the running constraints' rows; joints without a limit have
+//! none.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -26,9 +39,15 @@ use crate::kin::{FrameTable, Kinematics, ObjectSource};
 use crate::nlp::{Dims, EvalError, Problem};
 use crate::program::{ConstraintKind, DofLayout, Mode, Pose, Program};
 use crate::sequence::Sequence;
+use crate::spline::hermite;
 
 /// How many phases ahead of the current one the short path carries running constraints for.
 pub const PHASES_AHEAD: usize = 3;
+
+/// The short path plans to `1 − LIMIT_MARGIN` of each speed and acceleration limit, so that a
+/// solve ending at its constraint tolerance (10⁻⁵ of the limit by default) or at its iteration
+/// or time limit slightly outside still commands a motion within the limits.
+pub const LIMIT_MARGIN: f64 = 0.01;
 
 /// The data of one short-path solve.
 #[derive(Debug, Clone, Copy)]
@@ -80,6 +99,95 @@ pub struct ShortPathProblem {
     lower: Vec<f64>,
     upper: Vec<f64>,
     scratch: FrameTable,
+    /// The speed and acceleration rows, after the assembly's rows and Jacobian entries.
+    limits: Vec<LimitRow>,
+}
+
+/// A linear function of one joint's path `Σ a_k x_k + c_q q_{0,j} + c_v v_{0,j}`: a knot's
+/// position or velocity, or a Hermite piece's velocity control point or end acceleration.
+#[derive(Debug, Clone, Default)]
+struct Linear {
+    terms: Vec<(usize, f64)>,
+    q0: f64,
+    v0: f64,
+}
+
+impl Linear {
+    /// `Σ c_i · e_i`, with the variable terms merged.
+    fn combine(parts: &[(f64, &Linear)]) -> Linear {
+        let mut out = Linear::default();
+        for &(c, e) in parts {
+            out.q0 += c * e.q0;
+            out.v0 += c * e.v0;
+            for &(k, a) in &e.terms {
+                match out.terms.iter_mut().find(|(m, _)| *m == k) {
+                    Some(t) => t.1 += c * a,
+                    None => out.terms.push((k, c * a)),
+                }
+            }
+        }
+        out.terms.retain(|t| t.1 != 0.0);
+        out.terms.sort_by_key(|t| t.0);
+        out
+    }
+}
+
+/// One limit row `scale · (e(x) + constant) − 1 ≤ 0`, `scale = ±1/limit`; `constant` is
+/// `e`'s start-state part, set per solve.
+#[derive(Debug, Clone)]
+struct LimitRow {
+    expr: Linear,
+    joint: usize,
+    scale: f64,
+    constant: f64,
+}
+
+/// The speed and acceleration rows of the path of `steps` knots after the start, `n` joints,
+/// step `dt` (see the module docs), each at `1 −`[`LIMIT_MARGIN`] of its limit.
+fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> Vec<LimitRow> {
+    let mut rows = Vec::new();
+    for (j, joint) in program.joints.iter().enumerate() {
+        let position = |t: usize| match t {
+            0 => Linear { q0: 1.0, ..Linear::default() },
+            _ => Linear { terms: vec![((t - 1) * n + j, 1.0)], ..Linear::default() },
+        };
+        let velocity = |t: usize| match t {
+            0 => Linear { v0: 1.0, ..Linear::default() },
+            t if t < steps => Linear::combine(&[(0.5 / dt, &position(t + 1)), (-0.5 / dt, &position(t - 1))]),
+            t => Linear::combine(&[(1.0 / dt, &position(t)), (-1.0 / dt, &position(t - 1))]),
+        };
+        for t in 0..steps {
+            let (p0, u0, p1, u1) = (position(t), velocity(t), position(t + 1), velocity(t + 1));
+            // The piece is linear in its end data: its coefficients are the Hermite piece of
+            // each unit datum, `spline::hermite` being the one definition of the cubic.
+            let piece = |f: &dyn Fn(f64, f64, f64, f64) -> f64| {
+                Linear::combine(&[
+                    (f(1.0, 0.0, 0.0, 0.0), &p0),
+                    (f(0.0, 1.0, 0.0, 0.0), &u0),
+                    (f(0.0, 0.0, 1.0, 0.0), &p1),
+                    (f(0.0, 0.0, 0.0, 1.0), &u1),
+                ])
+            };
+            let accel_at = |s: f64| piece(&|a, b, c, d| hermite(a, b, c, d, dt, s).2);
+            // The middle Bézier control point of q̇: 2 q̇(dt/2) − (u_t + u_{t+1})/2.
+            let middle = piece(&|a, b, c, d| 2.0 * hermite(a, b, c, d, dt, 0.5 * dt).1 - 0.5 * (b + d));
+            let bounded = [
+                (joint.max_velocity, middle),
+                (joint.max_velocity, u1.clone()),
+                (joint.max_acceleration, accel_at(0.0)),
+                (joint.max_acceleration, accel_at(dt)),
+            ];
+            for (limit, expr) in bounded {
+                if limit.is_finite() {
+                    for sign in [1.0, -1.0] {
+                        let scale = sign / ((1.0 - LIMIT_MARGIN) * limit);
+                        rows.push(LimitRow { expr: expr.clone(), joint: j, scale, constant: 0.0 });
+                    }
+                }
+            }
+        }
+    }
+    rows
 }
 
 struct Deps<'a> {
@@ -210,6 +318,7 @@ impl ShortPathProblem {
             lower,
             upper,
             scratch: FrameTable::new(frames, 0),
+            limits: limit_rows(program, n, steps, dt),
             kin,
         })
     }
@@ -246,6 +355,9 @@ impl ShortPathProblem {
             if self.steps > 1 {
                 self.assembly.linear[self.accel_rows + n + j].target = -q0[j];
             }
+        }
+        for row in &mut self.limits {
+            row.constant = row.expr.q0 * q0[row.joint] + row.expr.v0 * v0[row.joint];
         }
         self.dofs.copy_from_slice(dofs);
         for (o, p) in objects.iter().enumerate() {
@@ -289,11 +401,17 @@ impl ShortPathProblem {
 
 impl Problem for ShortPathProblem {
     fn dims(&self) -> Dims {
-        self.assembly.dims()
+        let dims = self.assembly.dims();
+        Dims { inequalities: dims.inequalities + self.limits.len(), ..dims }
     }
 
     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
-        self.assembly.structure()
+        let first = self.assembly.dims().rows();
+        let mut structure = self.assembly.structure();
+        for (r, row) in self.limits.iter().enumerate() {
+            structure.extend(row.expr.terms.iter().map(|&(k, _)| (first + r, k)));
+        }
+        structure
     }
 
     fn bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
@@ -303,6 +421,18 @@ impl Problem for ShortPathProblem {
 
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
         self.assembly.eval_linear(x, values, jacobian);
+        let (first_row, limit_values) = values.split_at_mut(self.assembly.dims().rows());
+        let mut entry = jacobian.len() - self.limits.iter().map(|r| r.expr.terms.len()).sum::<usize>();
+        for (value, row) in limit_values.iter_mut().zip(&self.limits) {
+            let mut e = row.constant;
+            for &(k, a) in &row.expr.terms {
+                e += a * x[k];
+                jacobian[entry] = row.scale * a;
+                entry += 1;
+            }
+            *value = row.scale * e - 1.0;
+        }
+        let values = first_row;
         if self.assembly.instances.is_empty() {
             // No running constraints: the problem is the tracking and smoothness costs alone.
             return Ok(());
