@@ -145,8 +145,8 @@ fn frame_text(checked: &Checked, f: usize) -> String {
     }
     match fr.joint.and_then(|j| scene.joints.get(j)) {
         Some(j) => out.push_str(&format!(
-            "\n\njoint `{}`: {:?} about ({}, {}, {}), limits [{}, {}], max speed {}",
-            j.name, j.kind, j.axis[0], j.axis[1], j.axis[2], j.lower, j.upper, j.max_velocity
+            "\n\njoint `{}`: {:?} about ({}, {}, {}), limits [{}, {}], max speed {}, max acceleration {}",
+            j.name, j.kind, j.axis[0], j.axis[1], j.axis[2], j.lower, j.upper, j.max_velocity, j.max_acceleration
         )),
         None if scene.driven_by_joints(f) => out.push_str(&format!("\n\nno joint: fixed to `{parent}`")),
         None => {}
