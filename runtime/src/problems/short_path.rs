@@ -100,7 +100,7 @@ pub struct ShortPathProblem {
     upper: Vec<f64>,
     scratch: FrameTable,
     /// The speed and acceleration rows, after the assembly's rows and Jacobian entries.
-    limits: Vec<LimitRow>,
+    limits: LimitRows,
 }
 
 /// A linear function of one joint's path `Σ a_k x_k + c_q q_{0,j} + c_v v_{0,j}`: a knot's
@@ -132,20 +132,44 @@ impl Linear {
     }
 }
 
-/// One limit row `scale · (e(x) + constant) − 1 ≤ 0`, `scale = ±1/limit`; `constant` is
-/// `e`'s start-state part, set per solve.
-#[derive(Debug, Clone)]
-struct LimitRow {
-    expr: Linear,
-    joint: usize,
-    scale: f64,
-    constant: f64,
+/// The speed and acceleration rows `Σ_k c_k x_k + b − 1 ≤ 0`, stored flat: row `r`'s terms
+/// are `terms[start[r]..start[r + 1]]`, already scaled by `±1/((1 − m)·limit)`, and its
+/// constant `b = c_q q_{0,j} + c_v v_{0,j}` is set per solve from the start state.
+#[derive(Debug, Clone, Default)]
+struct LimitRows {
+    /// (column, coefficient) of every row in turn.
+    terms: Vec<(usize, f64)>,
+    start: Vec<usize>,
+    /// Per row: its joint and the scaled coefficients `c_q`, `c_v` of its start state.
+    start_state: Vec<(usize, f64, f64)>,
+    constant: Vec<f64>,
+}
+
+impl LimitRows {
+    fn len(&self) -> usize {
+        self.constant.len()
+    }
+
+    fn push(&mut self, expr: &Linear, joint: usize, scale: f64) {
+        if self.start.is_empty() {
+            self.start.push(0);
+        }
+        self.terms.extend(expr.terms.iter().map(|&(k, a)| (k, scale * a)));
+        self.start.push(self.terms.len());
+        self.start_state.push((joint, scale * expr.q0, scale * expr.v0));
+        self.constant.push(0.0);
+    }
+
+    /// Row `r`'s terms.
+    fn row(&self, r: usize) -> &[(usize, f64)] {
+        &self.terms[self.start[r]..self.start[r + 1]]
+    }
 }
 
 /// The speed and acceleration rows of the path of `steps` knots after the start, `n` joints,
 /// step `dt` (see the module docs), each at `1 −`[`LIMIT_MARGIN`] of its limit.
-fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> Vec<LimitRow> {
-    let mut rows = Vec::new();
+fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> LimitRows {
+    let mut rows = LimitRows::default();
     for (j, joint) in program.joints.iter().enumerate() {
         let position = |t: usize| match t {
             0 => Linear { q0: 1.0, ..Linear::default() },
@@ -172,16 +196,15 @@ fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> Vec<LimitRo
             // The middle Bézier control point of q̇: 2 q̇(dt/2) − (u_t + u_{t+1})/2.
             let middle = piece(&|a, b, c, d| 2.0 * hermite(a, b, c, d, dt, 0.5 * dt).1 - 0.5 * (b + d));
             let bounded = [
-                (joint.max_velocity, middle),
-                (joint.max_velocity, u1.clone()),
-                (joint.max_acceleration, accel_at(0.0)),
-                (joint.max_acceleration, accel_at(dt)),
+                (joint.max_velocity, &middle),
+                (joint.max_velocity, &u1),
+                (joint.max_acceleration, &accel_at(0.0)),
+                (joint.max_acceleration, &accel_at(dt)),
             ];
             for (limit, expr) in bounded {
                 if limit.is_finite() {
                     for sign in [1.0, -1.0] {
-                        let scale = sign / ((1.0 - LIMIT_MARGIN) * limit);
-                        rows.push(LimitRow { expr: expr.clone(), joint: j, scale, constant: 0.0 });
+                        rows.push(expr, j, sign / ((1.0 - LIMIT_MARGIN) * limit));
                     }
                 }
             }
@@ -356,8 +379,9 @@ impl ShortPathProblem {
                 self.assembly.linear[self.accel_rows + n + j].target = -q0[j];
             }
         }
-        for row in &mut self.limits {
-            row.constant = row.expr.q0 * q0[row.joint] + row.expr.v0 * v0[row.joint];
+        let limits = &mut self.limits;
+        for (b, &(j, cq, cv)) in limits.constant.iter_mut().zip(&limits.start_state) {
+            *b = cq * q0[j] + cv * v0[j];
         }
         self.dofs.copy_from_slice(dofs);
         for (o, p) in objects.iter().enumerate() {
@@ -408,8 +432,8 @@ impl Problem for ShortPathProblem {
     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
         let first = self.assembly.dims().rows();
         let mut structure = self.assembly.structure();
-        for (r, row) in self.limits.iter().enumerate() {
-            structure.extend(row.expr.terms.iter().map(|&(k, _)| (first + r, k)));
+        for r in 0..self.limits.len() {
+            structure.extend(self.limits.row(r).iter().map(|&(k, _)| (first + r, k)));
         }
         structure
     }
@@ -421,18 +445,16 @@ impl Problem for ShortPathProblem {
 
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
         self.assembly.eval_linear(x, values, jacobian);
-        let (first_row, limit_values) = values.split_at_mut(self.assembly.dims().rows());
-        let mut entry = jacobian.len() - self.limits.iter().map(|r| r.expr.terms.len()).sum::<usize>();
-        for (value, row) in limit_values.iter_mut().zip(&self.limits) {
-            let mut e = row.constant;
-            for &(k, a) in &row.expr.terms {
-                e += a * x[k];
-                jacobian[entry] = row.scale * a;
-                entry += 1;
-            }
-            *value = row.scale * e - 1.0;
+        // The limit rows are linear: constant Jacobian entries, a sparse product for the values.
+        let (values, limit_values) = values.split_at_mut(self.assembly.dims().rows());
+        let limits = &self.limits;
+        let first_entry = jacobian.len() - limits.terms.len();
+        for (entry, &(_, c)) in jacobian[first_entry..].iter_mut().zip(&limits.terms) {
+            *entry = c;
         }
-        let values = first_row;
+        for (r, (value, &b)) in limit_values.iter_mut().zip(&limits.constant).enumerate() {
+            *value = limits.row(r).iter().fold(b - 1.0, |e, &(k, c)| e + c * x[k]);
+        }
         if self.assembly.instances.is_empty() {
             // No running constraints: the problem is the tracking and smoothness costs alone.
             return Ok(());
