@@ -29,6 +29,7 @@ fn every_example_completes_without_perturbation() {
         assert!(s.success, "{file}: {s:?}");
         assert!(s.final_violation <= 1.0, "{file}: {s:?}");
         assert_eq!(s.perturbations, 0);
+        within_limits(&s, file);
     }
 }
 
@@ -48,7 +49,15 @@ fn every_example_completes_under_a_perturbation() {
         let s = run_example(file, Some(scenario), 2);
         assert!(s.success, "{file} / {scenario}: {s:?}");
         assert!(s.perturbations >= 1, "{file} / {scenario}: no perturbation applied");
+        // Backtracks, re-targets and shoves are the motions most likely to ask for more.
+        within_limits(&s, &format!("{file} / {scenario}"));
     }
+}
+
+/// Every commanded short path of the run within the joints' speed and acceleration limits.
+fn within_limits(s: &Summary, what: &str) {
+    let JointLimitRatio { velocity, acceleration } = s.joint_limit_ratio;
+    assert!(velocity <= 1.0 && acceleration <= 1.0, "{what}: commanded {:?} of the limits", s.joint_limit_ratio);
 }
 
 #[test]
