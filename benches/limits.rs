@@ -1,64 +1,58 @@
-//! What the joints' speed and acceleration limits cost a controller cycle: each task runs with
-//! its program as compiled and with every limit removed (`+∞`: no limit rows in the timing
-//! problem or the short path), in alternating runs to completion under perfect tracking (a
-//! fresh controller each run; building it is not timed) until 500 cycles of each are measured.
-//! Prints median, p99 and max per variant.
+//! What the joints' speed and acceleration limits cost a controller cycle: each task runs in
+//! closed loop with the built-in plant (`secmpc run`'s loop, 30 ms cycles), with its program as
+//! compiled and with every limit removed (`+∞`: no limit rows in the timing problem or the
+//! short path), in alternating runs until 1000 cycles of each are measured. The time is the
+//! controller's own (`CycleStats::time`), not the plant's. Prints median, p99 and max per
+//! variant, and the short path's mean iterations.
 //!
 //! `cargo bench --bench limits`
 
-use std::time::{Duration, Instant};
-
-use secmpc::runtime::controller::Settings;
 use secmpc::runtime::program::Program;
-use secmpc::sim::tracking::PerfectTracking;
+use secmpc::sim::sim::{RunConfig, Simulation};
 
-fn percentile(sorted: &[Duration], p: f64) -> Duration {
-    sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
-}
-
-/// One run to completion (at most 1000 cycles), its cycle times appended to `times`.
-fn run(program: &Program, cycle: f64, times: &mut Vec<Duration>) {
-    let mut host = PerfectTracking::new(program, Settings::default()).expect("controller");
-    for _ in 0..1000 {
-        let start = Instant::now();
-        let done = host.cycle().expect("cycle").done;
-        times.push(start.elapsed());
-        host.follow(cycle, 1, |_, _, _| {});
-        if done {
-            break;
-        }
+/// One run to completion: the controller's cycle times [µs] and short-path iterations.
+fn run(program: &Program, times: &mut Vec<f64>, iterations: &mut Vec<usize>) {
+    let mut sim = Simulation::new(program, RunConfig::default()).expect("simulation");
+    while let Some(record) = sim.step().expect("step") {
+        times.push(record.command.stats.time.as_secs_f64() * 1e6);
+        iterations.extend(record.command.stats.short_path.map(|s| s.iterations));
     }
 }
 
 fn main() {
-    println!("| task | limits | cycles | median | p99 | max |");
-    println!("|---|---|---|---|---|---|");
-    let fast_reach = std::fs::read_to_string("examples/reach.seq")
-        .expect("reach.seq")
-        .replace("import std.reach", "import std.reach\noptions { alpha = 0.0005 }");
-    for (name, text, cycle) in [
-        ("reach", std::fs::read_to_string("examples/reach.seq").expect("reach.seq"), 0.03),
-        ("reach α = 0.0005", fast_reach, 0.03),
-        ("push", std::fs::read_to_string("examples/push.seq").expect("push.seq"), 0.03),
+    println!("| task | limits | cycles | median | p99 | max | short-path iterations |");
+    println!("|---|---|---|---|---|---|---|");
+    let read = |file: &str| std::fs::read_to_string(file).expect("example");
+    for (name, text) in [
+        ("reach", read("examples/reach.seq")),
+        (
+            "reach α = 0.0005",
+            read("examples/reach.seq").replace("import std.reach", "import std.reach\noptions { alpha = 0.0005 }"),
+        ),
+        ("push", read("examples/push.seq")),
+        ("pick_place", read("examples/pick_place.seq")),
     ] {
         let limited = secmpc::compile_text("examples/bench.seq", &text).unwrap_or_else(|e| panic!("{e}"));
         let mut unlimited = limited.clone();
         for j in &mut unlimited.joints {
             (j.max_velocity, j.max_acceleration) = (f64::INFINITY, f64::INFINITY);
         }
-        let (mut with, mut without) = (Vec::new(), Vec::new());
-        while with.len() < 500 || without.len() < 500 {
-            run(&limited, cycle, &mut with);
-            run(&unlimited, cycle, &mut without);
+        let mut variants = [("yes", &limited, Vec::new(), Vec::new()), ("none", &unlimited, Vec::new(), Vec::new())];
+        while variants.iter().any(|v| v.2.len() < 1000) {
+            for (_, program, times, iterations) in &mut variants {
+                run(program, times, iterations);
+            }
         }
-        for (label, t) in [("yes", &mut with), ("none", &mut without)] {
-            t.sort();
+        for (label, _, times, iterations) in &mut variants {
+            times.sort_by(f64::total_cmp);
+            let pick = |p: f64| times[((times.len() as f64 - 1.0) * p).round() as usize];
             println!(
-                "| {name} @ {cycle} s | {label} | {} | {:.1} µs | {:.1} µs | {:.1} µs |",
-                t.len(),
-                percentile(t, 0.5).as_secs_f64() * 1e6,
-                percentile(t, 0.99).as_secs_f64() * 1e6,
-                t.last().map_or(0.0, |d| d.as_secs_f64() * 1e6)
+                "| {name} | {label} | {} | {:.1} µs | {:.1} µs | {:.1} µs | {:.2} |",
+                times.len(),
+                pick(0.5),
+                pick(0.99),
+                times.last().copied().unwrap_or(0.0),
+                iterations.iter().sum::<usize>() as f64 / iterations.len().max(1) as f64
             );
         }
     }

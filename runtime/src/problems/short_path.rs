@@ -134,7 +134,11 @@ impl Linear {
 
 /// The speed and acceleration rows `Σ_k c_k x_k + b − 1 ≤ 0`, stored flat: row `r`'s terms
 /// are `terms[start[r]..start[r + 1]]`, already scaled by `±1/((1 − m)·limit)`, and its
-/// constant `b = c_q q_{0,j} + c_v v_{0,j}` is set per solve from the start state.
+/// constant `b = c_q q_{0,j} + c_v v_{0,j}` is set per solve from the start state. The rows
+/// stay in units of the limit: scaled to unit largest coefficient (joint-position units, like
+/// the tracking rows) the fast reach took 2.8 instead of 3.6 short-path iterations per cycle,
+/// but a solve that stops early enforces them less — `push` under `box_knocked` commanded
+/// 1.012 of an acceleration limit.
 #[derive(Debug, Clone, Default)]
 struct LimitRows {
     /// (column, coefficient) of every row in turn.
