@@ -677,10 +677,13 @@ impl Plant {
         let mut touched = std::mem::take(&mut self.touched);
         // The sustained force: low-passed over CONTACT_FORCE_WINDOW, so the impulse of an
         // impact (a kinematic link meeting a box at speed) does not count as a push.
+        // A step that pushes harder than the limit allows, and harder than the step before, is
+        // the one undone: moving along a contact or away from it stays possible.
         let force = self.robot_contact_impulse(&mut touched) / dt;
+        let before = self.contact_force;
         self.contact_force += (dt / CONTACT_FORCE_WINDOW).min(1.0) * (force - self.contact_force);
         self.peak_contact_force = self.peak_contact_force.max(self.contact_force.min(self.config.max_contact_force));
-        if self.contact_force > self.config.max_contact_force {
+        if self.contact_force > self.config.max_contact_force && self.contact_force > before {
             // It yields: back by the step it tried (so a jammed contact eases instead of
             // locking the arm), at rest; what it pushed is put back where it was.
             for (q, before) in self.q.iter_mut().zip(&self.q_before) {
