@@ -20,14 +20,46 @@ pub use secmpc_stdlib as stdlib;
 pub mod paper;
 pub mod timing;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 use compiler::{Compilation, Loader};
 use runtime::program::Program;
 
-/// A loader for the file system with the standard library embedded.
+/// A loader for the file system with the standard library embedded; `package://` URLs are
+/// searched in the folders of [`set_package_path`], then `SECMPC_PACKAGE_PATH`, then
+/// `ROS_PACKAGE_PATH` (each a `:`-separated list); mesh hulls are cached under
+/// `$XDG_CACHE_HOME/secmpc` (else `~/.cache/secmpc`) unless `SECMPC_NO_CACHE` is set.
 pub fn loader() -> Loader {
-    Loader::new().with_std(stdlib::SEQ_MODULES, stdlib::FILES)
+    let from_env = ["SECMPC_PACKAGE_PATH", "ROS_PACKAGE_PATH"]
+        .into_iter()
+        .filter_map(std::env::var_os)
+        .flat_map(|v| std::env::split_paths(&v).collect::<Vec<_>>())
+        .filter(|p| !p.as_os_str().is_empty());
+    let dirs: Vec<PathBuf> = PACKAGE_PATH.get().cloned().unwrap_or_default().into_iter().chain(from_env).collect();
+    let loader = Loader::new().with_std(stdlib::SEQ_MODULES, stdlib::FILES).with_package_path(dirs);
+    match cache_dir() {
+        Some(dir) if std::env::var_os("SECMPC_NO_CACHE").is_none() => loader.with_cache_dir(dir),
+        _ => loader,
+    }
+}
+
+/// Folders given on the command line (`--package-path`), searched first by [`loader`].
+static PACKAGE_PATH: OnceLock<Vec<PathBuf>> = OnceLock::new();
+
+/// Sets the folders [`loader`] searches first for `package://` files (once per process; the
+/// CLI's `--package-path`). Returns `false` if they were set before.
+pub fn set_package_path(dirs: Vec<PathBuf>) -> bool {
+    PACKAGE_PATH.set(dirs).is_ok()
+}
+
+/// `$XDG_CACHE_HOME/secmpc`, else `$HOME/.cache/secmpc`.
+fn cache_dir() -> Option<PathBuf> {
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .filter(|p| p.is_absolute())
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+    Some(base.join("secmpc"))
 }
 
 /// Compiles a `.seq` file (with the standard library).

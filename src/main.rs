@@ -12,6 +12,10 @@ mod cmd;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// A folder to search for `package://NAME/...` files of robot descriptions (DIR/NAME/...);
+    /// repeatable, searched before SECMPC_PACKAGE_PATH and ROS_PACKAGE_PATH.
+    #[arg(long = "package-path", value_name = "DIR", global = true)]
+    package_path: Vec<std::path::PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -38,6 +42,7 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    secmpc::set_package_path(cli.package_path);
     match cli.command {
         Command::Check(args) => cmd::check::run(&args),
         Command::Fmt(args) => cmd::fmt::run(&args),

@@ -389,7 +389,9 @@ fn mimic_joints_survive_the_program_format_and_bad_indices_are_rejected() {
         assert!(bad.validate().is_err(), "{:?}", bad.mimics);
     }
     // A version-1 program (no mimics) still loads.
-    let old = panda_program("").to_json().replace("\"format_version\": 2", "\"format_version\": 1");
+    let old = panda_program("")
+        .to_json()
+        .replace(&format!("\"format_version\": {}", secmpc::runtime::program::FORMAT_VERSION), "\"format_version\": 1");
     assert!(old.contains("\"format_version\": 1") && !old.contains("mimics"));
     assert!(Program::from_json(&old).is_ok());
 }

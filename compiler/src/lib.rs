@@ -20,6 +20,7 @@ pub mod expr;
 pub mod index;
 pub mod load;
 pub mod lower;
+pub mod mesh;
 pub mod resolve;
 pub mod robot;
 pub mod scenario;

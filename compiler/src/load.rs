@@ -9,12 +9,15 @@ use std::path::{Path, PathBuf};
 use secmpc_dsl::ast::{File, Import, ItemKind};
 use secmpc_dsl::{Diagnostic, FileId, SourceMap, Span, diag::did_you_mean, parse};
 
-/// Where sources come from: the file system, plus the embedded standard library.
+/// Where sources come from: the file system, plus the embedded standard library; where
+/// `package://` URLs of robot descriptions point; and where derived data may be cached.
 #[derive(Debug, Clone, Default)]
 pub struct Loader {
     std_modules: Vec<(String, String)>,
     std_files: Vec<(String, String)>,
     overlay: HashMap<PathBuf, Vec<u8>>,
+    package_path: Vec<PathBuf>,
+    cache_dir: Option<PathBuf>,
 }
 
 /// The prefix of stdlib resources in paths: `urdf("std/robots/panda.urdf")`.
@@ -46,6 +49,75 @@ impl Loader {
     pub fn without_file(mut self, path: &Path) -> Self {
         self.overlay.remove(path);
         self
+    }
+
+    /// Adds folders to search for `package://NAME/...` files (after those already given):
+    /// `DIR/NAME/...`, or `DIR/...` when DIR itself is named NAME.
+    #[must_use]
+    pub fn with_package_path(mut self, dirs: impl IntoIterator<Item = PathBuf>) -> Self {
+        self.package_path.extend(dirs);
+        self
+    }
+
+    /// Lets the compiler keep derived data (the convex hulls of meshes) under `dir`.
+    #[must_use]
+    pub fn with_cache_dir(mut self, dir: impl Into<PathBuf>) -> Self {
+        self.cache_dir = Some(dir.into());
+        self
+    }
+
+    /// The cache folder, if one was given.
+    pub fn cache_dir(&self) -> Option<&Path> {
+        self.cache_dir.as_deref()
+    }
+
+    /// The file a `package://NAME/REST` URL names: the first existing `DIR/NAME/REST` (or
+    /// `DIR/REST` for a DIR named NAME) over the package path, then over the folders that
+    /// contain `near` (a description usually lives inside its own package).
+    ///
+    /// # Errors
+    /// A message listing where it looked.
+    pub fn resolve_package(&self, url: &str, near: &Path) -> Result<PathBuf, String> {
+        let rest = url.strip_prefix("package://").unwrap_or(url);
+        let (name, rest) = rest.split_once('/').unwrap_or((rest, ""));
+        let in_dir = |dir: &Path| {
+            let candidates = [dir.join(name).join(rest), dir.join(rest)];
+            let named = dir.file_name().is_some_and(|n| n == name);
+            candidates.into_iter().enumerate().find(|(k, p)| (*k == 0 || named) && self.exists(p)).map(|(_, p)| p)
+        };
+        let ancestors = near.ancestors().skip(1).filter(|d| d.file_name().is_some_and(|n| n == name));
+        if let Some(p) = self.package_path.iter().map(PathBuf::as_path).chain(ancestors).find_map(in_dir) {
+            return Ok(p);
+        }
+        let path: Vec<String> = self.package_path.iter().map(|d| d.display().to_string()).collect();
+        Err(format!(
+            "package `{name}` has no `{rest}` on the package path ({}) or above the description",
+            if path.is_empty() { "empty".to_string() } else { path.join(", ") }
+        ))
+    }
+
+    /// Whether a file exists: in the overlay or on disk.
+    pub fn exists(&self, path: &Path) -> bool {
+        self.overlay.contains_key(path) || path.is_file()
+    }
+
+    /// Reads a file as [`Loader::read`] does, refusing one larger than `max_bytes` before
+    /// reading it.
+    ///
+    /// # Errors
+    /// The I/O error, or the size, as text.
+    pub fn read_at_most(&self, path: &Path, max_bytes: u64) -> Result<Vec<u8>, String> {
+        if !self.overlay.contains_key(path)
+            && let Ok(m) = std::fs::metadata(path)
+            && m.len() > max_bytes
+        {
+            return Err(format!("it has {} bytes, more than the {max_bytes} read", m.len()));
+        }
+        let bytes = self.read(path)?;
+        if bytes.len() as u64 > max_bytes {
+            return Err(format!("it has {} bytes, more than the {max_bytes} read", bytes.len()));
+        }
+        Ok(bytes)
     }
 
     /// Reads a file: the overlay, a `std/` resource, or the file system.

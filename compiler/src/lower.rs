@@ -114,14 +114,23 @@ fn source_loc(sources: &SourceMap, s: Span) -> SourceLoc {
 
 /// FNV-1a (64 bit) over every source file's name and text, as hex.
 fn source_hash(sources: &SourceMap) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut h = FNV_OFFSET;
     for (_, f) in sources.files() {
-        for b in f.name.bytes().chain([0u8]).chain(f.text.bytes()) {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
+        h = fnv1a(h, f.name.bytes().chain([0u8]).chain(f.text.bytes()));
     }
     format!("{h:016x}")
+}
+
+/// The FNV-1a (64 bit) hash of no bytes.
+pub(crate) const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a (64 bit): the hash `h` continued over `bytes`.
+pub(crate) fn fnv1a(mut h: u64, bytes: impl IntoIterator<Item = u8>) -> u64 {
+    for b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
 }
 
 fn constraint(k: &ConstraintIr, sources: &SourceMap) -> Constraint {

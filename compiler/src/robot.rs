@@ -23,8 +23,6 @@ use crate::urdf::parse_urdf;
 pub struct LinkTree {
     pub name: String,
     pub links: Vec<Link>,
-    /// Mesh collision elements that were skipped, for a warning.
-    pub skipped_meshes: usize,
     /// Other parts of the description that were ignored, for warnings.
     pub warnings: Vec<String>,
 }
@@ -40,6 +38,21 @@ pub struct Link {
     /// The joint moving this link (`None`: fixed or root).
     pub joint: Option<TreeJoint>,
     pub shapes: Vec<Shape>,
+    /// Collision meshes still to be read (they become [`Geometry::Convex`] shapes).
+    pub meshes: Vec<MeshRef>,
+}
+
+/// A URDF `<collision>` mesh: `<mesh filename scale>` under an `<origin>`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshRef {
+    /// As written: relative to the URDF, `package://NAME/...` or `file://...`.
+    pub filename: String,
+    /// Per-axis scale of the mesh's coordinates (non-zero).
+    pub scale: [f64; 3],
+    /// Pose of the mesh in the link.
+    pub origin: Pose,
+    /// Line of the `<collision>` element.
+    pub line: u32,
 }
 
 /// A movable joint of a [`LinkTree`].
@@ -86,8 +99,14 @@ pub fn builtin(model: Builtin, (lo, hi): (f64, f64)) -> LinkTree {
         Builtin::Point { dim } => dim as usize,
         Builtin::Quadrotor => 3,
     };
-    let mut links =
-        vec![Link { name: "base".into(), parent: None, origin: Pose::IDENTITY, joint: None, shapes: Vec::new() }];
+    let mut links = vec![Link {
+        name: "base".into(),
+        parent: None,
+        origin: Pose::IDENTITY,
+        joint: None,
+        shapes: Vec::new(),
+        meshes: Vec::new(),
+    }];
     for (k, axis_name) in ["x", "y", "z"].iter().enumerate().take(dim) {
         let mut axis = [0.0; 3];
         axis[k] = 1.0;
@@ -110,13 +129,14 @@ pub fn builtin(model: Builtin, (lo, hi): (f64, f64)) -> LinkTree {
                 mimic: None,
             }),
             shapes: if last { vec![Shape { geometry, origin: Pose::IDENTITY }] } else { Vec::new() },
+            meshes: Vec::new(),
         });
     }
     let name = match model {
         Builtin::Point { .. } => "point",
         Builtin::Quadrotor => "quadrotor",
     };
-    LinkTree { name: name.into(), links, skipped_meshes: 0, warnings: Vec::new() }
+    LinkTree { name: name.into(), links, warnings: Vec::new() }
 }
 
 impl<'a> Checker<'a> {
@@ -178,8 +198,8 @@ impl<'a> Checker<'a> {
         let limits = limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
         match call.func.name.as_str() {
             "urdf" => {
-                let (path, text) = self.read_description(call, file)?;
-                let tree = match parse_urdf(&text) {
+                let (path, full, text) = self.read_description(call, file)?;
+                let mut tree = match parse_urdf(&text) {
                     Ok(t) => t,
                     Err(e) => {
                         self.diags.push(Diagnostic::error(
@@ -199,13 +219,28 @@ impl<'a> Checker<'a> {
                         "part of the description ignored",
                     ));
                 }
-                if tree.skipped_meshes > 0 {
-                    self.diags.push(Diagnostic::warning(
-                        "mesh-skipped",
-                        format!("{} mesh collision shape(s) in `{path}` are ignored", tree.skipped_meshes),
-                        call.span,
-                        "meshes are not used",
-                    ));
+                let mut broken = false;
+                for link in &mut tree.links {
+                    for m in std::mem::take(&mut link.meshes) {
+                        match crate::mesh::shape(self.loader, &full, &m) {
+                            Ok(s) => link.shapes.push(s),
+                            Err(e) => {
+                                broken = true;
+                                self.diags.push(Diagnostic::error(
+                                    "bad-mesh",
+                                    format!(
+                                        "in `{path}`: link `{}` (line {}): collision mesh `{}`: {e}",
+                                        link.name, m.line, m.filename
+                                    ),
+                                    call.span,
+                                    "a collision mesh that cannot be used",
+                                ));
+                            }
+                        }
+                    }
+                }
+                if broken {
+                    return None;
                 }
                 Some((tree, RobotModel::Urdf { path }))
             }
@@ -254,9 +289,9 @@ impl<'a> Checker<'a> {
         }
     }
 
-    /// The path as written and the text of `urdf("path")`'s file: `std/...` paths are the
-    /// stdlib's resources, others are relative to the declaring file's directory.
-    fn read_description(&mut self, call: &ast::Call, file: FileId) -> Option<(String, String)> {
+    /// The path as written, the path read and the text of `urdf("path")`'s file: `std/...`
+    /// paths are the stdlib's resources, others are relative to the declaring file's directory.
+    fn read_description(&mut self, call: &ast::Call, file: FileId) -> Option<(String, PathBuf, String)> {
         let [arg] = call.args.as_slice() else {
             self.diags.push(Diagnostic::error(
                 "wrong-arguments",
@@ -282,7 +317,7 @@ impl<'a> Checker<'a> {
         };
         self.index.use_(path.span, path.span, Target::File(full.clone()));
         match self.loader.read(&full) {
-            Ok(b) => Some((path.value.clone(), String::from_utf8_lossy(&b).into_owned())),
+            Ok(b) => Some((path.value.clone(), full, String::from_utf8_lossy(&b).into_owned())),
             Err(e) => {
                 self.diags.push(Diagnostic::error(
                     "missing-file",

@@ -90,7 +90,7 @@ fn moves(checked: &Checked, e: &TExpr, moving: &[bool]) -> bool {
                 Op::FramePos { frame } | Op::FrameRot { frame } | Op::FramePose { frame } | Op::FrameVel { frame } => {
                     frame_moves(frame)
                 }
-                Op::Distance { a, b } => frame_moves(a) || frame_moves(b),
+                Op::Distance { a, b } | Op::Clearance { a, b, .. } => frame_moves(a) || frame_moves(b),
                 Op::Dof { .. } => true,
                 _ => false,
             };

@@ -336,6 +336,9 @@ impl Checked {
                         return format!("(dof {})", self.dofs.get(*dof).map_or("?", |d| d.name.as_str()));
                     }
                     Op::Distance { a, b } => return format!("(distance {} {})", frame(*a), frame(*b)),
+                    Op::Clearance { a, b, reach } => {
+                        return format!("(clearance {} {} {reach})", frame(*a), frame(*b));
+                    }
                     Op::Component { index } => format!("component{index}"),
                     Op::Axis { index } => format!("axis{index}"),
                     other => op_name(other).to_string(),

@@ -3,8 +3,8 @@
 //!
 //! The XML is read with roxmltree and only what kinematics and collision need is looked at:
 //! `<robot>`'s direct `<link>` and `<joint>` children; of a link its `<collision>` elements
-//! (box, sphere, cylinder, capsule; meshes are counted and skipped: kinematics do not need
-//! them; other geometry is skipped with a warning); of a joint its `type`, `<origin xyz rpy>`, `<parent>`, `<child>`, `<axis>`,
+//! (box, sphere, cylinder, capsule, and meshes as a [`MeshRef`] — file name, scale and origin —
+//! that the robot declaration loads; other geometry is skipped with a warning); of a joint its `type`, `<origin xyz rpy>`, `<parent>`, `<child>`, `<axis>`,
 //! `<limit>` and `<mimic>`. Everything else — `<visual>`, materials and textures,
 //! `<inertial>`, `<gazebo>`, `<transmission>`, unknown elements — is ignored, so a description
 //! that carries more than we use still loads.
@@ -20,7 +20,7 @@ use roxmltree::{Document, Node, ParsingOptions};
 use secmpc_runtime::geom::{matrix_to_quat, rpy};
 use secmpc_runtime::program::{Geometry, JointKind, Pose, Shape};
 
-use crate::robot::{Link, LinkTree, TreeJoint, TreeMimic};
+use crate::robot::{Link, LinkTree, MeshRef, TreeJoint, TreeMimic};
 
 /// Parses URDF text into a link tree.
 ///
@@ -88,16 +88,15 @@ pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
     if order.len() != names.len() {
         return Err("the joints form a loop".into());
     }
-    let mut skipped_meshes = 0;
     let mut warnings = Vec::new();
     let mut links = Vec::with_capacity(order.len());
     for &l in &order {
-        let mut shapes = Vec::new();
+        let (mut shapes, mut meshes) = (Vec::new(), Vec::new());
         for c in children(link_nodes[l], "collision") {
             let what = format!("link `{}` (line {})", names[l], at(c));
-            match collision_shape(c).map_err(|e| format!("{what}: {e}"))? {
+            match collision_shape(c, at(c)).map_err(|e| format!("{what}: {e}"))? {
                 Collision::Shape(s) => shapes.push(s),
-                Collision::Mesh => skipped_meshes += 1,
+                Collision::Mesh(m) => meshes.push(m),
                 Collision::Unknown(tag) => warnings.push(format!("{what}: collision geometry <{tag}> is not used")),
             }
         }
@@ -108,12 +107,12 @@ pub fn parse_urdf(text: &str) -> Result<LinkTree, String> {
                 (Some(new_index[j.parent]), j.origin, j.joint.clone())
             }
         };
-        links.push(Link { name: names[l].to_string(), parent, origin, joint, shapes });
+        links.push(Link { name: names[l].to_string(), parent, origin, joint, shapes, meshes });
     }
     let xml_of_link: Vec<Option<&JointXml>> = order.iter().map(|&l| parent_joint[l].map(|ji| &joints[ji])).collect();
     warnings.extend(resolve_mimics(&mut links, &xml_of_link)?);
     let name = root.attribute("name").unwrap_or_default().to_string();
-    Ok(LinkTree { name, links, skipped_meshes, warnings })
+    Ok(LinkTree { name, links, warnings })
 }
 
 /// Resolves every movable joint's `<mimic>` to the configuration joint at the end of its chain
@@ -304,14 +303,14 @@ fn origin(o: Node<'_, '_>) -> Result<Pose, String> {
 #[derive(Debug)]
 enum Collision {
     Shape(Shape),
-    /// A mesh (skipped: kinematics do not need it).
-    Mesh,
+    /// A mesh file, loaded by the robot declaration.
+    Mesh(MeshRef),
     /// A geometry element of another name (skipped with a warning).
     Unknown(String),
 }
 
-/// A `<collision>` element as a shape.
-fn collision_shape(c: Node<'_, '_>) -> Result<Collision, String> {
+/// A `<collision>` element (on `line`) as a shape.
+fn collision_shape(c: Node<'_, '_>, line: u32) -> Result<Collision, String> {
     let g = child(c, "geometry")
         .and_then(|g| g.children().find(Node::is_element))
         .ok_or("a <collision> has no <geometry>")?;
@@ -330,7 +329,15 @@ fn collision_shape(c: Node<'_, '_>) -> Result<Collision, String> {
         "sphere" => Geometry::Sphere { radius: positive("radius")? },
         "cylinder" => Geometry::Cylinder { radius: positive("radius")?, half_length: positive("length")? / 2.0 },
         "capsule" => Geometry::Capsule { radius: positive("radius")?, half_length: positive("length")? / 2.0 },
-        "mesh" => return Ok(Collision::Mesh),
+        "mesh" => {
+            let filename = g.attribute("filename").ok_or("a <mesh> has no filename")?.to_string();
+            let scale = vec3(g, "scale", [1.0; 3])?;
+            if scale.contains(&0.0) {
+                return Err(format!("<mesh scale=\"{}\"> flattens the mesh", g.attribute("scale").unwrap_or_default()));
+            }
+            let origin = child(c, "origin").map_or(Ok(Pose::IDENTITY), origin)?;
+            return Ok(Collision::Mesh(MeshRef { filename, scale, origin, line }));
+        }
         other => return Ok(Collision::Unknown(other.to_string())),
     };
     let origin = child(c, "origin").map_or(Ok(Pose::IDENTITY), origin)?;
@@ -460,7 +467,8 @@ mod tests {
             </robot>"#;
         let tree = parse_urdf(text).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(tree.links.len(), 2);
-        assert_eq!(tree.skipped_meshes, 1);
+        let mesh = MeshRef { filename: "package://x/a.stl".into(), scale: [1.0; 3], origin: Pose::IDENTITY, line: 9 };
+        assert_eq!(tree.links[0].meshes, [mesh]);
         assert_eq!(tree.warnings.len(), 1);
         assert!(
             tree.warnings[0].contains("link `b` (line 12): collision geometry <heightmap> is not used"),

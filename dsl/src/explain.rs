@@ -40,6 +40,12 @@ would define the object's pose by its own pose. Attach it to the robot's tool fr
     "bad-event-parameter" => "A host event (`event NAME(...)`) names the frames it concerns, so every parameter must \
 be written `name: frame`, without a default.",
         "event beep(volume = 3)   // write `event beep(source: frame)`";
+    "bad-mesh" => "A collision mesh of a URDF cannot be used: its file is missing (a relative path is read from \
+the URDF's folder; `package://NAME/...` from the package path — `--package-path DIR`, `SECMPC_PACKAGE_PATH`, \
+`ROS_PACKAGE_PATH` — or a folder NAME above the URDF), unreadable, larger than 64 MiB or 1 048 576 vertices, not \
+an STL, OBJ or DAE file, or flat (its convex hull has no volume). The message names the link, the line of its \
+`<collision>` and the file.",
+        "robot r = urdf(\"arm.urdf\")   // <mesh filename=\"package://arm/meshes/link1.stl\"/>, not on the path";
     "bad-urdf" => "The robot's URDF file was read but could not be understood: it is not well-formed XML, or a joint \
 or link is missing something the compiler needs (a joint's parent or child link, an axis of length zero, a joint \
 loop). The message names the element and its line.",
@@ -100,10 +106,6 @@ file as UTF-8.",
 joint limits, joint limits with lower >= upper, a negative trigger time, a `repeat` count that is not a whole \
 number from 1 to 100, a point robot with other than 1, 2 or 3 dimensions. The message says what is allowed.",
         "options {\n  horizon = -1\n}";
-    "mesh-skipped" => "A warning: the URDF gives collision shapes as meshes, which secmpc does not use (it measures \
-distances between boxes, spheres, capsules and cylinders). Those links have no shape for `distance(..)`; add \
-primitive collision shapes to the URDF if you need them.",
-        "robot r = urdf(\"mesh_robot.urdf\")";
     "misplaced-repeat" => "`repeat { }` without a count repeats forever, so it must be the last statement of the \
 skeleton (and not inside another endless repeat). Give a count, or move it to the end.",
         "skeleton {\n  repeat { phase a { ... } }\n  phase b { ... }\n}";

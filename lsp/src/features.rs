@@ -132,6 +132,7 @@ fn frame_text(checked: &Checked, f: usize) -> String {
     );
     for s in &fr.shapes {
         let shape = match s.geometry {
+            Geometry::Convex { ref vertices } => format!("convex hull of a mesh ({} vertices)", vertices.len()),
             Geometry::Box { half_extents: h } => format!("box({}, {}, {})", 2.0 * h[0], 2.0 * h[1], 2.0 * h[2]),
             Geometry::Sphere { radius } => format!("sphere(radius: {radius})"),
             Geometry::Capsule { radius, half_length } => {

@@ -15,6 +15,13 @@
 //! tolerance, so the pair is polished by alternating closed-form projections between the
 //! cores (each step cannot increase the distance). The Jacobian of d is
 //! `nᵀ (J(w_b) − J(w_a))` (see `feature`), which needs the exact closest pair.
+//!
+//! A convex polytope (the hull of a collision mesh) is its own core with radius 0: its
+//! support function `s(v) = argmax_k x_kᵀ v` scans the stored vertices, without allocating.
+//! On a polytope GJK ends at the closest pair up to its tolerance (its simplex is a face of
+//! the hull), so pairs with a polytope are not polished; hulls that intersect fall back to EPA. Every frame also has a
+//! bounding sphere (centre `c` in the frame, radius `R`), so `|c_a − c_b| − R_a − R_b` is a
+//! lower bound of the distance that [`Shapes::distance_within`] uses as a broad phase.
 
 use nalgebra::{Matrix3, Vector3};
 use parry3d_f64::math::{Pose as PPose, Vector as PVector};
@@ -34,6 +41,29 @@ enum Core {
     Segment(Segment),
     Cuboid(Cuboid),
     Cylinder(Cylinder),
+    Convex(Hull),
+}
+
+/// A convex polytope as its vertices (in the core's coordinates).
+#[derive(Debug, Clone)]
+struct Hull {
+    vertices: Vec<PVector>,
+}
+
+impl SupportMap for Hull {
+    /// The vertex farthest along `dir`: `argmax_k x_kᵀ dir` (a linear scan; no allocation).
+    fn local_support_point(&self, dir: PVector) -> PVector {
+        let mut best = PVector::ZERO;
+        let mut best_dot = f64::NEG_INFINITY;
+        for &v in &self.vertices {
+            let d = v.dot(dir);
+            if d > best_dot {
+                best_dot = d;
+                best = v;
+            }
+        }
+        best
+    }
 }
 
 /// Alternating-projection steps that polish GJK's closest pair.
@@ -41,9 +71,10 @@ const POLISH_STEPS: usize = 32;
 
 impl Core {
     /// The point of the core closest to `p` (in the core's own coordinates; parry's cylinder
-    /// is along y).
-    fn project(&self, p: PVector) -> PVector {
-        match self {
+    /// is along y); `None` for a polytope, which has no closed-form projection (and needs none:
+    /// GJK is exact on it).
+    fn project(&self, p: PVector) -> Option<PVector> {
+        Some(match self {
             Core::Point => PVector::ZERO,
             Core::Segment(s) => {
                 let ab = s.b - s.a;
@@ -57,7 +88,8 @@ impl Core {
                 let k = if radial > c.radius { c.radius / radial } else { 1.0 };
                 PVector::new(p.x * k, p.y.clamp(-c.half_height, c.half_height), p.z * k)
             }
-        }
+            Core::Convex(_) => return None,
+        })
     }
 
     fn support(&self) -> &dyn SupportMap {
@@ -67,6 +99,22 @@ impl Core {
             Core::Segment(s) => s,
             Core::Cuboid(c) => c,
             Core::Cylinder(c) => c,
+            Core::Convex(h) => h,
+        }
+    }
+
+    /// The centre (in the core's coordinates) and radius of a sphere around the core.
+    fn bounding_sphere(&self) -> (Vector3<f64>, f64) {
+        match self {
+            Core::Point => (Vector3::zeros(), 0.0),
+            Core::Segment(s) => (to_na((s.a + s.b) * 0.5), (s.b - s.a).length() * 0.5),
+            Core::Cuboid(c) => (Vector3::zeros(), c.half_extents.length()),
+            Core::Cylinder(c) => (Vector3::zeros(), c.radius.hypot(c.half_height)),
+            Core::Convex(h) => {
+                let n = h.vertices.len().max(1) as f64;
+                let centre = h.vertices.iter().fold(PVector::ZERO, |acc, v| acc + *v) / n;
+                (to_na(centre), h.vertices.iter().map(|v| (*v - centre).length()).fold(0.0, f64::max))
+            }
         }
     }
 }
@@ -85,6 +133,8 @@ struct CoreShape {
 pub struct Shapes {
     shapes: Vec<CoreShape>,
     ranges: Vec<(usize, usize)>,
+    /// Per frame, a sphere around all its shapes: centre in the frame [m] and radius [m].
+    bounds: Vec<(Vector3<f64>, f64)>,
 }
 
 /// The closest points between two frames' shapes.
@@ -128,10 +178,15 @@ impl Shapes {
                         let to_z = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
                         (Core::Cylinder(Cylinder::new((half_length - b).max(0.0), radius - b)), b, to_z)
                     }
+                    Geometry::Convex { ref vertices } => {
+                        let vertices = vertices.iter().map(|v| PVector::new(v[0], v[1], v[2])).collect();
+                        (Core::Convex(Hull { vertices }), 0.0, Matrix3::identity())
+                    }
                 };
                 out.shapes.push(CoreShape { core, radius, t, r: r * extra });
             }
             out.ranges.push((start, out.shapes.len()));
+            out.bounds.push(frame_bound(&out.shapes[start..]));
         }
         out
     }
@@ -147,8 +202,29 @@ impl Shapes {
     /// # Real-time
     /// No allocation unless two shape cores intersect (deep penetration: EPA).
     pub fn distance(&self, a: usize, b: usize, table: &FrameTable) -> Option<Contact> {
+        self.distance_within(a, b, table, f64::INFINITY)
+    }
+
+    /// As [`Shapes::distance`] where the frames' bounding spheres are within `reach` [m] of
+    /// each other; beyond, the contact between the spheres, whose distance (a lower bound of
+    /// the shapes', so also `> reach`) is all a caller that saturates at `reach` needs.
+    ///
+    /// # Real-time
+    /// As [`Shapes::distance`]; a pair beyond reach costs a few flops.
+    pub fn distance_within(&self, a: usize, b: usize, table: &FrameTable, reach: f64) -> Option<Contact> {
         let (sa, ea) = *self.ranges.get(a)?;
         let (sb, eb) = *self.ranges.get(b)?;
+        if ea == sa || eb == sb {
+            return None;
+        }
+        let ((ca, ra), (cb, rb)) = (self.bounds[a], self.bounds[b]);
+        let (ca, cb) = (table.pos(a) + table.rot(a) * ca, table.pos(b) + table.rot(b) * cb);
+        let gap = cb - ca;
+        let lower = gap.norm() - ra - rb;
+        if lower > reach {
+            let normal = gap / gap.norm();
+            return Some(Contact { dist: lower, point_a: ca + normal * ra, point_b: cb - normal * rb, normal });
+        }
         let mut best: Option<Contact> = None;
         for i in sa..ea {
             let pa = world_pose(&self.shapes[i], table.pos(a), table.rot(a));
@@ -162,6 +238,21 @@ impl Shapes {
         }
         best
     }
+}
+
+/// A sphere around a frame's shapes: the centroid of their bounding spheres' centres, and the
+/// radius that covers every one (centre and radius in the frame) [m].
+fn frame_bound(shapes: &[CoreShape]) -> (Vector3<f64>, f64) {
+    let spheres: Vec<(Vector3<f64>, f64)> = shapes
+        .iter()
+        .map(|s| {
+            let (c, r) = s.core.bounding_sphere();
+            (s.t + s.r * c, r + s.radius)
+        })
+        .collect();
+    let n = spheres.len().max(1) as f64;
+    let centre = spheres.iter().fold(Vector3::zeros(), |acc, (c, _)| acc + c) / n;
+    (centre, spheres.iter().map(|(c, r)| (c - centre).norm() + r).fold(0.0, f64::max))
 }
 
 fn world_pose(s: &CoreShape, pos: &Vector3<f64>, rot: &Matrix3<f64>) -> PPose {
@@ -211,6 +302,7 @@ fn pair(a: &CoreShape, pa: &PPose, b: &CoreShape, pb: &PPose) -> Contact {
 
 /// Alternating projections from GJK's pair: `c_b ← P_b(c_a)`, `c_a ← P_a(c_b)`; each step
 /// keeps or lowers |c_b − c_a|, and they converge to a closest pair of the two convex cores.
+/// A pair with a polytope keeps GJK's pair (exact there).
 fn polish(
     a: &CoreShape,
     pa: &PPose,
@@ -221,8 +313,10 @@ fn polish(
 ) -> (Vector3<f64>, Vector3<f64>) {
     let to_p = |v: &Vector3<f64>| PVector::new(v.x, v.y, v.z);
     for _ in 0..POLISH_STEPS {
-        let nb = to_na(pb.transform_point(b.core.project(pb.inverse_transform_point(to_p(&ca)))));
-        let na = to_na(pa.transform_point(a.core.project(pa.inverse_transform_point(to_p(&nb)))));
+        let Some(nb) = b.core.project(pb.inverse_transform_point(to_p(&ca))) else { break };
+        let nb = to_na(pb.transform_point(nb));
+        let Some(na) = a.core.project(pa.inverse_transform_point(to_p(&nb))) else { break };
+        let na = to_na(pa.transform_point(na));
         let moved = (nb - cb).norm() + (na - ca).norm();
         if (nb - na).norm() <= (cb - ca).norm() {
             cb = nb;

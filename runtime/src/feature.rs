@@ -15,6 +15,7 @@
 //! P⁻¹        J_p = −Rᵀ[p]× ε − Rᵀ J_p,  ε = −Rᵀ ε
 //! R_a − R_b  column c: −[R_a e_c]× ε_a + [R_b e_c]× ε_b
 //! distance   J = n₁ᵀ (J(w₂ on b) − J(w₁ on a)),  J(w on f) = J_p(f) − [w − p_f]× J_ω(f)
+//! clearance  min(d, reach): J as for distance where d ≤ reach, else 0
 //! ```
 
 use nalgebra::{Matrix3, Vector3};
@@ -175,6 +176,7 @@ pub fn fold(op: &Op, args: &[(ValueType, &[f64])]) -> Option<(ValueType, Vec<f64
             | Op::FrameVel { .. }
             | Op::Dof { .. }
             | Op::Distance { .. }
+            | Op::Clearance { .. }
     ) || args.len() > 4
     {
         return None;
@@ -257,7 +259,8 @@ fn compute(n: &TapeNode, nodes: &[TapeNode], w: &mut TapeWork, leaf: impl FnOnce
         | Op::FramePose { .. }
         | Op::FrameVel { .. }
         | Op::Dof { .. }
-        | Op::Distance { .. } => {
+        | Op::Distance { .. }
+        | Op::Clearance { .. } => {
             leaf(n, out_v, out_j);
         }
         Op::Add | Op::Sub => {
@@ -518,12 +521,20 @@ fn leaf(n: &TapeNode, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f64
             out_j[3 * m..].copy_from_slice(ctx.frames.jac_w(frame));
         }
         Op::Dof { dof } => dof_leaf(dof, ctx, out_v, out_j, m),
-        Op::Distance { a, b } => {
+        Op::Distance { a, b } | Op::Clearance { a, b, .. } => {
             out_j.fill(0.0);
-            let Some(c) = ctx.shapes.distance(a, b, ctx.frames) else {
-                out_v[0] = f64::INFINITY;
+            let reach = match n.op {
+                Op::Clearance { reach, .. } => reach,
+                _ => f64::INFINITY,
+            };
+            let Some(c) = ctx.shapes.distance_within(a, b, ctx.frames, reach) else {
+                out_v[0] = f64::INFINITY.min(reach);
                 return;
             };
+            if c.dist > reach {
+                out_v[0] = reach;
+                return;
+            }
             out_v[0] = c.dist;
             let (ra, rb) = (c.point_a - ctx.frames.pos(a), c.point_b - ctx.frames.pos(b));
             let (na, nb) = (ra.cross(&c.normal), rb.cross(&c.normal));

@@ -14,8 +14,10 @@ use serde::{Deserialize, Serialize};
 
 /// Version of this format; bumped on every incompatible change. Version 2 added
 /// [`Program::mimics`] and typed events ([`EventKind`]); a version-1 file without events
-/// (which has no mimics) still loads.
-pub const FORMAT_VERSION: u32 = 2;
+/// (which has no mimics) still loads. Version 3 added convex shapes ([`Geometry::Convex`],
+/// the hulls of URDF collision meshes) and [`Op::Clearance`]; older files have neither and
+/// still load.
+pub const FORMAT_VERSION: u32 = 3;
 
 /// The oldest format version this runtime reads.
 pub const OLDEST_FORMAT_VERSION: u32 = 1;
@@ -181,20 +183,35 @@ pub enum JointKind {
 }
 
 /// A collision shape placed in its frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Shape {
     pub geometry: Geometry,
     pub origin: Pose,
 }
 
 /// Shape geometry. Capsules and cylinders lie along their local z axis.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "type")]
 pub enum Geometry {
-    Box { half_extents: [f64; 3] },
-    Sphere { radius: f64 },
-    Capsule { radius: f64, half_length: f64 },
-    Cylinder { radius: f64, half_length: f64 },
+    Box {
+        half_extents: [f64; 3],
+    },
+    Sphere {
+        radius: f64,
+    },
+    Capsule {
+        radius: f64,
+        half_length: f64,
+    },
+    Cylinder {
+        radius: f64,
+        half_length: f64,
+    },
+    /// A convex polytope given by its vertices in the shape's frame [m] (the convex hull of a
+    /// URDF collision mesh; at least 4 points, not all in a plane).
+    Convex {
+        vertices: Vec<[f64; 3]>,
+    },
 }
 
 impl Geometry {
@@ -205,6 +222,16 @@ impl Geometry {
             Geometry::Sphere { radius: r } => [2.0 * r; 3],
             Geometry::Capsule { radius: r, half_length: h } => [2.0 * r, 2.0 * r, 2.0 * (h + r)],
             Geometry::Cylinder { radius: r, half_length: h } => [2.0 * r, 2.0 * r, 2.0 * h],
+            Geometry::Convex { ref vertices } => {
+                let mut size = [0.0; 3];
+                for (k, s) in size.iter_mut().enumerate() {
+                    let (lo, hi) = vertices
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v[k]), hi.max(v[k])));
+                    *s = if hi >= lo { hi - lo } else { 0.0 };
+                }
+                size
+            }
         }
     }
 }
@@ -747,6 +774,11 @@ pub enum Op {
     Dof { dof: usize },
     /// Signed distance between the shapes of two frames (scalar, negative in penetration).
     Distance { a: usize, b: usize },
+    /// The distance between two frames' shapes saturated at `reach` [m]: `min(d, reach)`,
+    /// with a zero Jacobian where `d > reach`. Beyond reach the value is known from bounding
+    /// spheres alone, so a clearance constraint `min(d, reach) ≥ margin` (`reach > margin`)
+    /// costs a narrow-phase query only for pairs that are near (`clear`, `no_self_collision`).
+    Clearance { a: usize, b: usize, reach: f64 },
     /// a + b (same vector type).
     Add,
     /// a − b (same vector type).
@@ -1087,6 +1119,7 @@ fn check_geometry(g: &Geometry, what: &str) -> Result<(), InvalidProgram> {
         Geometry::Capsule { radius, half_length } | Geometry::Cylinder { radius, half_length } => {
             radius.is_finite() && radius > 0.0 && half_length.is_finite() && half_length >= 0.0
         }
+        Geometry::Convex { ref vertices } => vertices.len() >= 4 && vertices.iter().flatten().all(|v| v.is_finite()),
     };
     if ok { Ok(()) } else { Err(InvalidProgram(format!("`{what}` has an invalid shape"))) }
 }
@@ -1148,7 +1181,7 @@ pub fn result_type(op: &Op, args: &[ValueType]) -> Option<ValueType> {
         (Op::FramePos { .. } | Op::FrameVel { .. }, []) => V(3),
         (Op::FrameRot { .. }, []) => R,
         (Op::FramePose { .. }, []) => P,
-        (Op::Distance { a, b }, []) if a != b => V(1),
+        (Op::Distance { a, b } | Op::Clearance { a, b, .. }, []) if a != b => V(1),
         (Op::Add | Op::Sub, [V(a), V(b)]) if a == b => V(*a),
         (Op::Neg, [V(a)]) => V(*a),
         (Op::Scale, [V(1), V(a)]) => V(*a),
@@ -1192,6 +1225,9 @@ fn node_type(op: &Op, args: &[ValueType], ctx: &GraphContext<'_>) -> Option<Valu
             None
         }
         Op::Distance { a, b } if a >= ctx.frames || b >= ctx.frames => None,
+        Op::Clearance { a, b, reach } if a >= ctx.frames || b >= ctx.frames || !(reach > 0.0 && reach.is_finite()) => {
+            None
+        }
         Op::Dof { dof } if args.is_empty() => ctx.dofs.get(dof).map(|d| d.kind.value_type()),
         Op::Dof { .. } => None,
         _ => result_type(op, args),

@@ -293,11 +293,12 @@ fn scene(program: &Program, present: &[bool], t: f64) -> Value {
             } else {
                 json!({"r": 0.55, "g": 0.45, "b": 0.35, "a": 1.0})
             };
-            let (mut cubes, mut spheres, mut cylinders) = (Vec::new(), Vec::new(), Vec::new());
+            let (mut cubes, mut spheres, mut cylinders, mut triangles) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             for s in &f.shapes {
                 let (st, sr) = pose_parts(&s.origin);
                 let prim = |center: Vector3<f64>, size: Vector3<f64>| json!({ "pose": pose(&center, &sr), "size": vec3(&size), "color": color, "bottom_scale": 1.0, "top_scale": 1.0 });
                 match s.geometry {
+                    Geometry::Convex { ref vertices } => triangles.push(json!({ "pose": pose(&st, &sr), "points": hull_triangles(vertices), "color": color, "colors": [], "indices": [] })),
                     Geometry::Box { half_extents: h } => cubes.push(prim(st, Vector3::from(h) * 2.0)),
                     Geometry::Sphere { radius } => spheres.push(prim(st, Vector3::repeat(2.0 * radius))),
                     Geometry::Cylinder { radius, half_length } => cylinders.push(prim(st, Vector3::new(2.0 * radius, 2.0 * radius, 2.0 * half_length))),
@@ -310,10 +311,25 @@ fn scene(program: &Program, present: &[bool], t: f64) -> Value {
                 }
             }
             json!({ "timestamp": stamp(t), "frame_id": f.name, "id": f.name, "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": true,
-                    "metadata": [], "arrows": [], "cubes": cubes, "spheres": spheres, "cylinders": cylinders, "lines": [], "triangles": [], "texts": [], "models": [] })
+                    "metadata": [], "arrows": [], "cubes": cubes, "spheres": spheres, "cylinders": cylinders, "lines": [], "triangles": triangles, "texts": [], "models": [] })
         })
         .collect();
     json!({ "deletions": [{ "timestamp": stamp(t), "type": 1, "id": "" }], "entities": entities })
+}
+
+/// The faces of a convex polytope's hull as a triangle list (three points per face), for
+/// Foxglove's `TriangleListPrimitive`; none if the points span no volume.
+fn hull_triangles(vertices: &[[f64; 3]]) -> Vec<Value> {
+    let points: Vec<_> = vertices.iter().map(|v| rapier3d_f64::math::Vector::new(v[0], v[1], v[2])).collect();
+    let Ok((points, faces)) = rapier3d_f64::parry::transformation::try_convex_hull(&points) else { return Vec::new() };
+    faces
+        .iter()
+        .flatten()
+        .map(|&i| {
+            let p = points[i as usize];
+            json!({ "x": p.x, "y": p.y, "z": p.z })
+        })
+        .collect()
 }
 
 fn write_loop(mut writer: mcap::Writer<BufWriter<File>>, rx: Receiver<Msg>, ids: Vec<u16>) -> Result<usize, LogError> {

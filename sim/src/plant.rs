@@ -242,6 +242,15 @@ fn collider(shape: &Shape) -> rapier3d_f64::prelude::ColliderBuilder {
             let to_z = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
             return ColliderBuilder::cylinder(half_length, radius).position(to_pose(&t, &(r * to_z)));
         }
+        Geometry::Convex { ref vertices } => {
+            let points: Vec<_> = vertices.iter().map(|v| rapier3d_f64::math::Vector::new(v[0], v[1], v[2])).collect();
+            // A hull rapier cannot build (all points in a plane: only a hand-written program
+            // has one) collides as its bounding box.
+            ColliderBuilder::convex_hull(&points).unwrap_or_else(|| {
+                let s = shape.geometry.size();
+                ColliderBuilder::cuboid(s[0] / 2.0, s[1] / 2.0, s[2] / 2.0)
+            })
+        }
     };
     b.position(to_pose(&t, &r))
 }
@@ -259,6 +268,16 @@ fn aabb(shapes: &[Shape], t: &Vector3<f64>, r: &Matrix3<f64>) -> Option<([f64; 3
             Geometry::Sphere { radius } => Vector3::repeat(radius),
             Geometry::Capsule { radius, half_length } | Geometry::Cylinder { radius, half_length } => {
                 Vector3::new(radius, radius, half_length + radius)
+            }
+            Geometry::Convex { ref vertices } => {
+                for v in vertices {
+                    let w = c + rr * Vector3::from(*v);
+                    for k in 0..3 {
+                        lo[k] = lo[k].min(w[k]);
+                        hi[k] = hi[k].max(w[k]);
+                    }
+                }
+                continue;
             }
         };
         for k in 0..3 {

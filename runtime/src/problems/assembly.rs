@@ -116,7 +116,7 @@ pub fn graph_columns(graph: &FeatureGraph, deps: &dyn Dependencies) -> Vec<usize
             Op::FramePos { frame } | Op::FrameRot { frame } | Op::FramePose { frame } => deps.frame(frame, &mut s),
             Op::FrameVel { frame } => deps.velocity(frame, &mut s),
             Op::Dof { dof } => deps.dof(dof, &mut s),
-            Op::Distance { a, b } => {
+            Op::Distance { a, b } | Op::Clearance { a, b, .. } => {
                 deps.frame(a, &mut s);
                 deps.frame(b, &mut s);
             }
