@@ -530,6 +530,19 @@ impl<'a> Checker<'a> {
 
     /// Matches a call's arguments (positional or named) to parameter names; all required.
     pub fn bind_args<'c>(&mut self, c: &'c Call, params: &[&str], what: &str) -> Option<Vec<&'c ast::Expr>> {
+        let slots = self.bind_some_args(c, params, params.len(), what)?;
+        Some(slots.into_iter().flatten().collect())
+    }
+
+    /// Matches a call's arguments (positional or named) to parameter names, of which the first
+    /// `required` must be given.
+    pub fn bind_some_args<'c>(
+        &mut self,
+        c: &'c Call,
+        params: &[&str],
+        required: usize,
+        what: &str,
+    ) -> Option<Vec<Option<&'c ast::Expr>>> {
         let mut slots: Vec<Option<&ast::Expr>> = vec![None; params.len()];
         let mut ok = true;
         for (i, a) in c.args.iter().enumerate() {
@@ -572,7 +585,8 @@ impl<'a> Checker<'a> {
                 slots[idx] = Some(&a.value);
             }
         }
-        let missing: Vec<&str> = params.iter().zip(&slots).filter(|(_, s)| s.is_none()).map(|(p, _)| *p).collect();
+        let missing: Vec<&str> =
+            params.iter().zip(&slots).take(required).filter(|(_, s)| s.is_none()).map(|(p, _)| *p).collect();
         // With a misnamed or extra argument the missing one is likely that one: reported already.
         if !missing.is_empty() && ok {
             self.diags.push(Diagnostic::error(
@@ -586,7 +600,7 @@ impl<'a> Checker<'a> {
             ));
             ok = false;
         }
-        if ok { Some(slots.into_iter().flatten().collect()) } else { None }
+        ok.then_some(slots)
     }
 
     // -----------------------------------------------------------------------------------------

@@ -161,6 +161,19 @@ impl Checker<'_> {
                         }
                     }
                 }
+                StmtKind::Clearance(c) => {
+                    let prefix = self.block_name(st, "");
+                    let base = st.blocks.last().map_or(0, |b| b.running.len());
+                    let name = format!(
+                        "{}running#{}",
+                        if prefix.is_empty() { String::new() } else { format!("{prefix}/") },
+                        base + 1
+                    );
+                    let irs = self.clearance(c, &name);
+                    if let Some(b) = st.blocks.last_mut() {
+                        b.running.extend(irs);
+                    }
+                }
                 StmtKind::Phase(p) => self.phase(st, p),
                 StmtKind::Repeat { count, body } => {
                     self.repeat(st, count.as_ref(), body, s.span, top && i + 1 == stmts.len())
@@ -380,6 +393,10 @@ impl Checker<'_> {
                             phase.running.push(ir);
                         }
                     }
+                }
+                PhaseStmtKind::Clearance(c) => {
+                    let irs = self.clearance(c, &format!("{name}/running#{}", phase.running.len() + 1));
+                    phase.running.extend(irs);
                 }
                 PhaseStmtKind::Minimize(c) => {
                     let e = self.expr(&c.expr);

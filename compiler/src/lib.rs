@@ -15,6 +15,7 @@
 //! them; lowering runs only when there are no errors.
 
 pub mod check;
+pub mod clearance;
 pub mod expand;
 pub mod expr;
 pub mod index;

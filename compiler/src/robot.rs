@@ -290,7 +290,9 @@ impl<'a> Checker<'a> {
     }
 
     /// The path as written, the path read and the text of `urdf("path")`'s file: `std/...`
-    /// paths are the stdlib's resources, others are relative to the declaring file's directory.
+    /// paths are the stdlib's resources, `package://NAME/...` is found over the package path
+    /// ([`crate::Loader::resolve_package`]), others are relative to the declaring file's
+    /// directory.
     fn read_description(&mut self, call: &ast::Call, file: FileId) -> Option<(String, PathBuf, String)> {
         let [arg] = call.args.as_slice() else {
             self.diags.push(Diagnostic::error(
@@ -310,10 +312,26 @@ impl<'a> Checker<'a> {
             ));
             return None;
         };
+        let dir = self.dirs.get(&file).cloned().unwrap_or_default();
         let full = if path.value.starts_with(crate::load::STD_PREFIX) {
             PathBuf::from(&path.value)
+        } else if path.value.starts_with("package://") {
+            match self.loader.resolve_package(&path.value, &dir.join("robot.urdf")) {
+                Ok(p) => p,
+                Err(e) => {
+                    let d = Diagnostic::error(
+                        "missing-file",
+                        format!("cannot find `{}`: {e}", path.value),
+                        call.span,
+                        "URDF file",
+                    )
+                    .with_help("add the folder that holds the package with --package-path DIR or SECMPC_PACKAGE_PATH");
+                    self.diags.push(d);
+                    return None;
+                }
+            }
         } else {
-            self.dirs.get(&file).cloned().unwrap_or_default().join(&path.value)
+            dir.join(&path.value)
         };
         self.index.use_(path.span, path.span, Target::File(full.clone()));
         match self.loader.read(&full) {

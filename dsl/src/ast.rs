@@ -213,6 +213,8 @@ pub enum StmtKind {
     Let(Let),
     /// Running constraints that hold during every later phase of the same block.
     Running(Vec<Constraint>),
+    /// `running clear(..)` or `running no_self_collision(..)`, likewise.
+    Clearance(Clearance),
     Phase(Phase),
     /// `repeat { }` repeats forever; `repeat N { }` N times.
     Repeat {
@@ -260,11 +262,23 @@ pub struct PhaseStmt {
 pub enum PhaseStmtKind {
     Waypoint(Vec<Constraint>),
     Running(Vec<Constraint>),
+    Clearance(Clearance),
     Minimize(Cost),
     Mode(Mode),
     Emit(Emit),
     Restart(Path),
     Let(Let),
+}
+
+/// `running [label:] clear(robot, frame, margin: m)` or `running [label:]
+/// no_self_collision(robot, ...)`: a built-in family of running constraints on every collision
+/// link of a robot, which the compiler expands.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Clearance {
+    pub label: Option<Ident>,
+    pub call: Call,
+    #[serde(skip)]
+    pub span: Span,
 }
 
 /// `[label:] lhs OP rhs [scale s] [tol t]`.

@@ -282,6 +282,7 @@ impl Printer<'_> {
             }
             StmtKind::Let(l) => self.line(&let_decl(l)),
             StmtKind::Running(cs) => self.constraints("running", cs, s.span.end as usize),
+            StmtKind::Clearance(c) => self.line(&clearance(c)),
             StmtKind::Phase(ph) => {
                 let end = ph.body_span.end as usize;
                 self.block(&format!("phase {}", ph.name.name), end, ph.body.is_empty(), |p| {
@@ -311,6 +312,7 @@ impl Printer<'_> {
         match &s.kind {
             PhaseStmtKind::Waypoint(cs) => self.constraints("waypoint", cs, end),
             PhaseStmtKind::Running(cs) => self.constraints("running", cs, end),
+            PhaseStmtKind::Clearance(c) => self.line(&clearance(c)),
             PhaseStmtKind::Minimize(c) => {
                 let label = c.label.as_ref().map(|l| format!("{}: ", l.name)).unwrap_or_default();
                 let weight = c.weight.as_ref().map(|w| format!(" weight {}", expr(w))).unwrap_or_default();
@@ -395,6 +397,11 @@ fn param(p: &Param) -> String {
 
 fn let_decl(l: &Let) -> String {
     format!("let {} = {}", l.name.name, expr(&l.value))
+}
+
+fn clearance(c: &Clearance) -> String {
+    let label = c.label.as_ref().map(|l| format!("{}: ", l.name)).unwrap_or_default();
+    format!("running {label}{}", call(&c.call))
 }
 
 fn constraint(c: &Constraint) -> String {

@@ -567,7 +567,10 @@ impl Builder {
                 StmtKind::Dof(DofDecl { name, ty, bounds, init })
             }
             Rule::let_decl => StmtKind::Let(self.let_decl(pair)),
-            Rule::running_stmt => StmtKind::Running(self.constraints(pair)),
+            Rule::running_stmt => match self.clearance(&pair) {
+                Some(c) => StmtKind::Clearance(c),
+                None => StmtKind::Running(self.constraints(pair)),
+            },
             Rule::phase => StmtKind::Phase(self.phase(pair)),
             Rule::repeat_block => {
                 let mut it = kids(pair).peekable();
@@ -611,7 +614,10 @@ impl Builder {
         let span = self.span(&pair);
         let kind = match pair.as_rule() {
             Rule::waypoint_stmt => PhaseStmtKind::Waypoint(self.constraints(pair)),
-            Rule::running_stmt => PhaseStmtKind::Running(self.constraints(pair)),
+            Rule::running_stmt => match self.clearance(&pair) {
+                Some(c) => PhaseStmtKind::Clearance(c),
+                None => PhaseStmtKind::Running(self.constraints(pair)),
+            },
             Rule::minimize_stmt => {
                 let mut it = kids(pair).peekable();
                 let label = it.next_if(|p| p.as_rule() == Rule::label).map(|l| self.ident(first(l)));
@@ -641,6 +647,19 @@ impl Builder {
             _ => unreachable_rule(&pair),
         };
         PhaseStmt { kind, span }
+    }
+
+    /// The clearance call of a `running` statement, if it is one.
+    fn clearance(&mut self, pair: &Pair<'_, Rule>) -> Option<Clearance> {
+        let inner = first(pair.clone());
+        if inner.as_rule() != Rule::clearance {
+            return None;
+        }
+        let span = self.span(&inner);
+        let mut it = kids(inner).peekable();
+        let label = it.next_if(|p| p.as_rule() == Rule::label).map(|l| self.ident(first(l)));
+        let call = self.call(next(&mut it));
+        Some(Clearance { label, call, span })
     }
 
     /// The constraints of a `waypoint`/`running` statement (single or block form).

@@ -17,7 +17,8 @@
 //! `nᵀ (J(w_b) − J(w_a))` (see `feature`), which needs the exact closest pair.
 //!
 //! A convex polytope (the hull of a collision mesh) is its own core with radius 0: its
-//! support function `s(v) = argmax_k x_kᵀ v` scans the stored vertices, without allocating.
+//! support function `s(v) = argmax_k x_kᵀ v` climbs the hull's edge graph (built once) from
+//! the best of six axis-extreme vertices, without allocating.
 //! On a polytope GJK ends at the closest pair up to its tolerance (its simplex is a face of
 //! the hull), so pairs with a polytope are not polished; hulls that intersect fall back to EPA. Every frame also has a
 //! bounding sphere (centre `c` in the frame, radius `R`), so `|c_a − c_b| − R_a − R_b` is a
@@ -44,25 +45,91 @@ enum Core {
     Convex(Hull),
 }
 
-/// A convex polytope as its vertices (in the core's coordinates).
+/// A convex polytope as its vertices (in the core's coordinates) and the edges between them.
 #[derive(Debug, Clone)]
 struct Hull {
     vertices: Vec<PVector>,
+    /// Neighbours of vertex k: `neighbours[first[k]..first[k + 1]]` (empty: no edge graph).
+    first: Vec<usize>,
+    neighbours: Vec<usize>,
+    /// The vertices farthest along ±x, ±y, ±z, where a search starts.
+    seeds: [usize; 6],
+}
+
+impl Hull {
+    /// The hull of `points` with its edge graph (from parry's quickhull); a set that spans no
+    /// volume keeps its points and no edges, so its support is a scan.
+    fn new(points: &[[f64; 3]]) -> Self {
+        let points: Vec<PVector> = points.iter().map(|v| PVector::new(v[0], v[1], v[2])).collect();
+        let (vertices, faces) = parry3d_f64::transformation::try_convex_hull(&points).unwrap_or((points, Vec::new()));
+        let mut edges: Vec<(usize, usize)> = faces
+            .iter()
+            .flat_map(|f| [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])])
+            .flat_map(|(a, b)| [(a as usize, b as usize), (b as usize, a as usize)])
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        let mut first = vec![0; vertices.len() + 1];
+        for &(a, _) in &edges {
+            first[a + 1] += 1;
+        }
+        for k in 0..vertices.len() {
+            first[k + 1] += first[k];
+        }
+        let neighbours = edges.iter().map(|&(_, b)| b).collect();
+        let mut hull = Hull { vertices, first, neighbours, seeds: [0; 6] };
+        let axes = [PVector::X, -PVector::X, PVector::Y, -PVector::Y, PVector::Z, -PVector::Z];
+        for (seed, axis) in hull.seeds.iter_mut().zip(axes) {
+            *seed = scan(&hull.vertices, axis);
+        }
+        if hull.neighbours.is_empty() {
+            hull.first.clear();
+        }
+        hull
+    }
+}
+
+/// The index of the point farthest along `dir` (the first of equals; 0 for none).
+fn scan(points: &[PVector], dir: PVector) -> usize {
+    let mut best = (0, f64::NEG_INFINITY);
+    for (k, v) in points.iter().enumerate() {
+        let d = v.dot(dir);
+        if d > best.1 {
+            best = (k, d);
+        }
+    }
+    best.0
 }
 
 impl SupportMap for Hull {
-    /// The vertex farthest along `dir`: `argmax_k x_kᵀ dir` (a linear scan; no allocation).
+    /// The vertex farthest along `dir`, `argmax_k x_kᵀ dir`: from the best seed, a climb to a
+    /// neighbour farther along `dir` until none is (on a convex polytope a vertex no neighbour
+    /// beats is the maximum, as in the simplex method); a scan without an edge graph. No
+    /// allocation.
     fn local_support_point(&self, dir: PVector) -> PVector {
-        let mut best = PVector::ZERO;
-        let mut best_dot = f64::NEG_INFINITY;
-        for &v in &self.vertices {
-            let d = v.dot(dir);
-            if d > best_dot {
-                best_dot = d;
-                best = v;
+        if self.first.is_empty() {
+            return self.vertices.get(scan(&self.vertices, dir)).copied().unwrap_or(PVector::ZERO);
+        }
+        let mut k = self.seeds[0];
+        let mut best = self.vertices[k].dot(dir);
+        for &s in &self.seeds[1..] {
+            let d = self.vertices[s].dot(dir);
+            if d > best {
+                (k, best) = (s, d);
             }
         }
-        best
+        loop {
+            let mut moved = false;
+            for &n in &self.neighbours[self.first[k]..self.first[k + 1]] {
+                let d = self.vertices[n].dot(dir);
+                if d > best {
+                    (k, best, moved) = (n, d, true);
+                }
+            }
+            if !moved {
+                return self.vertices[k];
+            }
+        }
     }
 }
 
@@ -178,10 +245,7 @@ impl Shapes {
                         let to_z = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
                         (Core::Cylinder(Cylinder::new((half_length - b).max(0.0), radius - b)), b, to_z)
                     }
-                    Geometry::Convex { ref vertices } => {
-                        let vertices = vertices.iter().map(|v| PVector::new(v[0], v[1], v[2])).collect();
-                        (Core::Convex(Hull { vertices }), 0.0, Matrix3::identity())
-                    }
+                    Geometry::Convex { ref vertices } => (Core::Convex(Hull::new(vertices)), 0.0, Matrix3::identity()),
                 };
                 out.shapes.push(CoreShape { core, radius, t, r: r * extra });
             }
@@ -205,9 +269,12 @@ impl Shapes {
         self.distance_within(a, b, table, f64::INFINITY)
     }
 
-    /// As [`Shapes::distance`] where the frames' bounding spheres are within `reach` [m] of
-    /// each other; beyond, the contact between the spheres, whose distance (a lower bound of
-    /// the shapes', so also `> reach`) is all a caller that saturates at `reach` needs.
+    /// As [`Shapes::distance`] where the frames may be within `reach` [m] of each other;
+    /// beyond, the contact between their bounding spheres with `dist` a lower bound of the
+    /// shapes' distance (so also `> reach`), which is all a caller that saturates at `reach`
+    /// needs. The bound is the larger of `|c_a − c_b| − R_a − R_b` and the distance from each
+    /// frame's sphere centre to the other frame's shapes (closed-form projections onto the
+    /// cores; a polytope counts as its bounding sphere) less that sphere's radius.
     ///
     /// # Real-time
     /// As [`Shapes::distance`]; a pair beyond reach costs a few flops.
@@ -220,7 +287,11 @@ impl Shapes {
         let ((ca, ra), (cb, rb)) = (self.bounds[a], self.bounds[b]);
         let (ca, cb) = (table.pos(a) + table.rot(a) * ca, table.pos(b) + table.rot(b) * cb);
         let gap = cb - ca;
-        let lower = gap.norm() - ra - rb;
+        let lower = if gap.norm() - ra - rb > reach {
+            gap.norm() - ra - rb
+        } else {
+            (self.point_lower_bound(b, &ca, table) - ra).max(self.point_lower_bound(a, &cb, table) - rb)
+        };
         if lower > reach {
             let normal = gap / gap.norm();
             return Some(Contact { dist: lower, point_a: ca + normal * ra, point_b: cb - normal * rb, normal });
@@ -237,6 +308,27 @@ impl Shapes {
             }
         }
         best
+    }
+}
+
+impl Shapes {
+    /// A lower bound of the distance from the world point `p` to frame `f`'s shapes [m].
+    fn point_lower_bound(&self, f: usize, p: &Vector3<f64>, table: &FrameTable) -> f64 {
+        let (s, e) = self.ranges[f];
+        let mut lower = f64::INFINITY;
+        for shape in &self.shapes[s..e] {
+            let pose = world_pose(shape, table.pos(f), table.rot(f));
+            let local = pose.inverse_transform_point(PVector::new(p.x, p.y, p.z));
+            let d = match shape.core.project(local) {
+                Some(q) => (local - q).length(),
+                None => {
+                    let (c, r) = shape.core.bounding_sphere();
+                    (to_na(local) - c).norm() - r
+                }
+            };
+            lower = lower.min(d - shape.radius);
+        }
+        lower
     }
 }
 
