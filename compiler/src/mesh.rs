@@ -11,8 +11,8 @@
 //! (a gripper's open jaws become solid), which for clearance is the safe side, and real
 //! descriptions model a gripper's fingers as links of their own, each with its own hull.
 //!
-//! Hulls are cached (when the loader has a cache folder) as JSON under `hulls/`, keyed by the
-//! FNV-1a hash of the file's bytes and the scale, so a description loads without parsing its
+//! Hulls are cached (when the loader has a cache folder) under `hulls/`, as the vertices'
+//! exact f64 values, keyed by the FNV-1a hash of the file's bytes and the scale, so a description loads without parsing its
 //! meshes again. A file over [`MAX_MESH_BYTES`] or with more than [`MAX_MESH_VERTICES`]
 //! vertices is refused before (or instead of) building anything from it.
 
@@ -32,6 +32,8 @@ pub const MAX_MESH_BYTES: u64 = 64 << 20;
 pub const MAX_MESH_VERTICES: usize = 1 << 20;
 /// Version of the cache's entries (part of the key).
 const CACHE_VERSION: u8 = 1;
+/// The smallest hull volume accepted [m³] (a 0.1 mm cube).
+const MIN_VOLUME: f64 = 1e-12;
 
 /// The convex shape of a collision mesh of the URDF at `urdf`.
 ///
@@ -64,31 +66,50 @@ fn hull(loader: &Loader, path: &Path, bytes: &[u8], scale: [f64; 3]) -> Result<V
         fnv1a(FNV_OFFSET, bytes.iter().copied()),
         scale.iter().flat_map(|s| s.to_le_bytes()).chain([CACHE_VERSION]),
     );
-    let entry = loader.cache_dir().map(|d| d.join("hulls").join(format!("{key:016x}.json")));
-    if let Some(cached) =
-        entry.as_ref().and_then(|e| std::fs::read(e).ok()).and_then(|b| serde_json::from_slice(&b).ok())
-    {
+    let entry = loader.cache_dir().map(|d| d.join("hulls").join(format!("{key:016x}.bin")));
+    if let Some(cached) = entry.as_ref().and_then(|e| std::fs::read(e).ok()).and_then(|b| decode(&b)) {
         return Ok(cached);
     }
     let points = vertices(path, bytes, scale)?;
-    let (hull, _) = try_convex_hull(&points).map_err(|e| format!("its vertices span no volume ({e:?})"))?;
-    let hull: Vec<[f64; 3]> = hull.iter().map(|v| [v.x, v.y, v.z]).collect();
-    if hull.len() < 4 {
-        return Err("its vertices span no volume".into());
+    let (hull, faces) = try_convex_hull(&points).map_err(|e| format!("its vertices span no volume ({e:?})"))?;
+    // V = Σ_faces x₀ · (x₁ × x₂) / 6 over the outward-wound triangles.
+    let volume: f64 =
+        faces.iter().map(|f| hull[f[0] as usize].dot(hull[f[1] as usize].cross(hull[f[2] as usize])) / 6.0).sum();
+    if hull.len() < 4 || !(volume.abs() > MIN_VOLUME) {
+        return Err(format!("its vertices span no volume (the hull has {} m³)", volume.abs()));
     }
+    let hull: Vec<[f64; 3]> = hull.iter().map(|v| [v.x, v.y, v.z]).collect();
     if let Some(e) = entry {
         store(&e, &hull);
     }
     Ok(hull)
 }
 
+/// A cache entry: `MAGIC`, then every coordinate as a little-endian f64 (exact, unlike text).
+const MAGIC: &[u8; 8] = b"secmpcH1";
+
+/// The vertices of a cache entry, if it is one.
+fn decode(bytes: &[u8]) -> Option<Vec<[f64; 3]>> {
+    let body = bytes.strip_prefix(MAGIC)?;
+    if body.len() % 24 != 0 || body.len() < 4 * 24 {
+        return None;
+    }
+    let value = |c: &[u8]| c.try_into().ok().map(f64::from_le_bytes);
+    body.chunks_exact(24)
+        .map(|v| Some([value(&v[..8])?, value(&v[8..16])?, value(&v[16..])?]))
+        .collect::<Option<Vec<_>>>()
+        .filter(|v| v.iter().flatten().all(|x| x.is_finite()))
+}
+
 /// Writes a cache entry through a temporary file, so a reader never sees half of one; a cache
 /// that cannot be written is only slower.
 fn store(entry: &Path, hull: &[[f64; 3]]) {
-    let (Some(dir), Ok(text)) = (entry.parent(), serde_json::to_vec(hull)) else { return };
+    let Some(dir) = entry.parent() else { return };
+    let mut bytes = MAGIC.to_vec();
+    bytes.extend(hull.iter().flatten().flat_map(|x| x.to_le_bytes()));
     let tmp = entry.with_extension(format!("tmp{}", std::process::id()));
     if std::fs::create_dir_all(dir).is_ok()
-        && std::fs::write(&tmp, text).is_ok()
+        && std::fs::write(&tmp, bytes).is_ok()
         && std::fs::rename(&tmp, entry).is_err()
     {
         let _ = std::fs::remove_file(&tmp);

@@ -386,8 +386,10 @@ fn pair(a: &CoreShape, pa: &PPose, b: &CoreShape, pb: &PPose) -> Contact {
     let (ca, cb) = if separated { polish(a, pa, b, pb, ca, cb) } else { (ca, cb) };
     // GJK's normal is its last search direction; with the cores apart, the line between the
     // witness points is the exact normal (and the distance's gradient needs the exact one).
+    // In penetration (EPA) the witness points are the other way round: keep EPA's normal, so
+    // the distance comes out negative.
     let gap = cb - ca;
-    let n = if gap.norm() > 1e-9 { gap.normalize() } else { n };
+    let n = if separated && gap.norm() > 1e-9 { gap.normalize() } else { n };
     let core_dist = gap.dot(&n);
     Contact { dist: core_dist - a.radius - b.radius, point_a: ca + n * a.radius, point_b: cb - n * b.radius, normal: n }
 }
