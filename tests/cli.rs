@@ -26,7 +26,15 @@ fn check_accepts_every_example() {
     files.sort();
     let mut args = vec!["check"];
     args.extend(files.iter().map(String::as_str));
-    let o = secmpc(&args);
+    // examples/ur5_*.seq read example-robot-data's UR5 (`pip install example-robot-data`).
+    let robots = Command::new("python3").args(["tests/python/pin_fk.py", "robots"]).output().expect("python3");
+    let robots = std::path::PathBuf::from(String::from_utf8_lossy(&robots.stdout).trim());
+    let share = robots.parent().and_then(std::path::Path::parent).expect("the package's share folder");
+    let o = Command::new(env!("CARGO_BIN_EXE_secmpc"))
+        .args(&args)
+        .env("SECMPC_PACKAGE_PATH", share)
+        .output()
+        .expect("runs");
     assert_eq!(code(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
     assert!(o.stdout.is_empty());
 }

@@ -1,5 +1,6 @@
 //! Collision meshes: the three file formats (fixtures in `tests/meshes/`: a 0.1 × 0.2 × 0.3 m
-//! box centred at (0.01, 0.02, 0.03) as binary STL, ASCII STL, OBJ, and COLLADA with a unit
+//! box centred at (0.01, 0.02, 0.03) as binary STL (also with a header that starts with
+//! `solid`, as many exporters write), ASCII STL, OBJ, and COLLADA with a unit
 //! node transform and with millimetre units and a node scale), URDF `scale`, `package://`
 //! resolution, the hull cache, the size cap; distances between mesh hulls against coal
 //! (Pinocchio's collision library, `tests/python/coal_distance.py`) on the UR5 of
@@ -125,6 +126,7 @@ fn every_mesh_format_loads_as_its_convex_hull_with_scale() {
     let dir = std::fs::canonicalize("tests/meshes").expect("fixtures");
     let urdf = mesh_urdf(&[
         ("binary", "box_binary.stl", "1 1 1"),
+        ("binary_solid", "box_binary_solid_header.stl", "1 1 1"),
         ("ascii", "box_ascii.stl", "1 1 1"),
         ("obj", "box.obj", "1 1 1"),
         ("dae", "box.dae", "1 1 1"),
@@ -134,7 +136,7 @@ fn every_mesh_format_loads_as_its_convex_hull_with_scale() {
     let loader = plain_loader().with_file(dir.join("r.urdf"), urdf.into_bytes());
     let p = compile_with(loader, &dir, "robot r = urdf(\"r.urdf\")\n").unwrap_or_else(|e| panic!("{e}"));
     let (size, centre) = ([0.1, 0.2, 0.3], [0.01, 0.02, 0.03]);
-    for link in ["binary", "ascii", "obj", "dae"] {
+    for link in ["binary", "binary_solid", "ascii", "obj", "dae"] {
         let (v, origin) = hull(&p, link);
         assert_box(&v, size, centre, link);
         assert_eq!(origin, [0.0, 0.0, 1.0], "{link}: the <collision> origin");

@@ -5,7 +5,8 @@
 //! through the runtime's evaluator, at seeded random configurations within the joint limits —
 //! must agree with Pinocchio's (`tests/python/pin_fk.py`, mimic joints as dependent joints)
 //! for every link: position and rotation-matrix entries to 1e-9. One with a floating or planar
-//! joint, or without links, must get a diagnostic that says so. The test fails, never skips,
+//! joint, or without links, must get a diagnostic that says so. Every `<collision>` mesh must
+//! become a convex shape (found relative to the URDF or, for `package://`, above it). The test fails, never skips,
 //! when Python or the packages are missing: `pip install pin example-robot-data`.
 
 use std::collections::BTreeMap;
@@ -16,7 +17,7 @@ use std::process::{Command, Stdio};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use secmpc::runtime::eval::{Evaluator, State, initial_dofs};
-use secmpc::runtime::program::Program;
+use secmpc::runtime::program::{Geometry, Program};
 use serde_json::{Value, json};
 
 const INSTALL: &str = "pip install pin example-robot-data";
@@ -141,6 +142,7 @@ fn every_example_robot_data_urdf_loads_and_matches_pinocchio() {
     assert_eq!(reference.len(), files.len());
     let mut failures = Vec::new();
     let (mut max_err, mut compared, mut mimic_robots, mut by_hand) = (0.0_f64, 0usize, 0usize, 0usize);
+    let (mut meshes, mut mesh_robots) = (0usize, 0usize);
     let mut rejected: Vec<(String, String)> = Vec::new();
     for ((f, result), r) in files.iter().zip(&results).zip(&reference) {
         let name = f.strip_prefix(&robots).unwrap_or(f).display().to_string();
@@ -168,6 +170,29 @@ fn every_example_robot_data_urdf_loads_and_matches_pinocchio() {
             }
             (Ok((p, configs)), None) => (p, configs),
         };
+        // Every collision mesh became a convex hull.
+        let mut text = std::fs::read_to_string(f).unwrap_or_default();
+        while let Some(start) = text.find("<!--") {
+            let end = text[start..].find("-->").map_or(text.len(), |e| start + e + 3);
+            text.replace_range(start..end, "");
+        }
+        let want = text
+            .split("<collision")
+            .skip(1)
+            .filter(|c| c.split("</collision>").next().is_some_and(|c| c.contains("<mesh")))
+            .count();
+        let got = p
+            .scene
+            .frames
+            .iter()
+            .flat_map(|f| &f.shapes)
+            .filter(|s| matches!(s.geometry, Geometry::Convex { .. }))
+            .count();
+        if got != want {
+            failures.push(format!("{name}: {want} collision meshes, {got} convex shapes"));
+        }
+        meshes += got;
+        mesh_robots += usize::from(got > 0);
         if let Some(e) = r["error"].as_str() {
             failures.push(format!("{name}: the reference failed: {e}"));
             continue;
@@ -209,7 +234,7 @@ fn every_example_robot_data_urdf_loads_and_matches_pinocchio() {
     eprintln!(
         "example-robot-data: {} URDFs, {} load ({} with mimic joints, {by_hand} of them checked with \
          the mimic joints set by hand), {} rejected; {compared} link poses compared with pinocchio, \
-         max error {max_err:.3e}",
+         max error {max_err:.3e}; {meshes} collision meshes of {mesh_robots} robots read as convex hulls",
         files.len(),
         loaded,
         mimic_robots,
@@ -221,6 +246,7 @@ fn every_example_robot_data_urdf_loads_and_matches_pinocchio() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     assert!(compared > 1000, "only {compared} link poses compared");
     assert!(mimic_robots >= 5, "only {mimic_robots} robots with mimic joints loaded");
+    assert!(mesh_robots >= 20 && meshes >= 300, "only {meshes} meshes of {mesh_robots} robots");
 }
 
 /// The official Franka Panda: the second finger is a mimic of the first, so the configuration

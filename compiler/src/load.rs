@@ -78,7 +78,8 @@ impl Loader {
     /// # Errors
     /// A message listing where it looked.
     pub fn resolve_package(&self, url: &str, near: &Path) -> Result<PathBuf, String> {
-        let rest = url.strip_prefix("package://").unwrap_or(url);
+        // `package:///NAME/...` (an empty authority, as some descriptions write it) is the same.
+        let rest = url.strip_prefix("package://").unwrap_or(url).trim_start_matches('/');
         let (name, rest) = rest.split_once('/').unwrap_or((rest, ""));
         let in_dir = |dir: &Path| {
             let candidates = [dir.join(name).join(rest), dir.join(rest)];

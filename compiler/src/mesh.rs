@@ -116,11 +116,25 @@ fn store(entry: &Path, hull: &[[f64; 3]]) {
     }
 }
 
+/// Whether `bytes` have the layout of a binary STL: an 80-byte header, a triangle count n,
+/// and n records of 50 bytes.
+fn is_binary_stl(bytes: &[u8]) -> bool {
+    let Some(count) = bytes.get(80..84).and_then(|c| c.try_into().ok()).map(u32::from_le_bytes) else { return false };
+    bytes.len() as u64 == 84 + 50 * u64::from(count)
+}
+
 /// Every vertex of every mesh in the file, scaled.
 fn vertices(path: &Path, bytes: &[u8], scale: [f64; 3]) -> Result<Vec<Vector>, String> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or_default().to_ascii_lowercase();
     let loader = mesh_loader::Loader::default();
     let scene = match ext.as_str() {
+        "stl" if is_binary_stl(bytes) && bytes.starts_with(b"solid") => {
+            // A binary STL whose free-form header starts with `solid` (many exporters write
+            // one) would be read as ASCII: blank the header's first bytes.
+            let mut copy = bytes.to_vec();
+            copy[..5].fill(b' ');
+            loader.load_stl_from_slice(&copy, path)
+        }
         "stl" => loader.load_stl_from_slice(bytes, path),
         // Materials (`mtllib`) are not needed: every referenced file reads as empty.
         "obj" => loader.load_obj_from_slice_with_reader(bytes, path, |_| Ok(Vec::new())),
