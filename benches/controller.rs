@@ -3,23 +3,29 @@
 //! controller each time; building it is not timed) until 500 cycles are measured; the first,
 //! cold cycle of each run is included. Prints median, p99 and max.
 //!
+//! The UR5 rows are `examples/ur5_table.seq` (example-robot-data's UR5 with its meshes, `pip
+//! install example-robot-data`) with its `running clear(ur5, table, margin: 0.02)` and without
+//! it, so their difference is what the clearance costs (seven hull–box pairs per evaluation).
+//!
 //! `cargo bench --bench controller`
 
+use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use secmpc::runtime::controller::Settings;
+use secmpc::runtime::program::Program;
 use secmpc::sim::tracking::PerfectTracking;
 
 fn percentile(sorted: &[Duration], p: f64) -> Duration {
     sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
 }
 
-fn measure(file: &str, cycle: f64, count: usize) -> (Vec<Duration>, usize) {
-    let program = secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}"));
+fn measure(program: &Program, cycle: f64, count: usize) -> (Vec<Duration>, usize) {
     let mut times = Vec::with_capacity(count);
     let mut runs = 0;
     while times.len() < count {
-        let mut host = PerfectTracking::new(&program, Settings::default()).expect("controller");
+        let mut host = PerfectTracking::new(program, Settings::default()).expect("controller");
         runs += 1;
         for _ in 0..1000 {
             let start = Instant::now();
@@ -34,19 +40,40 @@ fn measure(file: &str, cycle: f64, count: usize) -> (Vec<Duration>, usize) {
     (times, runs)
 }
 
+/// The UR5 example, with or without its clearance statement; the description is found through
+/// the example-robot-data package's folder (asked of Python, as the tests do).
+fn ur5(clear: bool) -> Program {
+    let robots = Command::new("python3").args(["tests/python/pin_fk.py", "robots"]).output().expect("python3");
+    let robots = PathBuf::from(String::from_utf8_lossy(&robots.stdout).trim());
+    let share = robots.parent().and_then(Path::parent).expect("pip install example-robot-data").to_path_buf();
+    let file = "examples/ur5_table.seq";
+    let text = std::fs::read_to_string(file).expect("example");
+    let text = if clear { text } else { text.replace("running clear(ur5, table, margin: 0.02)", "") };
+    let loader = secmpc::loader().with_package_path([share]).with_file(file, text.into_bytes());
+    let c = secmpc::compiler::compile(Path::new(file), &loader);
+    assert!(!c.has_errors(), "{:?}", c.diagnostics);
+    c.program.expect("program")
+}
+
 fn main() {
     println!("| task | cycles | runs | median | p99 | max |");
     println!("|---|---|---|---|---|---|");
+    let mut cases: Vec<(String, Program, f64)> = Vec::new();
     for (file, cycle) in [
         ("examples/reach.seq", 0.1),
         ("examples/reach.seq", 0.03),
         ("examples/push.seq", 0.03),
         ("examples/gates.seq", 0.1),
     ] {
-        let (mut t, runs) = measure(file, cycle, 500);
+        cases.push((file.to_string(), secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}")), cycle));
+    }
+    cases.push(("examples/ur5_table.seq".into(), ur5(true), 0.03));
+    cases.push(("examples/ur5_table.seq without clear".into(), ur5(false), 0.03));
+    for (name, program, cycle) in &cases {
+        let (mut t, runs) = measure(program, *cycle, 500);
         t.sort();
         println!(
-            "| {file} @ {cycle} s | {} | {runs} | {:.1} µs | {:.1} µs | {:.1} µs |",
+            "| {name} @ {cycle} s | {} | {runs} | {:.1} µs | {:.1} µs | {:.1} µs |",
             t.len(),
             percentile(&t, 0.5).as_secs_f64() * 1e6,
             percentile(&t, 0.99).as_secs_f64() * 1e6,
