@@ -14,10 +14,21 @@ struct Counting;
 static COUNTING: AtomicBool = AtomicBool::new(false);
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Set on the thread that runs the cycles: the test harness's own threads allocate at
+    /// times of their own (its bookkeeping, its "running for over 60 s" notes).
+    static CYCLE_THREAD: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether an allocation now is one of the cycle's.
+fn counting() -> bool {
+    COUNTING.load(Ordering::Relaxed) && CYCLE_THREAD.try_with(std::cell::Cell::get).unwrap_or(false)
+}
+
 #[allow(unsafe_code)]
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counting() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: forwarded unchanged to the system allocator.
@@ -30,7 +41,7 @@ unsafe impl GlobalAlloc for Counting {
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counting() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: forwarded unchanged to the system allocator.
@@ -48,8 +59,16 @@ fn run(
     cycles: usize,
     disturb: impl Fn(usize, &mut Vec<f64>, &mut Vec<Pose>),
 ) -> (usize, usize, usize, usize) {
-    let program = secmpc::compile_file(path).unwrap_or_else(|e| panic!("{e}"));
-    let mut host = PerfectTracking::new(&program, Settings::default()).expect("controller");
+    run_program(&secmpc::compile_file(path).unwrap_or_else(|e| panic!("{e}")), cycles, disturb)
+}
+
+/// [`run`] for a compiled program.
+fn run_program(
+    program: &secmpc::runtime::program::Program,
+    cycles: usize,
+    disturb: impl Fn(usize, &mut Vec<f64>, &mut Vec<Pose>),
+) -> (usize, usize, usize, usize) {
+    let mut host = PerfectTracking::new(program, Settings::default()).expect("controller");
     let mut poses: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
     let (mut progressed, mut backtracks, mut retargets) = (0, 0, 0);
     let mut allocations = 0;
@@ -72,6 +91,7 @@ fn run(
 
 #[test]
 fn cycles_do_not_allocate() {
+    CYCLE_THREAD.with(|c| c.set(true));
     // The counter counts (else this test could not fail).
     COUNTING.store(true, Ordering::Relaxed);
     let v = std::hint::black_box(vec![1u8; 64]);
@@ -101,4 +121,17 @@ fn cycles_do_not_allocate() {
     });
     assert_eq!(allocations, 0, "allocations during push cycles");
     assert!(progressed >= 2 && backtracks >= 1, "progressed {progressed}, backtracks {backtracks}");
+    // ur5_table: the clearance of seven mesh hulls to the table (example-robot-data's UR5).
+    let robots =
+        std::process::Command::new("python3").args(["tests/python/pin_fk.py", "robots"]).output().expect("python3");
+    let robots = std::path::PathBuf::from(String::from_utf8_lossy(&robots.stdout).trim());
+    let share =
+        robots.parent().and_then(std::path::Path::parent).expect("pip install example-robot-data").to_path_buf();
+    let loader = secmpc::loader().with_package_path([share]);
+    let c = secmpc::compiler::compile(std::path::Path::new("examples/ur5_table.seq"), &loader);
+    assert!(!c.has_errors(), "{:?}", c.diagnostics);
+    let program = c.program.expect("program");
+    let (allocations, progressed, _, _) = run_program(&program, 300, |_, _, _| {});
+    assert_eq!(allocations, 0, "allocations during ur5_table cycles");
+    assert!(progressed >= 2, "progressed {progressed}");
 }
