@@ -255,6 +255,9 @@ pub fn completion(doc: &Document, offset: usize) -> Vec<CompletionItem> {
     for b in expr::BUILTINS {
         items.push(item(b, CompletionItemKind::FUNCTION, expr::signature(b), None));
     }
+    for (b, signature) in secmpc_compiler::clearance::CLEARANCES.iter().zip(secmpc_compiler::clearance::SIGNATURES) {
+        items.push(item(b, CompletionItemKind::FUNCTION, signature, None));
+    }
     items
 }
 

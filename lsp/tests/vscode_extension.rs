@@ -46,7 +46,7 @@ fn the_grammar_knows_every_keyword_and_built_in() {
         assert!(keywords.iter().any(|w| w == k), "keyword `{k}` is not highlighted: {keywords:?}");
     }
     let builtins = words(&grammar, "builtins");
-    for b in secmpc_compiler::expr::BUILTINS {
+    for b in secmpc_compiler::expr::BUILTINS.iter().chain(secmpc_compiler::clearance::CLEARANCES) {
         assert!(builtins.iter().any(|w| w == b), "built-in `{b}` is not highlighted: {builtins:?}");
     }
 }
