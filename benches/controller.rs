@@ -4,8 +4,9 @@
 //! cold cycle of each run is included. Prints median, p99 and max.
 //!
 //! The UR5 rows are `examples/ur5_table.seq` (example-robot-data's UR5 with its meshes, `pip
-//! install example-robot-data`) with its `running clear(ur5, table, margin: 0.02)` and without
-//! it, so their difference is what the clearance costs (seven hull–box pairs per evaluation).
+//! install example-robot-data`) with its `running clear(ur5, table, margin: 0.02)`, without
+//! it, and with `no_self_collision(ur5)` (the UR5's SRDF) added, so their differences are what
+//! the clearance costs (seven hull–box pairs, and the link pairs, per evaluation).
 //!
 //! `cargo bench --bench controller`
 
@@ -40,15 +41,17 @@ fn measure(program: &Program, cycle: f64, count: usize) -> (Vec<Duration>, usize
     (times, runs)
 }
 
-/// The UR5 example, with or without its clearance statement; the description is found through
-/// the example-robot-data package's folder (asked of Python, as the tests do).
-fn ur5(clear: bool) -> Program {
+/// The UR5 example with its clearance statement replaced by `clearance`; the description is
+/// found through the example-robot-data package's folder (asked of Python, as the tests do).
+fn ur5(clearance: &str) -> Program {
     let robots = Command::new("python3").args(["tests/python/pin_fk.py", "robots"]).output().expect("python3");
     let robots = PathBuf::from(String::from_utf8_lossy(&robots.stdout).trim());
     let share = robots.parent().and_then(Path::parent).expect("pip install example-robot-data").to_path_buf();
+    let srdf = robots.join("ur_description/srdf/ur5.srdf");
     let file = "examples/ur5_table.seq";
     let text = std::fs::read_to_string(file).expect("example");
-    let text = if clear { text } else { text.replace("running clear(ur5, table, margin: 0.02)", "") };
+    let clearance = clearance.replace("SRDF", &srdf.display().to_string());
+    let text = text.replace("running clear(ur5, table, margin: 0.02)", &clearance);
     let loader = secmpc::loader().with_package_path([share]).with_file(file, text.into_bytes());
     let c = secmpc::compiler::compile(Path::new(file), &loader);
     assert!(!c.has_errors(), "{:?}", c.diagnostics);
@@ -67,8 +70,11 @@ fn main() {
     ] {
         cases.push((file.to_string(), secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}")), cycle));
     }
-    cases.push(("examples/ur5_table.seq".into(), ur5(true), 0.03));
-    cases.push(("examples/ur5_table.seq without clear".into(), ur5(false), 0.03));
+    let clear = "running clear(ur5, table, margin: 0.02)";
+    let both = format!("{clear}\n  running no_self_collision(ur5, srdf: \"SRDF\")");
+    cases.push(("examples/ur5_table.seq".into(), ur5(clear), 0.03));
+    cases.push(("examples/ur5_table.seq without clear".into(), ur5(""), 0.03));
+    cases.push(("examples/ur5_table.seq + no_self_collision (SRDF)".into(), ur5(&both), 0.03));
     for (name, program, cycle) in &cases {
         let (mut t, runs) = measure(program, *cycle, 500);
         t.sort();

@@ -35,8 +35,10 @@ const SELF_MARGIN: f64 = 0.01;
 /// The clearance statements (`running NAME(..)`), for hints and completion.
 pub const CLEARANCES: &[&str] = &["clear", "no_self_collision"];
 /// Their signatures, in the order of [`CLEARANCES`].
-pub const SIGNATURES: &[&str] =
-    &["running clear(robot, obstacle, margin: 0.02)", "running no_self_collision(robot, margin: 0.01, srdf: \"file.srdf\")"];
+pub const SIGNATURES: &[&str] = &[
+    "running clear(robot, obstacle, margin: 0.02)",
+    "running no_self_collision(robot, margin: 0.01, srdf: \"file.srdf\")",
+];
 
 impl Checker<'_> {
     /// The running constraints of a clearance statement, named `base/LINK` (`base/A-B` for a
