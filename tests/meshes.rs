@@ -299,7 +299,7 @@ fn random_q(p: &Program, rng: &mut StdRng) -> Vec<f64> {
 }
 
 /// Link pairs two or more joints apart and link–ball pairs, at seeded random configurations:
-/// the runtime's distance equals coal's on the same hulls to 1 mm (separated pairs).
+/// the runtime's signed distance equals coal's on the same hulls to 1 mm, separated or not.
 #[test]
 fn mesh_distances_agree_with_coal_on_the_ur5() {
     let p = ur5("");
@@ -328,19 +328,18 @@ fn mesh_distances_agree_with_coal_on_the_ur5() {
     let reference: Vec<f64> =
         out["distances"].as_array().expect("distances").iter().filter_map(Value::as_f64).collect();
     assert_eq!(reference.len(), ours.len());
-    let (mut worst, mut separated, mut penetrating) = (0.0_f64, 0, 0);
+    let (mut worst, mut worst_overlap, mut separated, mut penetrating) = (0.0_f64, 0.0_f64, 0, 0);
     for (k, (d, want)) in ours.iter().zip(&reference).enumerate() {
-        if *want <= 0.0 {
-            // Both see the overlap.
-            penetrating += 1;
-            assert!(*d <= 1e-3, "pair {k}: coal has {want} (overlap), ours {d}");
-            continue;
-        }
-        separated += 1;
-        worst = worst.max((d - want).abs());
+        // Separated pairs by GJK, overlapping ones by EPA's depth (both negative).
+        let (count, worst) =
+            if *want > 0.0 { (&mut separated, &mut worst) } else { (&mut penetrating, &mut worst_overlap) };
+        *count += 1;
+        *worst = worst.max((d - want).abs());
         assert!((d - want).abs() <= 1e-3, "pair {k}: ours {d}, coal {want}");
     }
-    eprintln!("{separated} separated pairs (worst |Δd| {worst:e} m), {penetrating} overlapping");
+    eprintln!(
+        "{separated} separated pairs (worst |Δd| {worst:e} m), {penetrating} overlapping (worst |Δdepth| {worst_overlap:e} m)"
+    );
     assert!(separated > 200 && penetrating > 5, "{separated} separated, {penetrating} overlapping");
 }
 

@@ -422,3 +422,44 @@ fn polish(
     }
     (ca, cb)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic point cloud: `n` points on a squashed, noisy sphere.
+    fn cloud(n: usize) -> Vec<[f64; 3]> {
+        let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        (0..n).map(|_| [0.3 * next(), 0.1 * next(), 0.2 * next() + 0.05]).collect()
+    }
+
+    /// The climb on the edge graph finds the vertex a full scan finds, in every direction.
+    #[test]
+    fn the_hull_support_climb_equals_a_scan() {
+        let hull = Hull::new(&cloud(2000));
+        assert!(!hull.first.is_empty() && hull.vertices.len() > 20, "{} vertices", hull.vertices.len());
+        let dirs = cloud(5000);
+        for d in &dirs {
+            let dir = PVector::new(d[0], d[1], d[2]);
+            let climbed = hull.local_support_point(dir).dot(dir);
+            let scanned = hull.vertices[scan(&hull.vertices, dir)].dot(dir);
+            assert!((climbed - scanned).abs() <= 1e-15, "{climbed} vs {scanned} along {dir:?}");
+        }
+        // A flat set (which the compiler refuses, but a hand-written program may hold) too.
+        let flat = Hull::new(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.5, 0.5, 0.0]]);
+        for d in &dirs {
+            let dir = PVector::new(d[0], d[1], d[2]);
+            let best = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]
+                .iter()
+                .map(|p| p[0] * dir.x + p[1] * dir.y)
+                .fold(f64::MIN, f64::max);
+            assert!((flat.local_support_point(dir).dot(dir) - best).abs() <= 1e-15, "along {dir:?}");
+        }
+    }
+}
