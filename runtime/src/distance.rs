@@ -193,6 +193,8 @@ struct CoreShape {
     /// Pose of the core in its frame.
     t: Vector3<f64>,
     r: Matrix3<f64>,
+    /// The core's bounding sphere: centre (in the core's coordinates) and radius [m].
+    sphere: (Vector3<f64>, f64),
 }
 
 /// The collision shapes of every frame, ready for distance queries.
@@ -247,7 +249,8 @@ impl Shapes {
                     }
                     Geometry::Convex { ref vertices } => (Core::Convex(Hull::new(vertices)), 0.0, Matrix3::identity()),
                 };
-                out.shapes.push(CoreShape { core, radius, t, r: r * extra });
+                let sphere = core.bounding_sphere();
+                out.shapes.push(CoreShape { core, radius, t, r: r * extra, sphere });
             }
             out.ranges.push((start, out.shapes.len()));
             out.bounds.push(frame_bound(&out.shapes[start..]));
@@ -272,9 +275,12 @@ impl Shapes {
     /// As [`Shapes::distance`] where the frames may be within `reach` [m] of each other;
     /// beyond, the contact between their bounding spheres with `dist` a lower bound of the
     /// shapes' distance (so also `> reach`), which is all a caller that saturates at `reach`
-    /// needs. The bound is the larger of `|c_a − c_b| − R_a − R_b` and the distance from each
-    /// frame's sphere centre to the other frame's shapes (closed-form projections onto the
-    /// cores; a polytope counts as its bounding sphere) less that sphere's radius.
+    /// needs. The frames' bound is the larger of `|c_a − c_b| − R_a − R_b` and the distance
+    /// from each frame's sphere centre to the other frame's shapes (closed-form projections
+    /// onto the cores; a polytope counts as its bounding sphere) less that sphere's radius;
+    /// then each pair of shapes is bounded along one separating axis ([`axis_bound`]) before
+    /// GJK runs on it. A pair skipped has a true distance above `reach`, so the minimum over
+    /// the pairs is exact whenever it is at most `reach`.
     ///
     /// # Real-time
     /// As [`Shapes::distance`]; a pair beyond reach costs a few flops.
@@ -301,7 +307,12 @@ impl Shapes {
             let pa = world_pose(&self.shapes[i], table.pos(a), table.rot(a));
             for j in sb..eb {
                 let pb = world_pose(&self.shapes[j], table.pos(b), table.rot(b));
-                let c = pair(&self.shapes[i], &pa, &self.shapes[j], &pb);
+                let bound =
+                    if reach.is_finite() { axis_bound(&self.shapes[i], &pa, &self.shapes[j], &pb) } else { None };
+                let c = match bound {
+                    Some(c) if c.dist > reach => c,
+                    _ => pair(&self.shapes[i], &pa, &self.shapes[j], &pb),
+                };
                 if best.is_none_or(|bc| c.dist < bc.dist) {
                     best = Some(c);
                 }
@@ -322,7 +333,7 @@ impl Shapes {
             let d = match shape.core.project(local) {
                 Some(q) => (local - q).length(),
                 None => {
-                    let (c, r) = shape.core.bounding_sphere();
+                    let (c, r) = shape.sphere;
                     (to_na(local) - c).norm() - r
                 }
             };
@@ -332,13 +343,41 @@ impl Shapes {
     }
 }
 
+/// A lower bound of the distance between two shapes from one separating axis: with `n` the
+/// unit vector from a's sphere centre towards the closest point of b's core (b's sphere
+/// centre for a polytope),
+///
+/// ```text
+/// d ≥ min_{y ∈ B} nᵀy − max_{x ∈ A} nᵀx = nᵀs_B(−n) − r_b − nᵀs_A(n) − r_a
+/// ```
+///
+/// (`s` the cores' support points), exact for a hull above a flat table. Two support
+/// queries; as a contact whose points are the supports (`None` if the centre is on b's core).
+fn axis_bound(a: &CoreShape, pa: &PPose, b: &CoreShape, pb: &PPose) -> Option<Contact> {
+    let (centre, _) = a.sphere;
+    let ca = pa.transform_point(PVector::new(centre.x, centre.y, centre.z));
+    let local = pb.inverse_transform_point(ca);
+    let target = match b.core.project(local) {
+        Some(q) => q,
+        None => {
+            let (c, _) = b.sphere;
+            PVector::new(c.x, c.y, c.z)
+        }
+    };
+    let n = (pb.transform_point(target) - ca).try_normalize()?;
+    let (sa, sb) = (a.core.support().support_point(pa, n), b.core.support().support_point(pb, -n));
+    let dist = (sb - sa).dot(n) - a.radius - b.radius;
+    let normal = to_na(n);
+    Some(Contact { dist, point_a: to_na(sa) + normal * a.radius, point_b: to_na(sb) - normal * b.radius, normal })
+}
+
 /// A sphere around a frame's shapes: the centroid of their bounding spheres' centres, and the
 /// radius that covers every one (centre and radius in the frame) [m].
 fn frame_bound(shapes: &[CoreShape]) -> (Vector3<f64>, f64) {
     let spheres: Vec<(Vector3<f64>, f64)> = shapes
         .iter()
         .map(|s| {
-            let (c, r) = s.core.bounding_sphere();
+            let (c, r) = s.sphere;
             (s.t + s.r * c, r + s.radius)
         })
         .collect();
