@@ -22,6 +22,7 @@ use secmpc::runtime::feature::{EvalContext, Tape};
 use secmpc::runtime::geom::pose_parts;
 use secmpc::runtime::kin::{FrameTable, Kinematics};
 use secmpc::runtime::program::{FeatureGraph, Geometry, Node, Op, Program};
+use secmpc::sim::sim::{RunConfig, run};
 use serde_json::{Value, json};
 
 const INSTALL: &str = "pip install pin example-robot-data";
@@ -461,6 +462,21 @@ fn the_ur5_example_reaches_its_targets_clear_of_the_table() {
     assert_eq!(s["success"], true, "{s}");
     assert_eq!(s["phases"], 4, "{s}");
     assert!(s["running_violation"].as_f64().is_some_and(|v| v <= 1.0), "{s}");
+    // With the UR5's self-collision pairs too (its SRDF), it still completes, clear throughout.
+    let srdf = robots_dir().join("ur_description/srdf/ur5.srdf");
+    let text = std::fs::read_to_string("examples/ur5_table.seq").expect("example").replace(
+        "running clear(ur5, table, margin: 0.02)",
+        &format!(
+            "running clear(ur5, table, margin: 0.02)\n  running no_self_collision(ur5, srdf: \"{}\")",
+            srdf.display()
+        ),
+    );
+    let p = compile_with(plain_loader().with_package_path([share.clone()]), Path::new("examples"), &text)
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(p.phases[0].running.len() > 7, "{} running constraints", p.phases[0].running.len());
+    let config = RunConfig { seed: 0, duration: 60.0, ..RunConfig::default() };
+    let s = run(&p, &config, |_| {}).expect("run");
+    assert!(s.success && s.running_violation <= 1.0, "{s:?}");
     // Without the package path the description is not found, and the message says how.
     let out = Command::new(env!("CARGO_BIN_EXE_secmpc"))
         .args(["check", "examples/ur5_table.seq"])
