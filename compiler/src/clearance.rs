@@ -28,9 +28,32 @@ use crate::typed::{ConstraintIr, TExpr, TKind, Ty};
 
 /// How far beyond the margin a pair still gets the exact distance [m].
 pub const REACH_SLACK: f64 = 0.05;
-/// The margins when none is given [m].
-const CLEAR_MARGIN: f64 = 0.02;
-const SELF_MARGIN: f64 = 0.01;
+/// A clearance statement's kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    /// `clear(robot, obstacle, margin)`.
+    Clear,
+    /// `no_self_collision(robot, margin, srdf)`.
+    NoSelfCollision,
+}
+
+impl Kind {
+    /// Its parameters; the first `required` of them must be given.
+    fn params(self) -> (&'static [&'static str], usize) {
+        match self {
+            Kind::Clear => (&["robot", "obstacle", "margin"], 2),
+            Kind::NoSelfCollision => (&["robot", "margin", "srdf"], 1),
+        }
+    }
+
+    /// The margin when none is given [m].
+    fn default_margin(self) -> f64 {
+        match self {
+            Kind::Clear => 0.02,
+            Kind::NoSelfCollision => 0.01,
+        }
+    }
+}
 
 /// The clearance statements (`running NAME(..)`), for hints and completion.
 pub const CLEARANCES: &[&str] = &["clear", "no_self_collision"];
@@ -46,9 +69,9 @@ impl Checker<'_> {
     pub(crate) fn clearance(&mut self, c: &ast::Clearance, default_base: &str) -> Vec<ConstraintIr> {
         let base = c.label.as_ref().map_or(default_base, |l| l.name.as_str()).to_string();
         let call = &c.call;
-        let params: &[&str] = match call.func.name.as_str() {
-            "clear" => &["robot", "obstacle", "margin"],
-            "no_self_collision" => &["robot", "margin", "srdf"],
+        let kind = match call.func.name.as_str() {
+            "clear" => Kind::Clear,
+            "no_self_collision" => Kind::NoSelfCollision,
             other => {
                 let mut d = Diagnostic::error(
                     "unknown-function",
@@ -66,30 +89,35 @@ impl Checker<'_> {
                 return Vec::new();
             }
         };
-        let required = if params[1] == "obstacle" { 2 } else { 1 };
+        let (params, required) = kind.params();
         let Some(args) = self.bind_some_args(call, params, required, &call.func.name) else { return Vec::new() };
         let Some(robot) = self.robot_arg(call, args[0]) else { return Vec::new() };
-        let default_margin = if params[1] == "obstacle" { CLEAR_MARGIN } else { SELF_MARGIN };
-        let margin_arg = if params[1] == "obstacle" { args[2] } else { args[1] };
+        let (margin_arg, other) = match kind {
+            Kind::Clear => (args[2], args[1]),
+            Kind::NoSelfCollision => (args[1], args[2]),
+        };
         let margin = match margin_arg {
             Some(a) => match self.number(a, "a clearance margin", true) {
                 Some(m) => m,
                 None => return Vec::new(),
             },
-            None => default_margin,
+            None => kind.default_margin(),
         };
-        let pairs = if params[1] == "obstacle" {
-            let Some(obstacle) = self.obstacle_arg(call, args[1], robot) else { return Vec::new() };
-            self.clear_pairs(robot, obstacle, call.span)
-        } else {
-            let disabled = match args[2] {
-                Some(a) => match self.srdf(a) {
-                    Some(d) => d,
-                    None => return Vec::new(),
-                },
-                None => HashSet::new(),
-            };
-            self.self_pairs(robot, &disabled, call.span)
+        let pairs = match kind {
+            Kind::Clear => {
+                let Some(obstacle) = self.obstacle_arg(call, other, robot) else { return Vec::new() };
+                self.clear_pairs(robot, obstacle, call.span)
+            }
+            Kind::NoSelfCollision => {
+                let disabled = match other {
+                    Some(a) => match self.srdf(a) {
+                        Some(d) => d,
+                        None => return Vec::new(),
+                    },
+                    None => HashSet::new(),
+                };
+                self.self_pairs(robot, &disabled, call.span)
+            }
         };
         let reach = margin + REACH_SLACK;
         pairs
