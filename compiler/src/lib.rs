@@ -15,11 +15,13 @@
 //! them; lowering runs only when there are no errors.
 
 pub mod check;
+pub mod clearance;
 pub mod expand;
 pub mod expr;
 pub mod index;
 pub mod load;
 pub mod lower;
+pub mod mesh;
 pub mod resolve;
 pub mod robot;
 pub mod scenario;

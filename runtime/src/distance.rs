@@ -15,6 +15,14 @@
 //! tolerance, so the pair is polished by alternating closed-form projections between the
 //! cores (each step cannot increase the distance). The Jacobian of d is
 //! `nᵀ (J(w_b) − J(w_a))` (see `feature`), which needs the exact closest pair.
+//!
+//! A convex polytope (the hull of a collision mesh) is its own core with radius 0: its
+//! support function `s(v) = argmax_k x_kᵀ v` climbs the hull's edge graph (built once) from
+//! the best of six axis-extreme vertices, without allocating.
+//! On a polytope GJK ends at the closest pair up to its tolerance (its simplex is a face of
+//! the hull), so pairs with a polytope are not polished; hulls that intersect fall back to EPA. Every frame also has a
+//! bounding sphere (centre `c` in the frame, radius `R`), so `|c_a − c_b| − R_a − R_b` is a
+//! lower bound of the distance that [`Shapes::distance_within`] uses as a broad phase.
 
 use nalgebra::{Matrix3, Vector3};
 use parry3d_f64::math::{Pose as PPose, Vector as PVector};
@@ -34,6 +42,95 @@ enum Core {
     Segment(Segment),
     Cuboid(Cuboid),
     Cylinder(Cylinder),
+    Convex(Hull),
+}
+
+/// A convex polytope as its vertices (in the core's coordinates) and the edges between them.
+#[derive(Debug, Clone)]
+struct Hull {
+    vertices: Vec<PVector>,
+    /// Neighbours of vertex k: `neighbours[first[k]..first[k + 1]]` (empty: no edge graph).
+    first: Vec<usize>,
+    neighbours: Vec<usize>,
+    /// The vertices farthest along ±x, ±y, ±z, where a search starts.
+    seeds: [usize; 6],
+}
+
+impl Hull {
+    /// The hull of `points` with its edge graph (from parry's quickhull); a set that spans no
+    /// volume keeps its points and no edges, so its support is a scan.
+    fn new(points: &[[f64; 3]]) -> Self {
+        let points: Vec<PVector> = points.iter().map(|v| PVector::new(v[0], v[1], v[2])).collect();
+        let (vertices, faces) = parry3d_f64::transformation::try_convex_hull(&points).unwrap_or((points, Vec::new()));
+        let mut edges: Vec<(usize, usize)> = faces
+            .iter()
+            .flat_map(|f| [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])])
+            .flat_map(|(a, b)| [(a as usize, b as usize), (b as usize, a as usize)])
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        let mut first = vec![0; vertices.len() + 1];
+        for &(a, _) in &edges {
+            first[a + 1] += 1;
+        }
+        for k in 0..vertices.len() {
+            first[k + 1] += first[k];
+        }
+        let neighbours = edges.iter().map(|&(_, b)| b).collect();
+        let mut hull = Hull { vertices, first, neighbours, seeds: [0; 6] };
+        let axes = [PVector::X, -PVector::X, PVector::Y, -PVector::Y, PVector::Z, -PVector::Z];
+        for (seed, axis) in hull.seeds.iter_mut().zip(axes) {
+            *seed = scan(&hull.vertices, axis);
+        }
+        if hull.neighbours.is_empty() {
+            hull.first.clear();
+        }
+        hull
+    }
+}
+
+/// The index of the point farthest along `dir` (the first of equals; 0 for none).
+fn scan(points: &[PVector], dir: PVector) -> usize {
+    let mut best = (0, f64::NEG_INFINITY);
+    for (k, v) in points.iter().enumerate() {
+        let d = v.dot(dir);
+        if d > best.1 {
+            best = (k, d);
+        }
+    }
+    best.0
+}
+
+impl SupportMap for Hull {
+    /// The vertex farthest along `dir`, `argmax_k x_kᵀ dir`: from the best seed, a climb to a
+    /// neighbour farther along `dir` until none is (on a convex polytope a vertex no neighbour
+    /// beats is the maximum, as in the simplex method); a scan without an edge graph. No
+    /// allocation.
+    fn local_support_point(&self, dir: PVector) -> PVector {
+        if self.first.is_empty() {
+            return self.vertices.get(scan(&self.vertices, dir)).copied().unwrap_or(PVector::ZERO);
+        }
+        let mut k = self.seeds[0];
+        let mut best = self.vertices[k].dot(dir);
+        for &s in &self.seeds[1..] {
+            let d = self.vertices[s].dot(dir);
+            if d > best {
+                (k, best) = (s, d);
+            }
+        }
+        loop {
+            let mut moved = false;
+            for &n in &self.neighbours[self.first[k]..self.first[k + 1]] {
+                let d = self.vertices[n].dot(dir);
+                if d > best {
+                    (k, best, moved) = (n, d, true);
+                }
+            }
+            if !moved {
+                return self.vertices[k];
+            }
+        }
+    }
 }
 
 /// Alternating-projection steps that polish GJK's closest pair.
@@ -41,9 +138,10 @@ const POLISH_STEPS: usize = 32;
 
 impl Core {
     /// The point of the core closest to `p` (in the core's own coordinates; parry's cylinder
-    /// is along y).
-    fn project(&self, p: PVector) -> PVector {
-        match self {
+    /// is along y); `None` for a polytope, which has no closed-form projection (and needs none:
+    /// GJK is exact on it).
+    fn project(&self, p: PVector) -> Option<PVector> {
+        Some(match self {
             Core::Point => PVector::ZERO,
             Core::Segment(s) => {
                 let ab = s.b - s.a;
@@ -57,7 +155,8 @@ impl Core {
                 let k = if radial > c.radius { c.radius / radial } else { 1.0 };
                 PVector::new(p.x * k, p.y.clamp(-c.half_height, c.half_height), p.z * k)
             }
-        }
+            Core::Convex(_) => return None,
+        })
     }
 
     fn support(&self) -> &dyn SupportMap {
@@ -67,6 +166,22 @@ impl Core {
             Core::Segment(s) => s,
             Core::Cuboid(c) => c,
             Core::Cylinder(c) => c,
+            Core::Convex(h) => h,
+        }
+    }
+
+    /// The centre (in the core's coordinates) and radius of a sphere around the core.
+    fn bounding_sphere(&self) -> (Vector3<f64>, f64) {
+        match self {
+            Core::Point => (Vector3::zeros(), 0.0),
+            Core::Segment(s) => (to_na((s.a + s.b) * 0.5), (s.b - s.a).length() * 0.5),
+            Core::Cuboid(c) => (Vector3::zeros(), c.half_extents.length()),
+            Core::Cylinder(c) => (Vector3::zeros(), c.radius.hypot(c.half_height)),
+            Core::Convex(h) => {
+                let n = h.vertices.len().max(1) as f64;
+                let centre = h.vertices.iter().fold(PVector::ZERO, |acc, v| acc + *v) / n;
+                (to_na(centre), h.vertices.iter().map(|v| (*v - centre).length()).fold(0.0, f64::max))
+            }
         }
     }
 }
@@ -78,6 +193,8 @@ struct CoreShape {
     /// Pose of the core in its frame.
     t: Vector3<f64>,
     r: Matrix3<f64>,
+    /// The core's bounding sphere: centre (in the core's coordinates) and radius [m].
+    sphere: (Vector3<f64>, f64),
 }
 
 /// The collision shapes of every frame, ready for distance queries.
@@ -85,6 +202,8 @@ struct CoreShape {
 pub struct Shapes {
     shapes: Vec<CoreShape>,
     ranges: Vec<(usize, usize)>,
+    /// Per frame, a sphere around all its shapes: centre in the frame [m] and radius [m].
+    bounds: Vec<(Vector3<f64>, f64)>,
 }
 
 /// The closest points between two frames' shapes.
@@ -128,10 +247,13 @@ impl Shapes {
                         let to_z = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
                         (Core::Cylinder(Cylinder::new((half_length - b).max(0.0), radius - b)), b, to_z)
                     }
+                    Geometry::Convex { ref vertices } => (Core::Convex(Hull::new(vertices)), 0.0, Matrix3::identity()),
                 };
-                out.shapes.push(CoreShape { core, radius, t, r: r * extra });
+                let sphere = core.bounding_sphere();
+                out.shapes.push(CoreShape { core, radius, t, r: r * extra, sphere });
             }
             out.ranges.push((start, out.shapes.len()));
+            out.bounds.push(frame_bound(&out.shapes[start..]));
         }
         out
     }
@@ -147,14 +269,50 @@ impl Shapes {
     /// # Real-time
     /// No allocation unless two shape cores intersect (deep penetration: EPA).
     pub fn distance(&self, a: usize, b: usize, table: &FrameTable) -> Option<Contact> {
+        self.distance_within(a, b, table, f64::INFINITY)
+    }
+
+    /// As [`Shapes::distance`] where the frames may be within `reach` [m] of each other;
+    /// beyond, the contact between their bounding spheres with `dist` a lower bound of the
+    /// shapes' distance (so also `> reach`), which is all a caller that saturates at `reach`
+    /// needs. The frames' bound is the larger of `|c_a − c_b| − R_a − R_b` and the distance
+    /// from each frame's sphere centre to the other frame's shapes (closed-form projections
+    /// onto the cores; a polytope counts as its bounding sphere) less that sphere's radius;
+    /// then each pair of shapes is bounded along one separating axis ([`axis_bound`]) before
+    /// GJK runs on it. A pair skipped has a true distance above `reach`, so the minimum over
+    /// the pairs is exact whenever it is at most `reach`.
+    ///
+    /// # Real-time
+    /// As [`Shapes::distance`]; a pair beyond reach costs a few flops.
+    pub fn distance_within(&self, a: usize, b: usize, table: &FrameTable, reach: f64) -> Option<Contact> {
         let (sa, ea) = *self.ranges.get(a)?;
         let (sb, eb) = *self.ranges.get(b)?;
+        if ea == sa || eb == sb {
+            return None;
+        }
+        let ((ca, ra), (cb, rb)) = (self.bounds[a], self.bounds[b]);
+        let (ca, cb) = (table.pos(a) + table.rot(a) * ca, table.pos(b) + table.rot(b) * cb);
+        let gap = cb - ca;
+        let lower = if gap.norm() - ra - rb > reach {
+            gap.norm() - ra - rb
+        } else {
+            (self.point_lower_bound(b, &ca, table) - ra).max(self.point_lower_bound(a, &cb, table) - rb)
+        };
+        if lower > reach {
+            let normal = gap / gap.norm();
+            return Some(Contact { dist: lower, point_a: ca + normal * ra, point_b: cb - normal * rb, normal });
+        }
         let mut best: Option<Contact> = None;
         for i in sa..ea {
             let pa = world_pose(&self.shapes[i], table.pos(a), table.rot(a));
             for j in sb..eb {
                 let pb = world_pose(&self.shapes[j], table.pos(b), table.rot(b));
-                let c = pair(&self.shapes[i], &pa, &self.shapes[j], &pb);
+                let bound =
+                    if reach.is_finite() { axis_bound(&self.shapes[i], &pa, &self.shapes[j], &pb) } else { None };
+                let c = match bound {
+                    Some(c) if c.dist > reach => c,
+                    _ => pair(&self.shapes[i], &pa, &self.shapes[j], &pb),
+                };
                 if best.is_none_or(|bc| c.dist < bc.dist) {
                     best = Some(c);
                 }
@@ -162,6 +320,70 @@ impl Shapes {
         }
         best
     }
+}
+
+impl Shapes {
+    /// A lower bound of the distance from the world point `p` to frame `f`'s shapes [m].
+    fn point_lower_bound(&self, f: usize, p: &Vector3<f64>, table: &FrameTable) -> f64 {
+        let (s, e) = self.ranges[f];
+        let mut lower = f64::INFINITY;
+        for shape in &self.shapes[s..e] {
+            let pose = world_pose(shape, table.pos(f), table.rot(f));
+            let local = pose.inverse_transform_point(PVector::new(p.x, p.y, p.z));
+            let d = match shape.core.project(local) {
+                Some(q) => (local - q).length(),
+                None => {
+                    let (c, r) = shape.sphere;
+                    (to_na(local) - c).norm() - r
+                }
+            };
+            lower = lower.min(d - shape.radius);
+        }
+        lower
+    }
+}
+
+/// A lower bound of the distance between two shapes from one separating axis: with `n` the
+/// unit vector from a's sphere centre towards the closest point of b's core (b's sphere
+/// centre for a polytope),
+///
+/// ```text
+/// d ≥ min_{y ∈ B} nᵀy − max_{x ∈ A} nᵀx = nᵀs_B(−n) − r_b − nᵀs_A(n) − r_a
+/// ```
+///
+/// (`s` the cores' support points), exact for a hull above a flat table. Two support
+/// queries; as a contact whose points are the supports (`None` if the centre is on b's core).
+fn axis_bound(a: &CoreShape, pa: &PPose, b: &CoreShape, pb: &PPose) -> Option<Contact> {
+    let (centre, _) = a.sphere;
+    let ca = pa.transform_point(PVector::new(centre.x, centre.y, centre.z));
+    let local = pb.inverse_transform_point(ca);
+    let target = match b.core.project(local) {
+        Some(q) => q,
+        None => {
+            let (c, _) = b.sphere;
+            PVector::new(c.x, c.y, c.z)
+        }
+    };
+    let n = (pb.transform_point(target) - ca).try_normalize()?;
+    let (sa, sb) = (a.core.support().support_point(pa, n), b.core.support().support_point(pb, -n));
+    let dist = (sb - sa).dot(n) - a.radius - b.radius;
+    let normal = to_na(n);
+    Some(Contact { dist, point_a: to_na(sa) + normal * a.radius, point_b: to_na(sb) - normal * b.radius, normal })
+}
+
+/// A sphere around a frame's shapes: the centroid of their bounding spheres' centres, and the
+/// radius that covers every one (centre and radius in the frame) [m].
+fn frame_bound(shapes: &[CoreShape]) -> (Vector3<f64>, f64) {
+    let spheres: Vec<(Vector3<f64>, f64)> = shapes
+        .iter()
+        .map(|s| {
+            let (c, r) = s.sphere;
+            (s.t + s.r * c, r + s.radius)
+        })
+        .collect();
+    let n = spheres.len().max(1) as f64;
+    let centre = spheres.iter().fold(Vector3::zeros(), |acc, (c, _)| acc + c) / n;
+    (centre, spheres.iter().map(|(c, r)| (c - centre).norm() + r).fold(0.0, f64::max))
 }
 
 fn world_pose(s: &CoreShape, pos: &Vector3<f64>, rot: &Matrix3<f64>) -> PPose {
@@ -203,14 +425,17 @@ fn pair(a: &CoreShape, pa: &PPose, b: &CoreShape, pb: &PPose) -> Contact {
     let (ca, cb) = if separated { polish(a, pa, b, pb, ca, cb) } else { (ca, cb) };
     // GJK's normal is its last search direction; with the cores apart, the line between the
     // witness points is the exact normal (and the distance's gradient needs the exact one).
+    // In penetration (EPA) the witness points are the other way round: keep EPA's normal, so
+    // the distance comes out negative.
     let gap = cb - ca;
-    let n = if gap.norm() > 1e-9 { gap.normalize() } else { n };
+    let n = if separated && gap.norm() > 1e-9 { gap.normalize() } else { n };
     let core_dist = gap.dot(&n);
     Contact { dist: core_dist - a.radius - b.radius, point_a: ca + n * a.radius, point_b: cb - n * b.radius, normal: n }
 }
 
 /// Alternating projections from GJK's pair: `c_b ← P_b(c_a)`, `c_a ← P_a(c_b)`; each step
 /// keeps or lowers |c_b − c_a|, and they converge to a closest pair of the two convex cores.
+/// A pair with a polytope keeps GJK's pair (exact there).
 fn polish(
     a: &CoreShape,
     pa: &PPose,
@@ -221,8 +446,10 @@ fn polish(
 ) -> (Vector3<f64>, Vector3<f64>) {
     let to_p = |v: &Vector3<f64>| PVector::new(v.x, v.y, v.z);
     for _ in 0..POLISH_STEPS {
-        let nb = to_na(pb.transform_point(b.core.project(pb.inverse_transform_point(to_p(&ca)))));
-        let na = to_na(pa.transform_point(a.core.project(pa.inverse_transform_point(to_p(&nb)))));
+        let Some(nb) = b.core.project(pb.inverse_transform_point(to_p(&ca))) else { break };
+        let nb = to_na(pb.transform_point(nb));
+        let Some(na) = a.core.project(pa.inverse_transform_point(to_p(&nb))) else { break };
+        let na = to_na(pa.transform_point(na));
         let moved = (nb - cb).norm() + (na - ca).norm();
         if (nb - na).norm() <= (cb - ca).norm() {
             cb = nb;
@@ -233,4 +460,45 @@ fn polish(
         }
     }
     (ca, cb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic point cloud: `n` points on a squashed, noisy sphere.
+    fn cloud(n: usize) -> Vec<[f64; 3]> {
+        let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        (0..n).map(|_| [0.3 * next(), 0.1 * next(), 0.2 * next() + 0.05]).collect()
+    }
+
+    /// The climb on the edge graph finds the vertex a full scan finds, in every direction.
+    #[test]
+    fn the_hull_support_climb_equals_a_scan() {
+        let hull = Hull::new(&cloud(2000));
+        assert!(!hull.first.is_empty() && hull.vertices.len() > 20, "{} vertices", hull.vertices.len());
+        let dirs = cloud(5000);
+        for d in &dirs {
+            let dir = PVector::new(d[0], d[1], d[2]);
+            let climbed = hull.local_support_point(dir).dot(dir);
+            let scanned = hull.vertices[scan(&hull.vertices, dir)].dot(dir);
+            assert!((climbed - scanned).abs() <= 1e-15, "{climbed} vs {scanned} along {dir:?}");
+        }
+        // A flat set (which the compiler refuses, but a hand-written program may hold) too.
+        let flat = Hull::new(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.5, 0.5, 0.0]]);
+        for d in &dirs {
+            let dir = PVector::new(d[0], d[1], d[2]);
+            let best = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]
+                .iter()
+                .map(|p| p[0] * dir.x + p[1] * dir.y)
+                .fold(f64::MIN, f64::max);
+            assert!((flat.local_support_point(dir).dot(dir) - best).abs() <= 1e-15, "along {dir:?}");
+        }
+    }
 }
