@@ -6,12 +6,13 @@
 //!
 //! `cargo bench --bench scaling`
 
+#[path = "../tests/support/reach.rs"]
+mod reach;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicIsize, Ordering};
 use std::time::{Duration, Instant};
 
-use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
 use secmpc::runtime::controller::{Controller, Settings};
 use secmpc::runtime::program::Program;
 use secmpc::sim::tracking::PerfectTracking;
@@ -44,25 +45,6 @@ unsafe impl GlobalAlloc for Counting {
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-/// The `.seq` text of a K-target reach: targets at radius 0.35–0.65 m from the base axis,
-/// azimuth ±1 rad, height 0.2–0.6 m, from a fixed seed.
-fn reach_text(k: usize) -> String {
-    let mut rng = StdRng::seed_from_u64(7);
-    let mut text = String::from(
-        "import std.reach\nrobot panda = urdf(\"std/robots/panda.urdf\") home (0, -0.785, 0, -2.356, 0, 1.571, 0.785)\n",
-    );
-    for i in 0..k {
-        let (r, a, z) = (rng.random_range(0.35..0.65), rng.random_range(-1.0..1.0f64), rng.random_range(0.2..0.6));
-        text.push_str(&format!("object t{i} shape sphere(0.02) at ({:.3}, {:.3}, {z:.3})\n", r * a.cos(), r * a.sin()));
-    }
-    text.push_str("skeleton {\n");
-    for i in 0..k {
-        text.push_str(&format!("  reach(tool: panda.tcp, target: t{i})\n"));
-    }
-    text.push_str("}\n");
-    text
-}
 
 fn percentile(sorted: &[Duration], p: f64) -> Duration {
     sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
@@ -105,7 +87,7 @@ fn main() {
     println!("| task | phases | Controller::new | heap held | cycle median | cycle p99 |");
     println!("|---|---|---|---|---|---|");
     for k in [4, 16, 64, 256] {
-        let program = secmpc::compile_text("reach.seq", &reach_text(k)).unwrap_or_else(|e| panic!("{e}"));
+        let program = secmpc::compile_text("reach.seq", &reach::reach_text(k)).unwrap_or_else(|e| panic!("{e}"));
         measure(&format!("reach-{k}"), &program, 0.03);
     }
     for file in ["examples/push.seq", "examples/pick_place.seq", "examples/gates.seq"] {

@@ -9,7 +9,8 @@
 //! *Objects.* Frames fixed in the world with shapes (a table) are static colliders. The robot's
 //! links with shapes (and frames fixed on them, such as a stick) are kinematic bodies that follow
 //! the simulated joints. An object that initially rests on a static surface or another object
-//! is a dynamic rigid body (it slides, rotates and can be knocked over); any other object is a
+//! (a flat top under its centre; round objects support nothing) is a dynamic rigid body (it
+//! slides, rotates and can be knocked over); any other object is a
 //! marker that stays where it is put. Objects the skeleton never manipulates (no `mode` in any
 //! phase: targets, obstacles) are [`PlantConfig::passive_mass_factor`] times heavier, so a pushed
 //! box stops against its target instead of shoving it along. `close(F)` attaches the dynamic object nearest to frame
@@ -30,7 +31,7 @@ use rapier3d_f64::prelude::{
 use secmpc_runtime::controller::ShortPath;
 use secmpc_runtime::geom::{pose_parts, rot_z};
 use secmpc_runtime::kin::{FrameTable, Kinematics};
-use secmpc_runtime::program::{EventKind, Geometry, Pose, Program, RobotModel, Shape};
+use secmpc_runtime::program::{EventKind, Geometry, Object, Pose, Program, RobotModel, Shape};
 
 /// Tunables of the plant, with defaults.
 #[derive(Debug, Clone, PartialEq)]
@@ -328,18 +329,28 @@ impl Plant {
                 aabb(&program.scene.frames[o.frame].shapes, &t, &r)
             })
             .collect();
+        // An object rests on a support when its bottom is within the tolerance of the
+        // support's top and its centre lies over that top (otherwise it tips or rolls off);
+        // an object made of spheres and capsules only has no top to rest on. (Two floating
+        // target spheres that merely overlap in plan view are markers, not a stack.)
+        let round = |o: &Object| {
+            program.scene.frames[o.frame]
+                .shapes
+                .iter()
+                .all(|s| matches!(s.geometry, Geometry::Sphere { .. } | Geometry::Capsule { .. }))
+        };
+        let flat_top: Vec<bool> = program.objects.iter().map(|o| !round(o)).collect();
         let supported = |i: usize| -> bool {
             let Some((lo, hi)) = boxes[i] else { return false };
+            let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
             let on = |(slo, shi): &([f64; 3], [f64; 3])| {
                 (lo[2] - shi[2]).abs() <= config.support_tolerance
-                    && lo[0] < shi[0]
-                    && hi[0] > slo[0]
-                    && lo[1] < shi[1]
-                    && hi[1] > slo[1]
+                    && (slo[0]..=shi[0]).contains(&centre[0])
+                    && (slo[1]..=shi[1]).contains(&centre[1])
             };
             lo[2].abs() <= config.support_tolerance && statics.is_empty()
                 || statics.iter().any(on)
-                || boxes.iter().enumerate().any(|(j, b)| j != i && b.as_ref().is_some_and(on))
+                || boxes.iter().enumerate().any(|(j, b)| j != i && flat_top[j] && b.as_ref().is_some_and(on))
         };
         let mut objects = Vec::with_capacity(program.objects.len());
         for (o, obj) in program.objects.iter().enumerate() {
