@@ -152,7 +152,7 @@ fn eval_leaf(p: &Program, op: Op, q: &[f64], qdot: &[f64]) -> (Vec<f64>, Vec<f64
         kin.set_object_pose(o, &obj.initial_pose, &mut table);
     }
     let graph = FeatureGraph { nodes: vec![Node { op, args: vec![] }], output: 0 };
-    let tape = Tape::new(&graph, &p.dofs).expect("tape");
+    let tape = Tape::new(&graph, &p.dofs, kin.scope()).expect("tape");
     let ctx = EvalContext {
         kin: &kin,
         frames: &table,

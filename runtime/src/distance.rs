@@ -22,7 +22,7 @@ use parry3d_f64::query::gjk::{GJKResult, VoronoiSimplex};
 use parry3d_f64::shape::{Cuboid, Cylinder, Segment, SupportMap};
 
 use crate::geom::pose_parts;
-use crate::kin::FrameTable;
+use crate::kin::{FrameTable, Scope};
 use crate::program::{Geometry, Program};
 
 /// Fraction of a box's smallest half extent used as its border radius.
@@ -103,8 +103,13 @@ pub struct Contact {
 impl Shapes {
     /// The shapes of a program's scene.
     pub fn new(program: &Program) -> Self {
+        Self::scoped(program, &Scope::all(program))
+    }
+
+    /// The shapes of a scope's frames, by local frame index.
+    pub fn scoped(program: &Program, scope: &Scope) -> Self {
         let mut out = Shapes::default();
-        for f in &program.scene.frames {
+        for f in scope.frames().iter().map(|&f| &program.scene.frames[f]) {
             let start = out.shapes.len();
             for s in &f.shapes {
                 let (t, r) = pose_parts(&s.origin);

@@ -11,9 +11,9 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::distance::Shapes;
-use crate::feature::{EvalContext, Tape, TapeWork, TooManyArgs};
+use crate::feature::{EvalContext, Tape, TapeError, TapeWork};
 use crate::geom::{pose_parts, pose_vector, relative_pose};
-use crate::kin::{FrameTable, Kinematics, ObjectSource};
+use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
 use crate::program::{Constraint, ConstraintKind, DofLayout, Mode, ModeState, Pose, Program, mode_timeline};
 
 /// A constraint prepared for evaluation.
@@ -67,6 +67,8 @@ pub struct Evaluator {
     slide_column: Vec<Option<usize>>,
     /// The mode of every object at every phase (`None`: at its given pose).
     modes: Vec<Vec<ModeState>>,
+    /// The frames and objects each phase's constraints read.
+    reads: Vec<Scope>,
     waypoint: Vec<Vec<Prepared>>,
     running: Vec<Vec<Prepared>>,
     dofs: Vec<f64>,
@@ -95,7 +97,7 @@ pub enum StateError {
     #[error("{what} contains a value that is not finite")]
     NotFinite { what: &'static str },
     #[error(transparent)]
-    Graph(#[from] TooManyArgs),
+    Graph(#[from] TapeError),
 }
 
 impl Evaluator {
@@ -137,8 +139,9 @@ impl Evaluator {
             }
         }
         let m = columns.len();
+        let kin = Kinematics::new(program);
         let prepare = |c: &crate::program::Constraint| -> Result<Prepared, StateError> {
-            let tape = Tape::new(&c.graph, &program.dofs)?;
+            let tape = Tape::new(&c.graph, &program.dofs, kin.scope())?;
             let work = tape.work(m, n);
             Ok(Prepared { tape, work })
         };
@@ -148,8 +151,22 @@ impl Evaluator {
             waypoint.push(p.waypoint.iter().map(prepare).collect::<Result<Vec<_>, _>>()?);
             running.push(p.running.iter().map(prepare).collect::<Result<Vec<_>, _>>()?);
         }
+        let reads = program
+            .phases
+            .iter()
+            .zip(&modes)
+            .map(|(p, ms)| {
+                let graphs = p.waypoint.iter().chain(&p.running).flat_map(|c| c.graph.frames());
+                Scope::new(program, graphs, |o, out| match ms[o].mode {
+                    Some(Mode::Attached { frame }) => out.push(frame),
+                    Some(Mode::Sliding { surface: Some(s) }) => out.push(s),
+                    _ => {}
+                })
+            })
+            .collect();
         Ok(Self {
-            kin: Kinematics::new(program),
+            kin,
+            reads,
             shapes: Shapes::new(program),
             table: FrameTable::new(program.scene.frames.len(), m),
             columns,
@@ -185,6 +202,37 @@ impl Evaluator {
     /// # Real-time
     /// No allocation.
     pub fn set_state(&mut self, state: &State<'_>, phase: Option<usize>) -> Result<(), StateError> {
+        self.load(state)?;
+        self.kin.update_robot(state.q, &mut self.table);
+        for o in 0..state.objects.len() {
+            self.place(o, state, phase);
+        }
+        Ok(())
+    }
+
+    /// [`Evaluator::set_state`] for what phase `phase`'s constraints read only (their frames,
+    /// their ancestors and the objects among them), so its cost does not grow with the scene.
+    /// Afterwards the phase's constraints evaluate as after `set_state`; other frames keep
+    /// their last values.
+    ///
+    /// # Errors
+    /// As [`Evaluator::set_state`].
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn set_phase_state(&mut self, state: &State<'_>, phase: usize) -> Result<(), StateError> {
+        self.load(state)?;
+        let Some(reads) = self.reads.get(phase) else { return Ok(()) };
+        // The scope of the whole scene: local indices are the program's.
+        self.kin.update_robot_frames(state.q, reads.frames().iter().copied(), &mut self.table);
+        for i in 0..reads.objects().len() {
+            self.place(self.reads[phase].objects()[i], state, Some(phase));
+        }
+        Ok(())
+    }
+
+    /// Checks a state and takes its joint velocities and DOFs.
+    fn load(&mut self, state: &State<'_>) -> Result<(), StateError> {
         check("joint positions", state.q, self.n_joints)?;
         if !state.qdot.is_empty() {
             check("joint velocities", state.qdot, self.n_joints)?;
@@ -205,26 +253,27 @@ impl Evaluator {
         if !state.qdot.is_empty() {
             self.qdot.copy_from_slice(state.qdot);
         }
-        self.kin.update_robot(state.q, &mut self.table);
-        for (o, pose) in state.objects.iter().enumerate() {
-            let (t, r) = pose_parts(pose);
-            let mode = phase.and_then(|k| self.modes.get(k)).and_then(|ms| ms[o].mode);
-            let source = match mode {
-                Some(Mode::Attached { frame }) => {
-                    // The relative pose that puts the object where it is.
-                    let rel = relative_pose(self.table.pos(frame), self.table.rot(frame), &t, &r);
-                    ObjectSource::Attached { frame, rel, col: None }
-                }
-                Some(Mode::Sliding { surface }) => {
-                    let surface = surface.map_or_else(Matrix3::identity, |s| *self.table.rot(s));
-                    let start = pose_vector(&t, &r);
-                    ObjectSource::Sliding { start, start_col: None, surface, d: [0.0; 3], col: self.slide_column[o] }
-                }
-                _ => ObjectSource::Fixed { t, r },
-            };
-            self.kin.place_object(o, &source, &mut self.table);
-        }
         Ok(())
+    }
+
+    /// Places object `o` (of a checked state) in its mode at `phase`.
+    fn place(&mut self, o: usize, state: &State<'_>, phase: Option<usize>) {
+        let (t, r) = pose_parts(&state.objects[o]);
+        let mode = phase.and_then(|k| self.modes.get(k)).and_then(|ms| ms[o].mode);
+        let source = match mode {
+            Some(Mode::Attached { frame }) => {
+                // The relative pose that puts the object where it is.
+                let rel = relative_pose(self.table.pos(frame), self.table.rot(frame), &t, &r);
+                ObjectSource::Attached { frame, rel, col: None }
+            }
+            Some(Mode::Sliding { surface }) => {
+                let surface = surface.map_or_else(Matrix3::identity, |s| *self.table.rot(s));
+                let start = pose_vector(&t, &r);
+                ObjectSource::Sliding { start, start_col: None, surface, d: [0.0; 3], col: self.slide_column[o] }
+            }
+            _ => ObjectSource::Fixed { t, r },
+        };
+        self.kin.place_object(o, &source, &mut self.table);
     }
 
     /// World position, orientation and Jacobians (3 × columns, row-major) of a frame.
@@ -342,7 +391,7 @@ pub fn initial_dofs(program: &Program, objects: &[Pose]) -> Result<Vec<f64>, Sta
     for (i, d) in program.dofs.iter().enumerate() {
         let o = layout.offset(i);
         if let Some(g) = &d.init {
-            let tape = Tape::new(g, &program.dofs)?;
+            let tape = Tape::new(g, &program.dofs, kin.scope())?;
             let mut w = tape.work(0, n);
             let ctx = EvalContext {
                 kin: &kin,

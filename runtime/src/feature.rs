@@ -21,7 +21,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::distance::Shapes;
 use crate::geom::{exp_so3, left_jacobian_so3};
-use crate::kin::{FrameTable, Kinematics};
+use crate::kin::{FrameTable, Kinematics, Scope};
 use crate::program::{Dof, FeatureGraph, Op, ValueType};
 
 /// A feature graph prepared for repeated evaluation.
@@ -73,33 +73,57 @@ pub struct EvalContext<'a> {
     pub shapes: &'a Shapes,
 }
 
-/// A tape that cannot be built: the graph has a node with more than four arguments.
+/// A graph that cannot be prepared as a tape.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("feature graph node {0} has more than four arguments")]
-pub struct TooManyArgs(pub usize);
+pub enum TapeError {
+    #[error("feature graph node {0} has more than four arguments")]
+    TooManyArgs(usize),
+    #[error("feature graph node {node} reads frame #{frame}, which is outside the evaluation's scope")]
+    OutOfScope { node: usize, frame: usize },
+}
 
 impl Tape {
-    /// Prepares a graph (which must be valid for `dofs`, see `Program::validate`).
+    /// Prepares a graph (which must be valid for `dofs`, see `Program::validate`) for the
+    /// frames of `scope`: the tape reads frames by their local index there.
     ///
     /// # Errors
-    /// A node with more than four arguments.
-    pub fn new(graph: &FeatureGraph, dofs: &[Dof]) -> Result<Tape, TooManyArgs> {
+    /// A node with more than four arguments, or one reading a frame outside the scope.
+    pub fn new(graph: &FeatureGraph, dofs: &[Dof], scope: &Scope) -> Result<Tape, TapeError> {
         let types = graph.node_types(dofs);
         let mut nodes = Vec::with_capacity(graph.nodes.len());
         let (mut vals, mut rows) = (0, 0);
         for (i, n) in graph.nodes.iter().enumerate() {
             if n.args.len() > 4 {
-                return Err(TooManyArgs(i));
+                return Err(TapeError::TooManyArgs(i));
             }
             let mut args = [0; 4];
             args[..n.args.len()].copy_from_slice(&n.args);
             let ty = types[i];
-            nodes.push(TapeNode { op: n.op.clone(), args, nargs: n.args.len(), ty, val: vals, row: rows });
+            let local = |frame: usize| scope.frame(frame).ok_or(TapeError::OutOfScope { node: i, frame });
+            let op = match n.op {
+                Op::FramePos { frame } => Op::FramePos { frame: local(frame)? },
+                Op::FrameRot { frame } => Op::FrameRot { frame: local(frame)? },
+                Op::FramePose { frame } => Op::FramePose { frame: local(frame)? },
+                Op::FrameVel { frame } => Op::FrameVel { frame: local(frame)? },
+                Op::Distance { a, b } => Op::Distance { a: local(a)?, b: local(b)? },
+                ref op => op.clone(),
+            };
+            nodes.push(TapeNode { op, args, nargs: n.args.len(), ty, val: vals, row: rows });
             vals += ty.storage();
             rows += ty.tangent();
         }
         let uses_velocity = graph.reads_velocity();
         Ok(Tape { nodes, output: graph.output, vals, rows, uses_velocity })
+    }
+
+    /// Each node's operation (frames by local index) and arguments, in evaluation order.
+    pub fn nodes(&self) -> impl Iterator<Item = (&Op, &[usize])> {
+        self.nodes.iter().map(|n| (&n.op, &n.args[..n.nargs]))
+    }
+
+    /// The output node.
+    pub fn output(&self) -> usize {
+        self.output
     }
 
     /// The output's dimension (rows of the residual).

@@ -15,6 +15,11 @@
 //! Objects are roots whose pose (and Jacobian, when a mode makes it depend on decision
 //! variables) is set by the caller; frames fixed on an object follow it.
 //!
+//! A [`Kinematics`] covers a [`Scope`]: the frames one problem reads and their ancestors, and
+//! the objects among them, numbered locally in program order. A problem of a long skeleton
+//! reads a handful of frames however many objects the scene has, so its tables, and the work
+//! of every evaluation, do not grow with the scene.
+//!
 //! The velocity of a robot frame's origin is `v = Σ_k u_k θ̇_k` over the motions k on its
 //! chain (root first), `u_k = a_k × (p_f − p_k)` for a revolute motion and `a_k` for a
 //! prismatic one, `θ̇_k = s_k q̇_{j_k}`. Its exact derivative (for constraints on velocities) is
@@ -66,9 +71,80 @@ pub enum ObjectSource {
     Free { pose: [f64; 6], col: Option<usize> },
 }
 
-/// The kinematic structure of a program's scene.
+/// A part of a program's scene: a set of frames closed under parents, and the objects whose
+/// frames are among them. Local index i is the i-th of them in program order (parents precede
+/// children, as in the program).
+///
+/// # Memory
+/// Linear in the frames and objects it holds, not in the scene's.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Scope {
+    frames: Vec<usize>,
+    objects: Vec<usize>,
+}
+
+impl Scope {
+    /// The whole scene.
+    pub fn all(program: &Program) -> Self {
+        Self { frames: (0..program.scene.frames.len()).collect(), objects: (0..program.objects.len()).collect() }
+    }
+
+    /// The frames `used` with their ancestors and — for every object among them — the frames
+    /// `placement(object, out)` adds (where the object's modes put it: the frame it is attached
+    /// to, the surface it slides on), closed again. Indices out of range are ignored.
+    pub fn new(
+        program: &Program,
+        used: impl IntoIterator<Item = usize>,
+        mut placement: impl FnMut(usize, &mut Vec<usize>),
+    ) -> Self {
+        let frames = &program.scene.frames;
+        let mut scope = Scope::default();
+        let mut todo: Vec<usize> = used.into_iter().collect();
+        let mut more = Vec::new();
+        while let Some(f) = todo.pop() {
+            let mut cur = Some(f);
+            while let Some(c) = cur.filter(|&c| c < frames.len()) {
+                let Err(at) = scope.frames.binary_search(&c) else { break };
+                scope.frames.insert(at, c);
+                if let Some(o) = frames[c].object
+                    && let Err(at) = scope.objects.binary_search(&o)
+                {
+                    scope.objects.insert(at, o);
+                    placement(o, &mut more);
+                    todo.append(&mut more);
+                }
+                cur = frames[c].parent;
+            }
+        }
+        scope
+    }
+
+    /// The local index of program frame `frame`, if it is in the scope.
+    pub fn frame(&self, frame: usize) -> Option<usize> {
+        self.frames.binary_search(&frame).ok()
+    }
+
+    /// The local index of program object `object`, if it is in the scope.
+    pub fn object(&self, object: usize) -> Option<usize> {
+        self.objects.binary_search(&object).ok()
+    }
+
+    /// The program frames, by local index.
+    pub fn frames(&self) -> &[usize] {
+        &self.frames
+    }
+
+    /// The program objects, by local index.
+    pub fn objects(&self) -> &[usize] {
+        &self.objects
+    }
+}
+
+/// The kinematic structure of a [`Scope`] of a program's scene; frames and objects are its
+/// local indices.
 #[derive(Debug, Clone)]
 pub struct Kinematics {
+    scope: Scope,
     frames: Vec<KinFrame>,
     n_joints: usize,
     /// Frames of each object's subtree (the object frame first), flattened.
@@ -151,21 +227,54 @@ impl FrameTable {
 }
 
 impl Kinematics {
-    /// The kinematics of a program's scene (which must be valid).
+    /// The kinematics of a program's whole scene (which must be valid).
     pub fn new(program: &Program) -> Self {
-        let frames: Vec<KinFrame> = program
-            .scene
+        Self::scoped(program, Scope::all(program))
+    }
+
+    /// The kinematics of a scope of a (valid) program's scene.
+    ///
+    /// # Memory
+    /// Linear in the scope's frames (times their depth).
+    pub fn scoped(program: &Program, scope: Scope) -> Self {
+        let mut frames: Vec<KinFrame> = scope
             .frames
             .iter()
-            .map(|f| {
+            .map(|&g| {
+                let f = &program.scene.frames[g];
                 let (origin_t, origin_r) = pose_parts(&f.origin);
                 let motion = f.joint.map(|j| {
                     let jt = &program.joints[j];
                     Motion { col: j, kind: jt.kind, axis: Vector3::from(jt.axis), scale: 1.0, offset: 0.0 }
                 });
-                KinFrame { parent: f.parent, origin_t, origin_r, motion, under_object: None }
+                KinFrame {
+                    parent: f.parent.and_then(|p| scope.frame(p)),
+                    origin_t,
+                    origin_r,
+                    motion,
+                    under_object: None,
+                }
             })
             .collect();
+        for m in &program.mimics {
+            if let Some(f) = scope.frame(m.frame) {
+                frames[f].motion = Some(Motion {
+                    col: m.driver,
+                    kind: m.kind,
+                    axis: Vector3::from(m.axis),
+                    scale: m.multiplier,
+                    offset: m.offset,
+                });
+            }
+        }
+        for i in 0..frames.len() {
+            let under = match (program.scene.frames[scope.frames[i]].object, frames[i].parent) {
+                (Some(o), _) => scope.object(o),
+                (None, Some(p)) => frames[p].under_object,
+                (None, None) => None,
+            };
+            frames[i].under_object = under;
+        }
         let mut kin = Kinematics {
             frames,
             n_joints: program.joints.len(),
@@ -175,27 +284,18 @@ impl Kinematics {
             chain_ranges: Vec::new(),
             motion_chain: Vec::new(),
             motion_ranges: Vec::new(),
+            scope,
         };
-        for m in &program.mimics {
-            kin.frames[m.frame].motion = Some(Motion {
-                col: m.driver,
-                kind: m.kind,
-                axis: Vector3::from(m.axis),
-                scale: m.multiplier,
-                offset: m.offset,
-            });
+        // Each object's subtree: its frame first (it precedes the frames fixed on it).
+        let mut by_object: Vec<Vec<usize>> = vec![Vec::new(); kin.scope.objects.len()];
+        for (f, fr) in kin.frames.iter().enumerate() {
+            if let Some(o) = fr.under_object {
+                by_object[o].push(f);
+            }
         }
-        for i in 0..kin.frames.len() {
-            let under = match (program.scene.frames[i].object, kin.frames[i].parent) {
-                (Some(o), _) => Some(o),
-                (None, Some(p)) => kin.frames[p].under_object,
-                (None, None) => None,
-            };
-            kin.frames[i].under_object = under;
-        }
-        for o in 0..program.objects.len() {
+        for list in by_object {
             let start = kin.object_frames.len();
-            kin.object_frames.extend((0..kin.frames.len()).filter(|&f| kin.frames[f].under_object == Some(o)));
+            kin.object_frames.extend(list);
             kin.object_ranges.push((start, kin.object_frames.len()));
         }
         for f in 0..kin.frames.len() {
@@ -219,6 +319,11 @@ impl Kinematics {
             kin.chain_ranges.push((chain_start, kin.chain.len()));
         }
         kin
+    }
+
+    /// The part of the scene these kinematics cover (local index → program index).
+    pub fn scope(&self) -> &Scope {
+        &self.scope
     }
 
     /// Number of frames.
@@ -249,8 +354,17 @@ impl Kinematics {
     /// # Real-time
     /// No allocation.
     pub fn update_robot(&self, q: &[f64], table: &mut FrameTable) {
+        self.update_robot_frames(q, 0..self.frames.len(), table);
+    }
+
+    /// [`Kinematics::update_robot`] for some frames only: `frames` (local indices, each after
+    /// its parent, their parents computed before or listed too).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn update_robot_frames(&self, q: &[f64], frames: impl IntoIterator<Item = usize>, table: &mut FrameTable) {
         let m = table.m;
-        for f in 0..self.frames.len() {
+        for f in frames {
             let fr = &self.frames[f];
             if fr.under_object.is_some() {
                 continue;

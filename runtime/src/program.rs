@@ -1104,6 +1104,20 @@ impl FeatureGraph {
         self.nodes.iter().any(|n| matches!(n.op, Op::FrameVel { .. }))
     }
 
+    /// The frames the graph reads (a distance reads two), in node order, with repeats.
+    pub fn frames(&self) -> impl Iterator<Item = usize> + '_ {
+        self.nodes
+            .iter()
+            .flat_map(|n| match n.op {
+                Op::FramePos { frame } | Op::FrameRot { frame } | Op::FramePose { frame } | Op::FrameVel { frame } => {
+                    [Some(frame), None]
+                }
+                Op::Distance { a, b } => [Some(a), Some(b)],
+                _ => [None, None],
+            })
+            .flatten()
+    }
+
     /// Checks arguments and types of every node; returns the output type.
     fn validate(&self, ctx: &GraphContext<'_>) -> Result<ValueType, String> {
         let mut types = Vec::with_capacity(self.nodes.len());

@@ -12,7 +12,7 @@ use rand::{RngExt, SeedableRng};
 use secmpc_runtime::distance::Shapes;
 use secmpc_runtime::feature::{EvalContext, Tape};
 use secmpc_runtime::geom::{exp_so3, log_so3};
-use secmpc_runtime::kin::{FrameTable, Kinematics};
+use secmpc_runtime::kin::{FrameTable, Kinematics, Scope};
 use secmpc_runtime::program::*;
 
 const POINTS: usize = 1000;
@@ -153,7 +153,7 @@ fn check_op(name: &str, op: Op, args: Vec<usize>, points: usize) {
     let graph = FeatureGraph { output: nodes.len() - 1, nodes };
     let types = graph.node_types(&program.dofs);
     let ty = types[graph.output];
-    let tape = Tape::new(&graph, &program.dofs).expect("tape");
+    let tape = Tape::new(&graph, &program.dofs, &Scope::all(&program)).expect("tape");
     let rows = ty.tangent();
     let mut rng = StdRng::seed_from_u64(name.bytes().map(u64::from).sum());
     let mut worst = 0.0f64;

@@ -161,7 +161,7 @@ pub enum SetupError {
     #[error(transparent)]
     Eval(#[from] crate::eval::StateError),
     #[error(transparent)]
-    Graph(#[from] crate::feature::TooManyArgs),
+    Graph(#[from] crate::feature::TapeError),
     #[error("invalid setting: {0}")]
     Setting(&'static str),
 }
@@ -538,7 +538,7 @@ impl Controller {
     /// [`Controller::violation`] at a given joint state (the sensed objects, the current DOFs).
     fn violation_at(&mut self, q: &[f64], qdot: &[f64], phase: usize, kind: Kind) -> Violation {
         let state = State { q, qdot, dofs: &self.dofs, objects: &self.objects };
-        if self.checks.set_state(&state, Some(phase)).is_err() {
+        if self.checks.set_phase_state(&state, phase).is_err() {
             return Violation::default();
         }
         self.checks.worst_violation(&self.program, phase, kind)

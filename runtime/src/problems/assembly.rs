@@ -15,7 +15,8 @@
 //! structurally nonzero global columns, found once by a dependency analysis of the graph.
 
 use crate::eval::ConstraintRef;
-use crate::feature::{EvalContext, Tape, TapeWork};
+use crate::feature::{EvalContext, Tape, TapeError, TapeWork};
+use crate::kin::Scope;
 use crate::nlp::Dims;
 use crate::program::{Dof, FeatureGraph, Op};
 
@@ -92,8 +93,10 @@ pub struct InstanceSpec<'a> {
     pub factor: f64,
     /// For every local column, the global columns it maps to with their factors.
     pub local_to_global: &'a [Vec<(usize, f64)>],
-    /// Local columns each leaf can depend on (see [`Dependencies`]).
+    /// Local columns each leaf can depend on (see [`Dependencies`]), by local frame index.
     pub deps: &'a dyn Dependencies,
+    /// The frames the context computes (the graph reads them by their local index there).
+    pub scope: &'a Scope,
     pub origin: RowOrigin,
 }
 
@@ -107,12 +110,12 @@ pub trait Dependencies {
     fn dof(&self, dof: usize, out: &mut Vec<usize>);
 }
 
-/// The local columns a graph's output can depend on.
-pub fn graph_columns(graph: &FeatureGraph, deps: &dyn Dependencies) -> Vec<usize> {
-    let mut sets: Vec<Vec<usize>> = Vec::with_capacity(graph.nodes.len());
-    for n in &graph.nodes {
+/// The local columns a tape's output can depend on.
+pub fn graph_columns(tape: &Tape, deps: &dyn Dependencies) -> Vec<usize> {
+    let mut sets: Vec<Vec<usize>> = Vec::new();
+    for (op, args) in tape.nodes() {
         let mut s = Vec::new();
-        match n.op {
+        match *op {
             Op::FramePos { frame } | Op::FrameRot { frame } | Op::FramePose { frame } => deps.frame(frame, &mut s),
             Op::FrameVel { frame } => deps.velocity(frame, &mut s),
             Op::Dof { dof } => deps.dof(dof, &mut s),
@@ -121,7 +124,7 @@ pub fn graph_columns(graph: &FeatureGraph, deps: &dyn Dependencies) -> Vec<usize
                 deps.frame(b, &mut s);
             }
             _ => {
-                for &a in &n.args {
+                for &a in args {
                     s.extend_from_slice(&sets[a]);
                 }
             }
@@ -130,7 +133,7 @@ pub fn graph_columns(graph: &FeatureGraph, deps: &dyn Dependencies) -> Vec<usize
         s.dedup();
         sets.push(s);
     }
-    sets.get(graph.output).cloned().unwrap_or_default()
+    sets.get(tape.output()).cloned().unwrap_or_default()
 }
 
 impl Assembly {
@@ -148,17 +151,17 @@ impl Assembly {
     /// Adds a graph instance; `m` is the local column count, `n_joints` the robot joints.
     ///
     /// # Errors
-    /// A graph the evaluator cannot run.
+    /// A graph the evaluator cannot run, or one reading a frame outside `spec.scope`.
     pub fn add_instance(
         &mut self,
         spec: &InstanceSpec<'_>,
         dofs: &[Dof],
         m: usize,
         n_joints: usize,
-    ) -> Result<usize, crate::feature::TooManyArgs> {
-        let tape = Tape::new(spec.graph, dofs)?;
+    ) -> Result<usize, TapeError> {
+        let tape = Tape::new(spec.graph, dofs, spec.scope)?;
         let work = tape.work(m, n_joints);
-        let locals = graph_columns(spec.graph, spec.deps);
+        let locals = graph_columns(&tape, spec.deps);
         let mut columns: Vec<GlobalColumn> = Vec::new();
         for l in locals {
             for &(g, f) in spec.local_to_global.get(l).map_or(&[][..], Vec::as_slice) {

@@ -20,12 +20,12 @@ use nalgebra::{Matrix3, Vector3};
 use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind, RowOrigin};
 use crate::distance::Shapes;
 use crate::eval::{ConstraintRef, Kind};
-use crate::feature::{EvalContext, TooManyArgs};
+use crate::feature::{EvalContext, TapeError};
 use crate::geom::{pose_parts, relative_pose};
-use crate::kin::{FrameTable, Kinematics, ObjectSource};
+use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
 use crate::nlp::{Dims, EvalError, Problem};
 use crate::program::{ConstraintKind, DofLayout, Mode, Pose, Program};
-use crate::sequence::Sequence;
+use crate::sequence::{ModeState, Sequence};
 
 /// How many phases ahead of the current one the short path carries running constraints for.
 pub const PHASES_AHEAD: usize = 3;
@@ -110,21 +110,22 @@ impl ShortPathProblem {
     ///
     /// # Errors
     /// A graph the evaluator cannot run.
-    pub fn new(program: &Program, seq: &Sequence, v0: usize, smoothness: f64) -> Result<Self, TooManyArgs> {
+    pub fn new(program: &Program, seq: &Sequence, v0: usize, smoothness: f64) -> Result<Self, TapeError> {
         let n = program.joints.len();
         let dt = program.options.step;
         let steps = program.options.short_path_steps();
-        let kin = Kinematics::new(program);
-        let attached: Vec<Option<usize>> = seq
-            .modes(v0)
-            .iter()
-            .map(|m| match m.mode {
-                Some(Mode::Attached { frame }) if m.since.is_some_and(|s| s <= v0) => Some(frame),
-                _ => None,
-            })
-            .collect();
         let candidates: Vec<usize> =
             (v0..v0 + seq.window_len(v0).clamp(1, PHASES_AHEAD)).map(|v| seq.phase(v)).collect();
+        // The frame an object is attached to from the current phase on.
+        let attached_to = |o: usize| match seq.modes(v0)[o] {
+            ModeState { mode: Some(Mode::Attached { frame }), since } if since.is_some_and(|s| s <= v0) => Some(frame),
+            _ => None,
+        };
+        let graphs = candidates.iter().flat_map(|&p| &program.phases[p].running);
+        let scope = Scope::new(program, graphs.flat_map(|c| c.graph.frames()), |o, out| out.extend(attached_to(o)));
+        let kin = Kinematics::scoped(program, scope);
+        let attached: Vec<Option<usize>> =
+            kin.scope().objects().iter().map(|&o| attached_to(o).and_then(|f| kin.scope().frame(f))).collect();
         let uses_velocity =
             candidates.iter().flat_map(|&p| &program.phases[p].running).any(|c| c.graph.reads_velocity());
         let m = if uses_velocity { 2 * n } else { n };
@@ -175,6 +176,7 @@ impl ShortPathProblem {
                         factor: c.scale,
                         local_to_global: &map,
                         deps: &deps,
+                        scope: kin.scope(),
                         origin: RowOrigin::Constraint(ConstraintRef { phase: p, kind: Kind::Running, index: k }),
                     };
                     assembly.add_instance(&spec, &program.dofs, m, n)?;
@@ -184,11 +186,11 @@ impl ShortPathProblem {
         }
         assembly.finish();
         let dof_layout = program.dof_layout();
-        let frames = program.scene.frames.len();
+        let (frames, objects) = (kin.frames(), attached.len());
         let lower = (0..vars).map(|i| program.joints[i % n].lower).collect();
         let upper = (0..vars).map(|i| program.joints[i % n].upper).collect();
         Ok(Self {
-            shapes: Shapes::new(program),
+            shapes: Shapes::scoped(program, kin.scope()),
             n,
             steps,
             dt,
@@ -205,8 +207,8 @@ impl ShortPathProblem {
             dof_layout,
             no_dof_columns: vec![None; program.dofs.len()],
             qdot_column: uses_velocity.then_some(n),
-            sensed: vec![(Vector3::zeros(), Matrix3::identity()); program.objects.len()],
-            rel: vec![[0.0; 6]; program.objects.len()],
+            sensed: vec![(Vector3::zeros(), Matrix3::identity()); objects],
+            rel: vec![[0.0; 6]; objects],
             lower,
             upper,
             scratch: FrameTable::new(frames, 0),
@@ -248,8 +250,9 @@ impl ShortPathProblem {
             }
         }
         self.dofs.copy_from_slice(dofs);
-        for (o, p) in objects.iter().enumerate() {
-            self.sensed[o] = pose_parts(p);
+        for (sensed, p) in self.sensed.iter_mut().zip(self.kin.scope().objects().iter().filter_map(|&o| objects.get(o)))
+        {
+            *sensed = pose_parts(p);
         }
         self.kin.update_robot(q_measured, &mut self.scratch);
         for o in 0..self.rel.len() {

@@ -25,9 +25,9 @@ pub use super::assembly::RowOrigin;
 use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind};
 use crate::distance::Shapes;
 use crate::eval::{ConstraintRef, Kind};
-use crate::feature::{EvalContext, TooManyArgs};
+use crate::feature::{EvalContext, TapeError};
 use crate::geom::{pose_parts, pose_vector, relative_pose};
-use crate::kin::{FrameTable, Kinematics, ObjectSource};
+use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
 use crate::nlp::{Dims, EvalError, Problem};
 use crate::program::{ConstraintKind, Dof, DofKind, DofLayout, FeatureGraph, Mode, Node, Op, Pose, Program, SourceLoc};
 use crate::sequence::{ModeState, Sequence};
@@ -121,11 +121,13 @@ pub struct WaypointProblem {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum BuildError {
     #[error(transparent)]
-    Graph(#[from] TooManyArgs),
+    Graph(#[from] TapeError),
     #[error("the window is empty")]
     EmptyWindow,
     #[error("internal error: constraint row {0} belongs to no constraint")]
     UnownedRow(usize),
+    #[error("internal error: frame #{0} is outside the window's scope")]
+    OutOfScope(usize),
 }
 
 struct Deps<'a> {
@@ -195,9 +197,30 @@ impl WaypointProblem {
             return Err(BuildError::EmptyWindow);
         }
         let n = program.joints.len();
-        let kin = Kinematics::new(program);
         let phases: Vec<usize> = (v0..v0 + w).map(|v| seq.phase(v)).collect();
-        let n_obj = program.objects.len();
+        let no_velocity = |g: &FeatureGraph| !g.reads_velocity();
+        // The scene this window reads: its graphs' frames, and where the modes of the objects
+        // among them put those (so a long skeleton's window does not carry its whole scene).
+        let graphs = phases.iter().flat_map(|&p| {
+            let phase = &program.phases[p];
+            let constraints = phase.waypoint.iter().chain(&phase.running).filter(|c| no_velocity(&c.graph));
+            constraints.map(|c| &c.graph).chain(phase.costs.iter().map(|c| &c.graph))
+        });
+        let scope = Scope::new(program, graphs.flat_map(FeatureGraph::frames), |o, out| {
+            for v in v0..v0 + w {
+                match seq.modes(v)[o].mode {
+                    Some(Mode::Attached { frame }) => out.push(frame),
+                    Some(Mode::Sliding { surface: Some(s) }) => out.push(s),
+                    _ => {}
+                }
+            }
+        });
+        let kin = Kinematics::scoped(program, scope);
+        let scope = kin.scope();
+        let n_obj = scope.objects().len();
+        // Placements name frames by their index in the scope (which holds them: it was closed
+        // over the objects' modes).
+        let local = |f: usize| scope.frame(f).ok_or(BuildError::OutOfScope(f));
         // Mode variables: synthetic DOFs after the program's.
         let mut dofs = program.dofs.clone();
         let mut var_ids: Vec<VarId> = Vec::new();
@@ -213,7 +236,7 @@ impl WaypointProblem {
                 ids.extend((0..kind.dim()).map(|c| VarId::Mode { o, kind: k, v, k: c }));
                 dofs.len() - 1
             };
-        for o in 0..n_obj {
+        for (lo, &o) in scope.objects().iter().enumerate() {
             let oname = &program.objects[o].name;
             // The variable of the mode segment in progress: (its `since`, its placement).
             let mut segment_var: Option<(Option<usize>, Placement)> = None;
@@ -228,15 +251,18 @@ impl WaypointProblem {
                 let placement = match mode {
                     None => Placement::Sensed,
                     Some(Mode::Released) if started_before => Placement::Sensed,
-                    Some(Mode::Attached { frame }) if started_before => Placement::AttachedMeasured { frame },
+                    Some(Mode::Attached { frame }) if started_before => {
+                        Placement::AttachedMeasured { frame: local(frame)? }
+                    }
                     Some(Mode::Sliding { surface }) => {
+                        let surface = surface.map(local).transpose()?;
                         let start = match segment_var {
                             Some((s, p)) if s == segment => p,
                             _ => {
                                 let p = if started_before {
                                     Placement::Sensed
                                 } else {
-                                    placements[(switch.unwrap_or(0)) as usize][o]
+                                    placements[(switch.unwrap_or(0)) as usize][lo]
                                 };
                                 segment_var = Some((segment, p));
                                 p
@@ -263,10 +289,10 @@ impl WaypointProblem {
                             Some((s, p)) if s == segment => p,
                             _ => {
                                 let sw = switch.unwrap_or(0) as usize;
-                                let before = placements[sw][o];
+                                let before = placements[sw][lo];
                                 let p = match m {
                                     Mode::Attached { frame } => Placement::AttachedVar {
-                                        frame,
+                                        frame: local(frame)?,
                                         dof: new_dof(
                                             &mut dofs,
                                             &mut var_ids,
@@ -289,14 +315,14 @@ impl WaypointProblem {
                                         ),
                                     },
                                 };
-                                ties.push((o, sw, before, p));
+                                ties.push((lo, sw, before, p));
                                 segment_var = Some((segment, p));
                                 p
                             }
                         }
                     }
                 };
-                placements[i][o] = placement;
+                placements[i][lo] = placement;
             }
         }
         let dof_layout = DofLayout::new(&dofs);
@@ -340,7 +366,6 @@ impl WaypointProblem {
         let maps: Vec<Vec<Vec<(usize, f64)>>> = (0..w)
             .map(|i| (0..m).map(|l| if l < n { vec![(i * n + l, 1.0)] } else { vec![(w * n + l - n, 1.0)] }).collect())
             .collect();
-        let no_velocity = |g: &FeatureGraph| !g.reads_velocity();
         for i in 0..w {
             let p = phases[i];
             let phase = &program.phases[p];
@@ -354,6 +379,7 @@ impl WaypointProblem {
                     factor: c.scale,
                     local_to_global: &maps[i],
                     deps: &deps,
+                    scope,
                     origin: RowOrigin::Constraint(ConstraintRef { phase: p, kind: Kind::Waypoint, index: k }),
                 };
                 assembly.add_instance(&spec, &dofs, m, n)?;
@@ -366,6 +392,7 @@ impl WaypointProblem {
                     factor: cost.weight.sqrt(),
                     local_to_global: &maps[i],
                     deps: &deps,
+                    scope,
                     origin: RowOrigin::Cost { phase: p, index: k },
                 };
                 assembly.add_instance(&spec, &dofs, m, n)?;
@@ -388,6 +415,7 @@ impl WaypointProblem {
                         factor: c.scale,
                         local_to_global: &maps[ctx],
                         deps: &deps_c,
+                        scope,
                         origin: RowOrigin::Constraint(ConstraintRef { phase: p, kind: Kind::Running, index: k }),
                     };
                     assembly.add_instance(&spec, &dofs, m, n)?;
@@ -397,12 +425,13 @@ impl WaypointProblem {
         // Ties: the new mode's pose equals the previous mode's at the switch waypoint. The
         // graph compares the object's pose there (placed by the previous mode) with the
         // variable: for an attachment, F⁻¹ P = rel; for a release, P = rest.
-        for &(o, sw, before, after) in &ties {
+        for &(lo, sw, before, after) in &ties {
+            let o = scope.objects()[lo];
             let of = program.objects[o].frame;
             let graph = match after {
                 Placement::AttachedVar { frame, dof } => FeatureGraph {
                     nodes: vec![
-                        Node { op: Op::FramePose { frame }, args: vec![] },
+                        Node { op: Op::FramePose { frame: scope.frames()[frame] }, args: vec![] },
                         Node { op: Op::PoseInverse, args: vec![0] },
                         Node { op: Op::FramePose { frame: of }, args: vec![] },
                         Node { op: Op::PoseCompose, args: vec![1, 2] },
@@ -422,7 +451,7 @@ impl WaypointProblem {
                 _ => continue,
             };
             let mut placement = placements[sw].clone();
-            placement[o] = before;
+            placement[lo] = before;
             let deps = Deps { kin: &kin, n, placement: &placement, dof_columns: &dof_columns, dofs: &dofs };
             let spec = InstanceSpec {
                 graph: &graph,
@@ -431,6 +460,7 @@ impl WaypointProblem {
                 factor: 1.0,
                 local_to_global: &maps[sw],
                 deps: &deps,
+                scope,
                 origin: RowOrigin::Tie { object: o },
             };
             assembly.add_instance(&spec, &dofs, m, n)?;
@@ -466,9 +496,9 @@ impl WaypointProblem {
                 upper[w * n + dof_layout.offset(d) + k] = dof.upper[k];
             }
         }
-        let frames = program.scene.frames.len();
+        let frames = kin.frames();
         Ok(Self {
-            shapes: Shapes::new(program),
+            shapes: Shapes::scoped(program, scope),
             n,
             phases,
             dof_layout,
@@ -506,7 +536,7 @@ impl WaypointProblem {
 
     /// Sets the data of a solve: the start configuration `q_start` (the filtered current
     /// state), the measured configuration (for attachments in progress) and the sensed
-    /// object poses.
+    /// poses of every object of the program.
     ///
     /// # Real-time
     /// No allocation.
@@ -514,8 +544,9 @@ impl WaypointProblem {
         for (r, j) in self.start_rows.clone().zip(0..self.n) {
             self.assembly.linear[r].target = q_start[j];
         }
-        for (o, p) in objects.iter().enumerate() {
-            self.sensed[o] = pose_parts(p);
+        for (sensed, p) in self.sensed.iter_mut().zip(self.kin.scope().objects().iter().filter_map(|&o| objects.get(o)))
+        {
+            *sensed = pose_parts(p);
         }
         // Relative poses of attachments in progress (and the initial guess of future ones),
         // from the measured robot and object.
