@@ -10,9 +10,10 @@ use nalgebra::{Matrix3, Matrix4, Vector3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use secmpc::runtime::distance::Shapes;
+use secmpc::runtime::eval::{Evaluator, Kind, State};
 use secmpc::runtime::feature::{EvalContext, Tape};
 use secmpc::runtime::geom::log_so3;
-use secmpc::runtime::kin::{FrameTable, Kinematics};
+use secmpc::runtime::kin::{FrameTable, Kinematics, Scope};
 use secmpc::runtime::program::{FeatureGraph, Node, Op, Program};
 
 fn panda_program(extra: &str) -> Program {
@@ -392,4 +393,66 @@ fn mimic_joints_survive_the_program_format_and_bad_indices_are_rejected() {
     let old = panda_program("").to_json().replace("\"format_version\": 2", "\"format_version\": 1");
     assert!(old.contains("\"format_version\": 1") && !old.contains("mimics"));
     assert!(Program::from_json(&old).is_ok());
+}
+
+/// A scope of a few frames computes them exactly as the whole scene does, objects included
+/// (a box with a frame fixed on it, a sphere elsewhere), and holds nothing else.
+#[test]
+fn a_scope_computes_its_frames_as_the_whole_scene_does() {
+    let p = panda_program(
+        "object crate shape box(0.1, 0.1, 0.1) at (0.5, 0, 0.05)\nframe top on crate at (0, 0, 0.05)\n\
+         object ball shape sphere(0.02) at (0.4, 0.2, 0.3)",
+    );
+    let (tcp, top, ball) = (frame(&p, "panda.tcp"), frame(&p, "top"), frame(&p, "ball"));
+    let scope = Scope::new(&p, [tcp, top], |_, _| {});
+    assert!(scope.frame(ball).is_none() && scope.object(1).is_none(), "the ball is not read");
+    assert_eq!(scope.objects(), &[0]);
+    let n = p.joints.len();
+    let (full, part) = (Kinematics::new(&p), Kinematics::scoped(&p, scope.clone()));
+    let (mut t_full, mut t_part) = (FrameTable::new(full.frames(), n), FrameTable::new(part.frames(), n));
+    let mut rng = StdRng::seed_from_u64(11);
+    for _ in 0..100 {
+        let q = random_q(&p, &mut rng);
+        full.update_robot(&q, &mut t_full);
+        part.update_robot(&q, &mut t_part);
+        for (o, obj) in p.objects.iter().enumerate() {
+            full.set_object_pose(o, &obj.initial_pose, &mut t_full);
+        }
+        part.set_object_pose(0, &p.objects[0].initial_pose, &mut t_part);
+        for (local, &f) in scope.frames().iter().enumerate() {
+            assert_eq!(t_part.pos(local), t_full.pos(f), "frame {}", p.scene.frames[f].name);
+            assert_eq!(t_part.rot(local), t_full.rot(f));
+            assert_eq!(t_part.jac_p(local), t_full.jac_p(f));
+            assert_eq!(t_part.jac_w(local), t_full.jac_w(f));
+        }
+    }
+}
+
+/// The controller's phase checks (`set_phase_state`, only the frames a phase reads) judge
+/// every constraint of every phase of every example as the whole-scene evaluation does.
+#[test]
+fn phase_checks_agree_with_the_whole_scene() {
+    let mut rng = StdRng::seed_from_u64(12);
+    for file in ["push", "pick_place", "obstacle", "gates", "reach"] {
+        let p = secmpc::compile_file(&format!("examples/{file}.seq")).unwrap_or_else(|e| panic!("{e}"));
+        let (mut full, mut part) = (Evaluator::new(&p).expect("evaluator"), Evaluator::new(&p).expect("evaluator"));
+        let objects: Vec<_> = p.objects.iter().map(|o| o.initial_pose).collect();
+        let dofs = vec![0.0; p.dof_layout().len()];
+        for _ in 0..20 {
+            let q: Vec<f64> = p.joints.iter().map(|j| rng.random_range(j.lower.max(-2.0)..j.upper.min(2.0))).collect();
+            let qdot: Vec<f64> = p.joints.iter().map(|_| rng.random_range(-1.0..1.0)).collect();
+            let state = State { q: &q, qdot: &qdot, dofs: &dofs, objects: &objects };
+            for phase in 0..p.phases.len() {
+                full.set_state(&state, Some(phase)).expect("state");
+                part.set_phase_state(&state, phase).expect("state");
+                for kind in [Kind::Waypoint, Kind::Running] {
+                    for i in 0..full.count(phase, kind) {
+                        let a = full.constraint(phase, kind, i).map(|(v, j)| (v.to_vec(), j.to_vec()));
+                        let b = part.constraint(phase, kind, i).map(|(v, j)| (v.to_vec(), j.to_vec()));
+                        assert_eq!(a, b, "{file}: phase {phase} {kind:?} #{i}");
+                    }
+                }
+            }
+        }
+    }
 }
