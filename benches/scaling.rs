@@ -2,7 +2,8 @@
 //! point through K targets drawn from a fixed seed inside its workspace) for K = 4, 16, 64,
 //! 256, and the examples push, pick_place and gates. For each: `Controller::new` time, the
 //! heap it holds (a counting allocator: bytes live after `new`), and the cycle median and p99
-//! over up to 300 cycles of perfect tracking (the first, cold cycle included).
+//! over up to 300 cycles of perfect tracking (the first, cold cycle included), also over the
+//! cycles whose planning window is full (`lookahead` phases ahead).
 //!
 //! `cargo bench --bench scaling`
 
@@ -62,30 +63,44 @@ fn measure(name: &str, program: &Program, cycle: f64) {
     let held = LIVE.load(Ordering::Relaxed) - before;
     drop(controller);
     let mut host = PerfectTracking::new(program, Settings::default()).expect("controller");
-    let mut times = Vec::with_capacity(300);
+    // All cycles, and those whose planning window is full (`lookahead` phases: not yet near
+    // the end, where a short skeleton's windows shrink and its cycles get cheaper).
+    let (mut times, mut full) = (Vec::with_capacity(300), Vec::with_capacity(300));
+    let lookahead = program.options.lookahead;
     for _ in 0..300 {
+        let phase = host.controller().phase();
         let start = Instant::now();
         let done = host.cycle().expect("cycle").done;
-        times.push(start.elapsed());
+        let elapsed = start.elapsed();
+        times.push(elapsed);
+        if phase + lookahead <= program.phases.len() {
+            full.push(elapsed);
+        }
         host.follow(cycle, 1, |_, _, _| {});
         if done {
             break;
         }
     }
     times.sort();
+    full.sort();
+    let stat = |t: &[Duration], p: f64| {
+        if t.is_empty() { "–".to_string() } else { format!("{:.0} µs", micros(percentile(t, p))) }
+    };
     println!(
-        "| {name} | {} | {:.1} ms | {:.1} MB | {:.0} µs | {:.0} µs |",
+        "| {name} | {} | {:.1} ms | {:.1} MB | {} | {} | {} / {} |",
         program.phases.len(),
         setup.as_secs_f64() * 1e3,
         held as f64 / 1e6,
-        micros(percentile(&times, 0.5)),
-        micros(percentile(&times, 0.99)),
+        stat(&times, 0.5),
+        stat(&times, 0.99),
+        stat(&full, 0.5),
+        stat(&full, 0.99),
     );
 }
 
 fn main() {
-    println!("| task | phases | Controller::new | heap held | cycle median | cycle p99 |");
-    println!("|---|---|---|---|---|---|");
+    println!("| task | phases | Controller::new | heap held | cycle median | cycle p99 | full window: median / p99 |");
+    println!("|---|---|---|---|---|---|---|");
     for k in [4, 16, 64, 256] {
         let program = secmpc::compile_text("reach.seq", &reach::reach_text(k)).unwrap_or_else(|e| panic!("{e}"));
         measure(&format!("reach-{k}"), &program, 0.03);

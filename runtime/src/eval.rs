@@ -202,7 +202,8 @@ impl Evaluator {
     /// # Real-time
     /// No allocation.
     pub fn set_state(&mut self, state: &State<'_>, phase: Option<usize>) -> Result<(), StateError> {
-        self.load(state)?;
+        self.check(state, 0..state.objects.len())?;
+        self.load(state);
         self.kin.update_robot(state.q, &mut self.table);
         for o in 0..state.objects.len() {
             self.place(o, state, phase);
@@ -213,7 +214,7 @@ impl Evaluator {
     /// [`Evaluator::set_state`] for what phase `phase`'s constraints read only (their frames,
     /// their ancestors and the objects among them), so its cost does not grow with the scene.
     /// Afterwards the phase's constraints evaluate as after `set_state`; other frames keep
-    /// their last values.
+    /// their last values. Only the poses of the objects read are checked.
     ///
     /// # Errors
     /// As [`Evaluator::set_state`].
@@ -221,18 +222,22 @@ impl Evaluator {
     /// # Real-time
     /// No allocation.
     pub fn set_phase_state(&mut self, state: &State<'_>, phase: usize) -> Result<(), StateError> {
-        self.load(state)?;
-        let Some(reads) = self.reads.get(phase) else { return Ok(()) };
-        // The scope of the whole scene: local indices are the program's.
-        self.kin.update_robot_frames(state.q, reads.frames().iter().copied(), &mut self.table);
-        for i in 0..reads.objects().len() {
-            self.place(self.reads[phase].objects()[i], state, Some(phase));
+        let Some(reads) = self.reads.get_mut(phase).map(std::mem::take) else { return self.check(state, 0..0) };
+        let checked = self.check(state, reads.objects().iter().copied());
+        if checked.is_ok() {
+            self.load(state);
+            // The evaluator's kinematics cover the whole scene: local indices are the program's.
+            self.kin.update_robot_frames(state.q, reads.frames().iter().copied(), &mut self.table);
+            for &o in reads.objects() {
+                self.place(o, state, Some(phase));
+            }
         }
-        Ok(())
+        self.reads[phase] = reads;
+        checked
     }
 
-    /// Checks a state and takes its joint velocities and DOFs.
-    fn load(&mut self, state: &State<'_>) -> Result<(), StateError> {
+    /// Checks a state's dimensions and values, of the objects `read` only.
+    fn check(&self, state: &State<'_>, mut read: impl Iterator<Item = usize>) -> Result<(), StateError> {
         check("joint positions", state.q, self.n_joints)?;
         if !state.qdot.is_empty() {
             check("joint velocities", state.qdot, self.n_joints)?;
@@ -245,15 +250,20 @@ impl Evaluator {
                 got: state.objects.len(),
             });
         }
-        if state.objects.iter().any(|p| p.translation.iter().chain(&p.rotation).any(|v| !v.is_finite())) {
+        let finite = |p: &Pose| p.translation.iter().chain(&p.rotation).all(|v| v.is_finite());
+        if read.any(|o| !finite(&state.objects[o])) {
             return Err(StateError::NotFinite { what: "object poses" });
         }
+        Ok(())
+    }
+
+    /// Takes a checked state's joint velocities and DOFs.
+    fn load(&mut self, state: &State<'_>) {
         self.dofs.copy_from_slice(state.dofs);
         self.qdot.fill(0.0);
         if !state.qdot.is_empty() {
             self.qdot.copy_from_slice(state.qdot);
         }
-        Ok(())
     }
 
     /// Places object `o` (of a checked state) in its mode at `phase`.

@@ -42,6 +42,8 @@ struct TapeNode {
     ty: ValueType,
     val: usize,
     row: usize,
+    /// The value depends on no local column: the Jacobian rows stay zero and are skipped.
+    constant: bool,
 }
 
 /// Buffers for evaluating one tape in a local space of `m` columns.
@@ -108,7 +110,7 @@ impl Tape {
                 Op::Distance { a, b } => Op::Distance { a: local(a)?, b: local(b)? },
                 ref op => op.clone(),
             };
-            nodes.push(TapeNode { op, args, nargs: n.args.len(), ty, val: vals, row: rows });
+            nodes.push(TapeNode { op, args, nargs: n.args.len(), ty, val: vals, row: rows, constant: false });
             vals += ty.storage();
             rows += ty.tangent();
         }
@@ -124,6 +126,15 @@ impl Tape {
     /// The output node.
     pub fn output(&self) -> usize {
         self.output
+    }
+
+    /// Marks node `node` as depending on no local column (a dependency analysis found none,
+    /// e.g. a sensed object's position in the short path): its Jacobian rows keep the zeros of
+    /// [`Tape::work`] and are not computed.
+    pub fn mark_constant(&mut self, node: usize) {
+        if let Some(n) = self.nodes.get_mut(node) {
+            n.constant = true;
+        }
     }
 
     /// The output's dimension (rows of the residual).
@@ -159,11 +170,27 @@ impl Tape {
     /// # Real-time
     /// No allocation.
     pub fn eval(&self, ctx: &EvalContext<'_>, w: &mut TapeWork) {
+        self.run(ctx, w, w.m);
+    }
+
+    /// [`Tape::eval`] without Jacobians: afterwards [`Tape::value`] holds the output's value
+    /// (exactly as `eval` computes it), and the Jacobians are stale.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn eval_values(&self, ctx: &EvalContext<'_>, w: &mut TapeWork) {
+        self.run(ctx, w, 0);
+    }
+
+    /// Evaluates every node with Jacobians of `m` columns (`w.m`, or 0 for none: every
+    /// Jacobian slice is then empty).
+    fn run(&self, ctx: &EvalContext<'_>, w: &mut TapeWork, m: usize) {
         for n in &self.nodes {
+            let m = if n.constant { 0 } else { m };
             match n.op {
                 Op::Const { .. } => {}
-                Op::FrameVel { frame } => velocity_leaf(n, frame, ctx, w),
-                _ => compute(n, &self.nodes, w, |n, vals, jac| leaf(n, ctx, vals, jac)),
+                Op::FrameVel { frame } => velocity_leaf(n, frame, ctx, w, m),
+                _ => compute(n, &self.nodes, w, m, |n, vals, jac| leaf(n, ctx, vals, jac, m)),
             }
         }
     }
@@ -218,6 +245,7 @@ pub fn fold(op: &Op, args: &[(ValueType, &[f64])]) -> Option<(ValueType, Vec<f64
             ty: *t,
             val: vals.len(),
             row: i,
+            constant: true,
         });
         vals.extend_from_slice(v);
     }
@@ -225,11 +253,12 @@ pub fn fold(op: &Op, args: &[(ValueType, &[f64])]) -> Option<(ValueType, Vec<f64
     for (i, slot) in a.iter_mut().enumerate().take(args.len()) {
         *slot = i;
     }
-    let out = TapeNode { op: op.clone(), args: a, nargs: args.len(), ty, val: vals.len(), row: args.len() };
+    let out =
+        TapeNode { op: op.clone(), args: a, nargs: args.len(), ty, val: vals.len(), row: args.len(), constant: true };
     vals.resize(vals.len() + ty.storage(), 0.0);
     nodes.push(out.clone());
     let mut w = TapeWork { m: 0, vals, jac: Vec::new(), scratch_q: Vec::new(), scratch_qd: Vec::new() };
-    compute(&out, &nodes, &mut w, |_, _, _| {});
+    compute(&out, &nodes, &mut w, 0, |_, _, _| {});
     let value = w.vals[out.val..out.val + ty.storage()].to_vec();
     value.iter().all(|v| v.is_finite()).then_some((ty, value))
 }
@@ -266,9 +295,15 @@ fn put3(j: &mut [f64], m: usize, c: usize, v: &Vector3<f64>) {
     j[2 * m + c] = v.z;
 }
 
-/// Evaluates node `n` into `w`; `leaf` handles frames, DOFs and distances.
-fn compute(n: &TapeNode, nodes: &[TapeNode], w: &mut TapeWork, leaf: impl FnOnce(&TapeNode, &mut [f64], &mut [f64])) {
-    let m = w.m;
+/// Evaluates node `n` into `w` with Jacobians of `m` columns (0: values only); `leaf` handles
+/// frames, DOFs and distances.
+fn compute(
+    n: &TapeNode,
+    nodes: &[TapeNode],
+    w: &mut TapeWork,
+    m: usize,
+    leaf: impl FnOnce(&TapeNode, &mut [f64], &mut [f64]),
+) {
     let (before_v, rest_v) = w.vals.split_at_mut(n.val);
     let out_v = &mut rest_v[..n.ty.storage()];
     let (before_j, rest_j) = w.jac.split_at_mut(n.row * m);
@@ -523,23 +558,30 @@ fn rot_diff(av: &[f64], aj: &[f64], bv: &[f64], bj: &[f64], out_v: &mut [f64], o
     }
 }
 
-/// Frames, DOFs, velocities and distances, read from the context.
-fn leaf(n: &TapeNode, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f64]) {
-    let m = ctx.frames.columns();
+/// Frames, DOFs, velocities and distances, read from the context, with Jacobians of `m`
+/// columns (the table's, or 0 for values only).
+fn leaf(n: &TapeNode, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f64], m: usize) {
+    let jac = m > 0;
     match n.op {
         Op::FramePos { frame } => {
             out_v.copy_from_slice(ctx.frames.pos(frame).as_slice());
-            out_j.copy_from_slice(ctx.frames.jac_p(frame));
+            if jac {
+                out_j.copy_from_slice(ctx.frames.jac_p(frame));
+            }
         }
         Op::FrameRot { frame } => {
             out_v.copy_from_slice(ctx.frames.rot(frame).as_slice());
-            out_j.copy_from_slice(ctx.frames.jac_w(frame));
+            if jac {
+                out_j.copy_from_slice(ctx.frames.jac_w(frame));
+            }
         }
         Op::FramePose { frame } => {
             out_v[..3].copy_from_slice(ctx.frames.pos(frame).as_slice());
             out_v[3..].copy_from_slice(ctx.frames.rot(frame).as_slice());
-            out_j[..3 * m].copy_from_slice(ctx.frames.jac_p(frame));
-            out_j[3 * m..].copy_from_slice(ctx.frames.jac_w(frame));
+            if jac {
+                out_j[..3 * m].copy_from_slice(ctx.frames.jac_p(frame));
+                out_j[3 * m..].copy_from_slice(ctx.frames.jac_w(frame));
+            }
         }
         Op::Dof { dof } => dof_leaf(dof, ctx, out_v, out_j, m),
         Op::Distance { a, b } => {
@@ -565,7 +607,7 @@ fn leaf(n: &TapeNode, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f64
 
 fn dof_leaf(dof: usize, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f64], m: usize) {
     let off = ctx.dof_offsets[dof];
-    let col = ctx.dof_columns[dof];
+    let col = ctx.dof_columns[dof].filter(|_| m > 0);
     out_j.fill(0.0);
     if out_v.len() == 12 {
         // A pose DOF: translation t and rotation vector φ; R = exp(φ), ε = J_l(φ) dφ.
@@ -591,8 +633,7 @@ fn dof_leaf(dof: usize, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f
     }
 }
 
-fn velocity_leaf(n: &TapeNode, frame: usize, ctx: &EvalContext<'_>, w: &mut TapeWork) {
-    let m = w.m;
+fn velocity_leaf(n: &TapeNode, frame: usize, ctx: &EvalContext<'_>, w: &mut TapeWork, m: usize) {
     let nj = ctx.kin.joints();
     let v = ctx.kin.velocity(frame, ctx.qdot, ctx.frames, &mut w.scratch_q, &mut w.scratch_qd);
     w.vals[n.val..n.val + 3].copy_from_slice(v.as_slice());

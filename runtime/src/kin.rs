@@ -207,6 +207,19 @@ impl FrameTable {
         &self.jac_w[f * 3 * self.m..(f + 1) * 3 * self.m]
     }
 
+    /// Column c of the Jacobians of the frame at block offset `dst` from its parent's at
+    /// `src`, with lever r: `J_ω = J_ω(p)`, `J_p = J_p(p) − [r]× J_ω(p)`.
+    #[inline(always)]
+    fn shift_column(&mut self, src: usize, dst: usize, c: usize, r: &Vector3<f64>) {
+        let m = self.m;
+        let w = Vector3::new(self.jac_w[src + c], self.jac_w[src + m + c], self.jac_w[src + 2 * m + c]);
+        let dp = w.cross(r);
+        for k in 0..3 {
+            self.jac_w[dst + k * m + c] = w[k];
+            self.jac_p[dst + k * m + c] = self.jac_p[src + k * m + c] + dp[k];
+        }
+    }
+
     /// Sets a frame's pose and Jacobians (zero Jacobians if `jac` is `None`).
     pub fn set(&mut self, f: usize, pos: Vector3<f64>, rot: Matrix3<f64>, jac: Option<(&[f64], &[f64])>) {
         self.pos[f] = pos;
@@ -354,7 +367,16 @@ impl Kinematics {
     /// # Real-time
     /// No allocation.
     pub fn update_robot(&self, q: &[f64], table: &mut FrameTable) {
-        self.update_robot_frames(q, 0..self.frames.len(), table);
+        self.update(q, 0..self.frames.len(), table, true);
+    }
+
+    /// [`Kinematics::update_robot`] without Jacobians: the robot frames' poses only (their
+    /// Jacobians are left as they were, stale).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn update_robot_poses(&self, q: &[f64], table: &mut FrameTable) {
+        self.update(q, 0..self.frames.len(), table, false);
     }
 
     /// [`Kinematics::update_robot`] for some frames only: `frames` (local indices, each after
@@ -363,7 +385,10 @@ impl Kinematics {
     /// # Real-time
     /// No allocation.
     pub fn update_robot_frames(&self, q: &[f64], frames: impl IntoIterator<Item = usize>, table: &mut FrameTable) {
-        let m = table.m;
+        self.update(q, frames, table, true);
+    }
+
+    fn update(&self, q: &[f64], frames: impl IntoIterator<Item = usize>, table: &mut FrameTable, jacobians: bool) {
         for f in frames {
             let fr = &self.frames[f];
             if fr.under_object.is_some() {
@@ -373,7 +398,7 @@ impl Kinematics {
                 table.set(f, Vector3::zeros(), Matrix3::identity(), None);
                 continue;
             };
-            self.propagate(f, p, q, table, m);
+            self.propagate(f, p, q, table, jacobians);
         }
     }
 
@@ -461,7 +486,7 @@ impl Kinematics {
         table.rot[of] = rot;
         for &f in &self.object_frames[s + 1..e] {
             if let Some(p) = self.frames[f].parent {
-                self.propagate(f, p, &[], table, m);
+                self.propagate(f, p, &[], table, true);
             }
         }
     }
@@ -473,7 +498,12 @@ impl Kinematics {
     }
 
     /// Pose and Jacobian of frame f from its (already computed) parent p.
-    fn propagate(&self, f: usize, p: usize, q: &[f64], table: &mut FrameTable, m: usize) {
+    ///
+    /// A robot frame's Jacobian is nonzero only in the columns of its chain
+    /// ([`Kinematics::ancestor_joints`]); the other columns are zero from
+    /// [`FrameTable::new`] and are never written, so only the chain's columns are visited.
+    /// Frames fixed on an object follow its Jacobian in every column.
+    fn propagate(&self, f: usize, p: usize, q: &[f64], table: &mut FrameTable, jacobians: bool) {
         let fr = &self.frames[f];
         let (pp, rp) = (table.pos[p], table.rot[p]);
         let mut pos = pp + rp * fr.origin_t;
@@ -483,10 +513,7 @@ impl Kinematics {
             let theta = scale * q.get(col).copied().unwrap_or(0.0) + offset;
             let a_world = rot * axis;
             match kind {
-                JointKind::Revolute | JointKind::Continuous => {
-                    rot *=
-                        nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), theta).into_inner();
-                }
+                JointKind::Revolute | JointKind::Continuous => rot = rotate(&rot, &axis, theta),
                 JointKind::Prismatic => pos += a_world * theta,
             }
             joint_col = Some((col, kind, a_world * scale));
@@ -494,13 +521,18 @@ impl Kinematics {
         let r = pos - pp;
         table.pos[f] = pos;
         table.rot[f] = rot;
+        if !jacobians {
+            return;
+        }
+        let m = table.m;
         let (src, dst) = (p * 3 * m, f * 3 * m);
-        for c in 0..m {
-            let w = Vector3::new(table.jac_w[src + c], table.jac_w[src + m + c], table.jac_w[src + 2 * m + c]);
-            let dp = w.cross(&r);
-            for k in 0..3 {
-                table.jac_w[dst + k * m + c] = w[k];
-                table.jac_p[dst + k * m + c] = table.jac_p[src + k * m + c] + dp[k];
+        if fr.under_object.is_some() {
+            for c in 0..m {
+                table.shift_column(src, dst, c, &r);
+            }
+        } else {
+            for &c in self.ancestor_joints(f).iter().filter(|&&c| c < m) {
+                table.shift_column(src, dst, c, &r);
             }
         }
         if let Some((j, kind, a)) = joint_col
@@ -565,5 +597,48 @@ impl Kinematics {
             }
         }
         v
+    }
+}
+
+/// `R · Rot(a, θ)` for a unit axis a. About a coordinate axis e_k, `Rot` has the entries 1, c
+/// and ±s only (exactly so in [`nalgebra::Rotation3::from_axis_angle`]), so the product is
+/// two columns mixed and one kept — the same numbers as the general product, for a third of
+/// its work (URDF joints mostly turn about z).
+fn rotate(r: &Matrix3<f64>, axis: &Vector3<f64>, theta: f64) -> Matrix3<f64> {
+    let Some(k) = (0..3).find(|&k| axis[k] == 1.0 && axis[(k + 1) % 3] == 0.0 && axis[(k + 2) % 3] == 0.0) else {
+        return r * nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(*axis), theta).into_inner();
+    };
+    if theta == 0.0 {
+        return *r;
+    }
+    // Columns i, j follow k cyclically: Rot e_i = c e_i + s e_j, Rot e_j = −s e_i + c e_j.
+    let (s, c) = theta.sin_cos();
+    let col = |i: usize| Vector3::new(r[(0, i)], r[(1, i)], r[(2, i)]);
+    let (ri, rj) = (col((k + 1) % 3), col((k + 2) % 3));
+    let (ni, nj) = (ri * c + rj * s, ri * -s + rj * c);
+    match k {
+        0 => Matrix3::from_columns(&[col(0), ni, nj]),
+        1 => Matrix3::from_columns(&[nj, col(1), ni]),
+        _ => Matrix3::from_columns(&[ni, nj, col(2)]),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The coordinate-axis rotation gives the general product's numbers.
+    #[test]
+    fn rotation_about_a_coordinate_axis_equals_the_general_product() {
+        let r = nalgebra::Rotation3::from_euler_angles(0.3, -1.1, 2.5).into_inner();
+        for k in 0..3 {
+            let axis = Vector3::ith(k, 1.0);
+            for step in -20..=20 {
+                let theta = 0.37 * f64::from(step);
+                let general =
+                    r * nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), theta).into_inner();
+                assert_eq!(rotate(&r, &axis, theta), general, "axis {k}, θ = {theta}");
+            }
+        }
     }
 }

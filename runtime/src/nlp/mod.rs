@@ -38,7 +38,7 @@ mod settings;
 mod solver;
 mod structure;
 
-pub use problem::{Dims, EvalError, Problem};
+pub use problem::{Dims, EvalError, Evaluated, Problem};
 pub use settings::{LinearSolver, Settings};
 pub use solver::{SolveStats, Solver, Status};
 

@@ -61,6 +61,15 @@ impl Dims {
 #[error("numerical fault in the problem evaluation: {0}")]
 pub struct EvalError(pub &'static str);
 
+/// What [`Problem::eval_values`] wrote.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Evaluated {
+    /// The values only; the Jacobian buffer is stale.
+    Values,
+    /// The values and the Jacobian.
+    WithJacobian,
+}
+
 /// A problem the NLP core can solve. See the [module documentation](self) for the form.
 ///
 /// # Contract
@@ -70,8 +79,8 @@ pub struct EvalError(pub &'static str);
 ///   the problem ([`dims`](Problem::dims) is re-checked on every solve).
 /// - [`linear_cost`](Problem::linear_cost) and [`bounds`](Problem::bounds) are read at the
 ///   start of every solve, so they may change between solves.
-/// - [`eval`](Problem::eval) and [`add_hessian`](Problem::add_hessian) are called inside the
-///   solve loop; to keep the solve allocation-free they must not allocate, and they must not
+/// - [`eval`](Problem::eval), [`eval_values`](Problem::eval_values) and
+///   [`add_hessian`](Problem::add_hessian) are called inside the solve loop; to keep the solve allocation-free they must not allocate, and they must not
 ///   panic on any `x` (return [`EvalError`] instead).
 ///
 /// # Example
@@ -137,6 +146,18 @@ pub trait Problem {
     /// # Errors
     /// An [`EvalError`] for a numerical fault. (The solver also rejects non-finite outputs.)
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError>;
+
+    /// Evaluates `f(x)` into `values` at a line-search trial point. The solver asks for the
+    /// Jacobian ([`eval`](Problem::eval)) only at a trial it may accept, so a problem whose
+    /// Jacobian is the larger part of an evaluation can skip it here and leave `jacobian`
+    /// (scratch of the Jacobian's length) as it is. The values must be exactly those `eval`
+    /// writes. Returns what was written; the default evaluates both.
+    ///
+    /// # Errors
+    /// As [`eval`](Problem::eval).
+    fn eval_values(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<Evaluated, EvalError> {
+        self.eval(x, values, jacobian).map(|()| Evaluated::WithJacobian)
+    }
 
     /// Adds exact second-order terms `Σ_k w_k ∇²f_k(x)` over the rows `k` of `f = (r, h, g)`
     /// to `hessian`, one value per [`hessian_structure`](Problem::hessian_structure) entry.

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use super::linalg::Cholesky;
 use super::structure::{Secant, Structure};
-use super::{Dims, EvalError, NlpError, Problem, Settings};
+use super::{Dims, EvalError, Evaluated, NlpError, Problem, Settings};
 
 /// How a solve ended. A status, not an error: the iterate is always returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -551,12 +551,27 @@ impl Solver {
                 self.x_trial[i] = project(x[i] + alpha * self.step[i], self.lower[i], self.upper[i]);
             }
             run.evaluations += 1;
-            if evaluate(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial).is_ok() {
+            // The full step is usually accepted (three times in four on push.seq's short path),
+            // so it is evaluated with its Jacobian; a backtracking trial first for its values.
+            let evaluated = if trial == 0 {
+                evaluate(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial)
+                    .map(|()| Evaluated::WithJacobian)
+            } else {
+                evaluate_values(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial)
+            };
+            if let Ok(evaluated) = evaluated {
                 let m = self.merit(&self.x_trial, &self.values_trial, run.mu);
                 let slope: f64 =
                     self.grad.iter().zip(self.x_trial.iter().zip(x.iter())).map(|(g, (xt, x0))| g * (xt - x0)).sum();
-                let accept = m <= merit + self.settings.armijo * slope
-                    || ((m - merit).abs() <= noise && self.trial_gradient_norm(run.mu) < pg);
+                let decrease = m <= merit + self.settings.armijo * slope;
+                // A trial that may be accepted needs its Jacobian: for the gradient test, and as
+                // the next iterate's.
+                let candidate = (decrease || (m - merit).abs() <= noise)
+                    && (evaluated == Evaluated::WithJacobian || {
+                        run.evaluations += 1;
+                        evaluate(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial).is_ok()
+                    });
+                let accept = candidate && (decrease || self.trial_gradient_norm(run.mu) < pg);
                 if accept {
                     if self.secant.is_on() {
                         self.secant.update(&self.structure, x, &self.x_trial, &self.jac, &self.jac_trial);
@@ -696,6 +711,22 @@ fn evaluate<P: Problem + ?Sized>(
     problem.eval(x, values, jac)?;
     if values.iter().chain(jac.iter()).all(|v| v.is_finite()) {
         Ok(())
+    } else {
+        Err(EvalError("non-finite value or Jacobian entry"))
+    }
+}
+
+/// [`Problem::eval_values`], rejecting non-finite outputs (of the Jacobian too, if written).
+fn evaluate_values<P: Problem + ?Sized>(
+    problem: &mut P,
+    x: &[f64],
+    values: &mut [f64],
+    jac: &mut [f64],
+) -> Result<Evaluated, EvalError> {
+    let evaluated = problem.eval_values(x, values, jac)?;
+    let jac: &[f64] = if evaluated == Evaluated::WithJacobian { jac } else { &[] };
+    if values.iter().chain(jac).all(|v| v.is_finite()) {
+        Ok(evaluated)
     } else {
         Err(EvalError("non-finite value or Jacobian entry"))
     }

@@ -110,8 +110,8 @@ pub trait Dependencies {
     fn dof(&self, dof: usize, out: &mut Vec<usize>);
 }
 
-/// The local columns a tape's output can depend on.
-pub fn graph_columns(tape: &Tape, deps: &dyn Dependencies) -> Vec<usize> {
+/// The local columns each node of a tape can depend on.
+pub fn node_columns(tape: &Tape, deps: &dyn Dependencies) -> Vec<Vec<usize>> {
     let mut sets: Vec<Vec<usize>> = Vec::new();
     for (op, args) in tape.nodes() {
         let mut s = Vec::new();
@@ -133,7 +133,7 @@ pub fn graph_columns(tape: &Tape, deps: &dyn Dependencies) -> Vec<usize> {
         s.dedup();
         sets.push(s);
     }
-    sets.get(tape.output()).cloned().unwrap_or_default()
+    sets
 }
 
 impl Assembly {
@@ -159,9 +159,15 @@ impl Assembly {
         m: usize,
         n_joints: usize,
     ) -> Result<usize, TapeError> {
-        let tape = Tape::new(spec.graph, dofs, spec.scope)?;
+        let mut tape = Tape::new(spec.graph, dofs, spec.scope)?;
+        let sets = node_columns(&tape, spec.deps);
+        for (node, set) in sets.iter().enumerate() {
+            if set.is_empty() {
+                tape.mark_constant(node);
+            }
+        }
         let work = tape.work(m, n_joints);
-        let locals = graph_columns(&tape, spec.deps);
+        let locals = sets.get(tape.output()).cloned().unwrap_or_default();
         let mut columns: Vec<GlobalColumn> = Vec::new();
         for l in locals {
             for &(g, f) in spec.local_to_global.get(l).map_or(&[][..], Vec::as_slice) {
@@ -230,25 +236,36 @@ impl Assembly {
         self.structure.clone()
     }
 
-    /// Evaluates the linear rows into `values` and `jac`.
-    pub fn eval_linear(&self, x: &[f64], values: &mut [f64], jac: &mut [f64]) {
+    /// Evaluates the linear rows into `values` and, if given, their Jacobian entries into
+    /// `jac`.
+    pub fn eval_linear(&self, x: &[f64], values: &mut [f64], mut jac: Option<&mut [f64]>) {
         let mut k = 0;
         for (r, l) in self.linear.iter().enumerate() {
             let mut v = -l.target;
             for &(c, a) in &l.terms {
                 v += a * x[c];
-                jac[k] = l.weight * a;
+                if let Some(jac) = jac.as_deref_mut() {
+                    jac[k] = l.weight * a;
+                }
                 k += 1;
             }
             values[r] = l.weight * v;
         }
     }
 
-    /// Evaluates the instances of one context (whose frames are set in `ctx`).
+    /// Evaluates the instances of one context (whose frames are set in `ctx`) into `values`
+    /// and, if given, their Jacobian entries into `jac` (else only values: the frames'
+    /// Jacobians in `ctx` are not read, except for velocities).
     ///
     /// # Real-time
     /// No allocation.
-    pub fn eval_context(&mut self, context: usize, ctx: &EvalContext<'_>, values: &mut [f64], jac: &mut [f64]) {
+    pub fn eval_context(
+        &mut self,
+        context: usize,
+        ctx: &EvalContext<'_>,
+        values: &mut [f64],
+        mut jac: Option<&mut [f64]>,
+    ) {
         let (r0, e0) = (self.rows[0], self.rows[0] + self.rows[1]);
         for inst in self.instances.iter_mut().filter(|i| i.context == context) {
             let base = match inst.kind {
@@ -260,9 +277,19 @@ impl Assembly {
             let nc = inst.columns.len();
             if !inst.active {
                 values[base..base + dim].fill(0.0);
-                jac[inst.jac_start..inst.jac_start + dim * nc].fill(0.0);
+                if let Some(jac) = jac.as_deref_mut() {
+                    jac[inst.jac_start..inst.jac_start + dim * nc].fill(0.0);
+                }
                 continue;
             }
+            let Some(jac) = jac.as_deref_mut() else {
+                inst.tape.eval_values(ctx, &mut inst.work);
+                let v = inst.tape.value(&inst.work);
+                for r in 0..dim {
+                    values[base + r] = inst.factor * v[r];
+                }
+                continue;
+            };
             inst.tape.eval(ctx, &mut inst.work);
             let v = inst.tape.value(&inst.work);
             let j = inst.tape.jacobian(&inst.work);

@@ -23,7 +23,7 @@ use crate::eval::{ConstraintRef, Kind};
 use crate::feature::{EvalContext, TapeError};
 use crate::geom::{pose_parts, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
-use crate::nlp::{Dims, EvalError, Problem};
+use crate::nlp::{Dims, EvalError, Evaluated, Problem};
 use crate::program::{ConstraintKind, DofLayout, Mode, Pose, Program};
 use crate::sequence::{ModeState, Sequence};
 
@@ -305,7 +305,19 @@ impl Problem for ShortPathProblem {
     }
 
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
-        self.assembly.eval_linear(x, values, jacobian);
+        self.evaluate(x, values, Some(jacobian))
+    }
+
+    fn eval_values(&mut self, x: &[f64], values: &mut [f64], _: &mut [f64]) -> Result<Evaluated, EvalError> {
+        self.evaluate(x, values, None).map(|()| Evaluated::Values)
+    }
+}
+
+impl ShortPathProblem {
+    /// [`Problem::eval`], or only the values when `jacobian` is `None` (the frames' poses
+    /// without their Jacobians, unless a graph reads a velocity: its value needs them).
+    fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) -> Result<(), EvalError> {
+        self.assembly.eval_linear(x, values, jacobian.as_deref_mut());
         if self.assembly.instances.is_empty() {
             // No running constraints: the problem is the tracking and smoothness costs alone.
             return Ok(());
@@ -317,7 +329,11 @@ impl Problem for ShortPathProblem {
             for j in 0..n {
                 self.qdot[j] = (q[j] - prev[j]) / self.dt;
             }
-            self.kin.update_robot(q, &mut self.tables[t]);
+            if jacobian.is_some() || self.qdot_column.is_some() {
+                self.kin.update_robot(q, &mut self.tables[t]);
+            } else {
+                self.kin.update_robot_poses(q, &mut self.tables[t]);
+            }
             for o in 0..self.sensed.len() {
                 let (tr, r) = self.sensed[o];
                 let source = match self.attached[o] {
@@ -336,9 +352,9 @@ impl Problem for ShortPathProblem {
                 qdot_column: self.qdot_column,
                 shapes: &self.shapes,
             };
-            self.assembly.eval_context(t, &ctx, values, jacobian);
+            self.assembly.eval_context(t, &ctx, values, jacobian.as_deref_mut());
         }
-        if values.iter().chain(jacobian.iter()).all(|v| v.is_finite()) {
+        if values.iter().chain(jacobian.iter().flat_map(|j| j.iter())).all(|v| v.is_finite()) {
             Ok(())
         } else {
             Err(EvalError("a running constraint is not finite"))

@@ -28,7 +28,7 @@ use crate::eval::{ConstraintRef, Kind};
 use crate::feature::{EvalContext, TapeError};
 use crate::geom::{pose_parts, pose_vector, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
-use crate::nlp::{Dims, EvalError, Problem};
+use crate::nlp::{Dims, EvalError, Evaluated, Problem};
 use crate::program::{ConstraintKind, Dof, DofKind, DofLayout, FeatureGraph, Mode, Node, Op, Pose, Program, SourceLoc};
 use crate::sequence::{ModeState, Sequence};
 
@@ -675,10 +675,26 @@ impl Problem for WaypointProblem {
     }
 
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
-        self.assembly.eval_linear(x, values, jacobian);
+        self.evaluate(x, values, Some(jacobian))
+    }
+
+    fn eval_values(&mut self, x: &[f64], values: &mut [f64], _: &mut [f64]) -> Result<Evaluated, EvalError> {
+        self.evaluate(x, values, None).map(|()| Evaluated::Values)
+    }
+}
+
+impl WaypointProblem {
+    /// [`Problem::eval`], or only the values when `jacobian` is `None` (the frames' poses
+    /// without their Jacobians).
+    fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) -> Result<(), EvalError> {
+        self.assembly.eval_linear(x, values, jacobian.as_deref_mut());
         let (n, w) = (self.n, self.phases.len());
         for i in 0..w {
-            self.kin.update_robot(&x[i * n..(i + 1) * n], &mut self.tables[i]);
+            if jacobian.is_some() {
+                self.kin.update_robot(&x[i * n..(i + 1) * n], &mut self.tables[i]);
+            } else {
+                self.kin.update_robot_poses(&x[i * n..(i + 1) * n], &mut self.tables[i]);
+            }
             self.place(i, x);
             let ctx = EvalContext {
                 kin: &self.kin,
@@ -690,9 +706,9 @@ impl Problem for WaypointProblem {
                 qdot_column: None,
                 shapes: &self.shapes,
             };
-            self.assembly.eval_context(i, &ctx, values, jacobian);
+            self.assembly.eval_context(i, &ctx, values, jacobian.as_deref_mut());
         }
-        if values.iter().chain(jacobian.iter()).all(|v| v.is_finite()) {
+        if values.iter().chain(jacobian.iter().flat_map(|j| j.iter())).all(|v| v.is_finite()) {
             Ok(())
         } else {
             Err(EvalError("a constraint is not finite"))
