@@ -12,17 +12,27 @@ fn reach_program(k: usize) -> secmpc::runtime::program::Program {
     secmpc::compile_text("reach.seq", &reach::reach_text(k)).unwrap_or_else(|e| panic!("{e}"))
 }
 
-#[test]
-fn reach_64_completes_on_perfect_tracking() {
-    let program = reach_program(64);
+/// Runs reach-K on perfect tracking at 0.03 s cycles for at most `limit` seconds; returns
+/// whether it completed and the number of cycles with an infeasible waypoint solve.
+fn run_perfect_tracking(k: usize, limit: f64) -> (bool, usize) {
+    let program = reach_program(k);
     let mut host = PerfectTracking::new(&program, Settings::default()).expect("controller");
     let mut infeasible = 0;
-    while !host.controller().is_done() && host.time < 150.0 {
+    while !host.controller().is_done() && host.time < limit {
         let cmd = host.step(0.03).expect("a good observation");
         infeasible += usize::from(cmd.warnings.iter().any(|w| matches!(w, Warning::WaypointInfeasible { .. })));
     }
-    assert!(host.controller().is_done(), "reach-64 did not complete in 150 s ({infeasible} infeasible cycles)");
-    assert_eq!(infeasible, 0, "infeasible waypoint solves");
+    (host.controller().is_done(), infeasible)
+}
+
+#[test]
+fn reach_64_completes_on_perfect_tracking() {
+    assert_eq!(run_perfect_tracking(64, 150.0), (true, 0), "(completed, infeasible cycles)");
+}
+
+#[test]
+fn reach_256_completes_on_perfect_tracking() {
+    assert_eq!(run_perfect_tracking(256, 600.0), (true, 0), "(completed, infeasible cycles)");
 }
 
 /// The root cause of the false infeasibility at K = 64: targets t0 and t25 (and t44 and t7)
