@@ -434,7 +434,7 @@ fn a_scope_computes_its_frames_as_the_whole_scene_does() {
 fn phase_checks_agree_with_the_whole_scene() {
     let mut rng = StdRng::seed_from_u64(12);
     for file in ["push", "pick_place", "obstacle", "gates", "reach"] {
-        let p = secmpc::compile_file(&format!("examples/{file}.seq")).unwrap_or_else(|e| panic!("{e}"));
+        let p = secmpc::compile_file(format!("examples/{file}.seq")).unwrap_or_else(|e| panic!("{e}"));
         let (mut full, mut part) = (Evaluator::new(&p).expect("evaluator"), Evaluator::new(&p).expect("evaluator"));
         let objects: Vec<_> = p.objects.iter().map(|o| o.initial_pose).collect();
         let dofs = vec![0.0; p.dof_layout().len()];

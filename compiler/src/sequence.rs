@@ -23,7 +23,7 @@ fn check_influence(checked: &Checked, diags: &mut Vec<Diagnostic>) {
     let timeline = mode_timeline(objects, checked.phases.iter().map(|p| p.modes.iter().map(|&(o, m, _)| (o, m))));
     let mut reported: Vec<Span> = Vec::new();
     for k in 0..checked.phases.len() {
-        let before = |o: usize| k.checked_sub(1).and_then(|j| timeline[j][o].mode);
+        let before = |o: usize| k.checked_sub(1).and_then(|j| timeline.get(j, o).mode);
         for &(o, m, span) in &checked.phases[k].modes.clone() {
             if matches!(m, Mode::Sliding { .. }) && matches!(before(o), Some(Mode::Attached { .. })) {
                 let name = checked.scene.objects[o].name.clone();
@@ -41,8 +41,8 @@ fn check_influence(checked: &Checked, diags: &mut Vec<Diagnostic>) {
         // Whether decision variables move each object at this phase.
         let modes: Vec<bool> = (0..objects)
             .map(|o| {
-                let state = timeline[k][o];
-                let previous = state.since.and_then(|s| s.checked_sub(1)).and_then(|s| timeline[s][o].mode);
+                let state = timeline.get(k, o);
+                let previous = state.since.and_then(|s| s.checked_sub(1)).and_then(|s| timeline.get(s, o).mode);
                 state.moved_by_decisions(previous)
             })
             .collect();

@@ -14,7 +14,7 @@ use crate::distance::Shapes;
 use crate::feature::{EvalContext, Tape, TapeError, TapeWork};
 use crate::geom::{pose_parts, pose_vector, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
-use crate::program::{Constraint, ConstraintKind, DofLayout, Mode, ModeState, Pose, Program, mode_timeline};
+use crate::program::{Constraint, ConstraintKind, DofLayout, Mode, ModeTimeline, Pose, Program, mode_timeline};
 
 /// A constraint prepared for evaluation.
 #[derive(Debug, Clone)]
@@ -66,7 +66,7 @@ pub struct Evaluator {
     dof_columns: Vec<Option<usize>>,
     slide_column: Vec<Option<usize>>,
     /// The mode of every object at every phase (`None`: at its given pose).
-    modes: Vec<Vec<ModeState>>,
+    modes: ModeTimeline,
     /// The frames and objects each phase's constraints read.
     reads: Vec<Scope>,
     waypoint: Vec<Vec<Prepared>>,
@@ -130,9 +130,16 @@ impl Evaluator {
             program.objects.len(),
             program.phases.iter().map(|p| p.modes.iter().map(|m| (m.object, m.mode))),
         );
+        // An object slides at some phase if some phase switches it to sliding.
+        let mut slides = vec![false; program.objects.len()];
+        for m in program.phases.iter().flat_map(|p| &p.modes) {
+            if let (Some(s), Mode::Sliding { .. }) = (slides.get_mut(m.object), m.mode) {
+                *s = true;
+            }
+        }
         let mut slide_column = vec![None; program.objects.len()];
         for (o, sc) in slide_column.iter_mut().enumerate() {
-            if modes.iter().any(|ms| matches!(ms[o].mode, Some(Mode::Sliding { .. }))) {
+            if slides[o] {
                 *sc = Some(columns.len());
                 let name = &program.objects[o].name;
                 columns.extend([format!("{name}.slide.x"), format!("{name}.slide.y"), format!("{name}.slide.yaw")]);
@@ -154,10 +161,10 @@ impl Evaluator {
         let reads = program
             .phases
             .iter()
-            .zip(&modes)
-            .map(|(p, ms)| {
+            .enumerate()
+            .map(|(k, p)| {
                 let graphs = p.waypoint.iter().chain(&p.running).flat_map(|c| c.graph.frames());
-                Scope::new(program, graphs, |o, out| match ms[o].mode {
+                Scope::new(program, graphs, |o, out| match modes.get(k, o).mode {
                     Some(Mode::Attached { frame }) => out.push(frame),
                     Some(Mode::Sliding { surface: Some(s) }) => out.push(s),
                     _ => {}
@@ -269,7 +276,7 @@ impl Evaluator {
     /// Places object `o` (of a checked state) in its mode at `phase`.
     fn place(&mut self, o: usize, state: &State<'_>, phase: Option<usize>) {
         let (t, r) = pose_parts(&state.objects[o]);
-        let mode = phase.and_then(|k| self.modes.get(k)).and_then(|ms| ms[o].mode);
+        let mode = phase.and_then(|k| self.modes.get(k, o).mode);
         let source = match mode {
             Some(Mode::Attached { frame }) => {
                 // The relative pose that puts the object where it is.

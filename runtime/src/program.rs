@@ -368,23 +368,61 @@ impl ModeState {
     }
 }
 
-/// Every object's [`ModeState`] at each phase of a sequence: `phases` yields, in order, each
-/// phase's mode changes `(object, mode)`; entry `k` of the result holds the modes in force at
-/// phase `k` (a mode lasts until the object's next change).
-pub fn mode_timeline<P, C>(objects: usize, phases: P) -> Vec<Vec<ModeState>>
+/// Every object's [`ModeState`] at each phase of a sequence, stored as each object's mode
+/// changes (so its memory is linear in the phases plus the changes, not their product).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ModeTimeline {
+    phases: usize,
+    /// Per object, `(phase, mode)` for every change, in phase order.
+    changes: Vec<Vec<(usize, Mode)>>,
+}
+
+impl ModeTimeline {
+    /// Number of phases.
+    pub fn len(&self) -> usize {
+        self.phases
+    }
+
+    /// Whether there are no phases.
+    pub fn is_empty(&self) -> bool {
+        self.phases == 0
+    }
+
+    /// The mode in force for `object` at phase `phase` (the last change at or before it);
+    /// the default (none) for an object or phase out of range.
+    pub fn get(&self, phase: usize, object: usize) -> ModeState {
+        let Some(changes) = self.changes.get(object).filter(|_| phase < self.phases) else {
+            return ModeState::default();
+        };
+        match changes.partition_point(|&(k, _)| k <= phase) {
+            0 => ModeState::default(),
+            i => ModeState { mode: Some(changes[i - 1].1), since: Some(changes[i - 1].0) },
+        }
+    }
+}
+
+/// The [`ModeTimeline`] of a sequence: `phases` yields, in order, each phase's mode changes
+/// `(object, mode)`; a mode lasts until the object's next change. Objects out of range are
+/// ignored.
+pub fn mode_timeline<P, C>(objects: usize, phases: P) -> ModeTimeline
 where
     P: IntoIterator<Item = C>,
     C: IntoIterator<Item = (usize, Mode)>,
 {
-    let mut state = vec![ModeState::default(); objects];
-    let mut out = Vec::new();
+    let mut timeline = ModeTimeline { phases: 0, changes: vec![Vec::new(); objects] };
     for (k, changes) in phases.into_iter().enumerate() {
         for (o, mode) in changes {
-            state[o] = ModeState { mode: Some(mode), since: Some(k) };
+            if let Some(list) = timeline.changes.get_mut(o) {
+                // A second change of the same object in one phase replaces the first.
+                if list.last().is_some_and(|&(j, _)| j == k) {
+                    list.pop();
+                }
+                list.push((k, mode));
+            }
         }
-        out.push(state.clone());
+        timeline.phases = k + 1;
     }
-    out
+    timeline
 }
 
 /// An event the host acts on when a phase's waypoint is reached, e.g. `close(panda.tcp)`.
@@ -1209,5 +1247,33 @@ fn node_type(op: &Op, args: &[ValueType], ctx: &GraphContext<'_>) -> Option<Valu
         Op::Dof { dof } if args.is_empty() => ctx.dofs.get(dof).map(|d| d.kind.value_type()),
         Op::Dof { .. } => None,
         _ => result_type(op, args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The change list reads as the phase-by-phase state it replaces: each object's last
+    /// change at or before the phase, a later change in one phase winning.
+    #[test]
+    fn a_mode_timeline_gives_the_last_change_at_or_before_each_phase() {
+        let attach = Mode::Attached { frame: 3 };
+        let slide = Mode::Sliding { surface: None };
+        let phases: Vec<Vec<(usize, Mode)>> =
+            vec![vec![], vec![(0, attach)], vec![], vec![(1, slide), (0, Mode::Released), (1, attach)], vec![]];
+        let t = mode_timeline(2, phases.clone());
+        assert_eq!(t.len(), 5);
+        let mut state = [ModeState::default(); 2];
+        for (k, changes) in phases.iter().enumerate() {
+            for &(o, mode) in changes {
+                state[o] = ModeState { mode: Some(mode), since: Some(k) };
+            }
+            for (o, s) in state.iter().enumerate() {
+                assert_eq!(t.get(k, o), *s, "phase {k}, object {o}");
+            }
+        }
+        assert_eq!(t.get(5, 0), ModeState::default(), "past the end");
+        assert_eq!(t.get(1, 2), ModeState::default(), "no such object");
     }
 }

@@ -11,7 +11,7 @@
 //! the same modes share one prebuilt problem, its *template*.
 
 pub use crate::program::ModeState;
-use crate::program::{Program, mode_timeline};
+use crate::program::{ModeTimeline, Program, mode_timeline};
 
 /// The phase sequence of a program.
 #[derive(Debug, Clone)]
@@ -19,8 +19,8 @@ pub struct Sequence {
     len: usize,
     repeat_from: Option<usize>,
     lookahead: usize,
-    /// `modes[v][o]` for virtual indices up to `modes.len()`.
-    modes: Vec<Vec<ModeState>>,
+    /// The objects' modes for virtual indices up to `modes.len()`.
+    modes: ModeTimeline,
     restart: Vec<Option<usize>>,
 }
 
@@ -33,7 +33,7 @@ impl Sequence {
             len,
             repeat_from: program.repeat_from,
             lookahead,
-            modes: Vec::new(),
+            modes: ModeTimeline::default(),
             restart: program.phases.iter().map(|p| p.restart).collect(),
         };
         // Enough virtual indices for every template's window; `since` is a virtual index.
@@ -105,17 +105,17 @@ impl Sequence {
         t
     }
 
-    /// The mode of every object at virtual index v (repeating passes are assumed to see the
+    /// The mode of object `o` at virtual index v (repeating passes are assumed to see the
     /// modes of the first pass).
-    pub fn modes(&self, v: usize) -> &[ModeState] {
-        let last = self.modes.len() - 1;
+    pub fn mode(&self, v: usize, o: usize) -> ModeState {
+        let last = self.modes.len().saturating_sub(1);
         let mut i = v;
         if i > last {
             // Shift back by whole loop passes into the precomputed range.
             let p = self.period();
             i -= (i - last).div_ceil(p) * p;
         }
-        &self.modes[i.min(last)]
+        self.modes.get(i.min(last), o)
     }
 
     fn period(&self) -> usize {

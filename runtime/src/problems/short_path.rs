@@ -117,7 +117,7 @@ impl ShortPathProblem {
         let candidates: Vec<usize> =
             (v0..v0 + seq.window_len(v0).clamp(1, PHASES_AHEAD)).map(|v| seq.phase(v)).collect();
         // The frame an object is attached to from the current phase on.
-        let attached_to = |o: usize| match seq.modes(v0)[o] {
+        let attached_to = |o: usize| match seq.mode(v0, o) {
             ModeState { mode: Some(Mode::Attached { frame }), since } if since.is_some_and(|s| s <= v0) => Some(frame),
             _ => None,
         };

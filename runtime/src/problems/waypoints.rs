@@ -208,7 +208,7 @@ impl WaypointProblem {
         });
         let scope = Scope::new(program, graphs.flat_map(FeatureGraph::frames), |o, out| {
             for v in v0..v0 + w {
-                match seq.modes(v)[o].mode {
+                match seq.mode(v, o).mode {
                     Some(Mode::Attached { frame }) => out.push(frame),
                     Some(Mode::Sliding { surface: Some(s) }) => out.push(s),
                     _ => {}
@@ -242,7 +242,7 @@ impl WaypointProblem {
             let mut segment_var: Option<(Option<usize>, Placement)> = None;
             for i in 0..w {
                 let v = v0 + i;
-                let ModeState { mode, since } = seq.modes(v)[o];
+                let ModeState { mode, since } = seq.mode(v, o);
                 // A mode whose switch waypoint (since − 1) is at or before the current state
                 // started in the past.
                 let switch = since.map(|s| s as isize - 1 - v0 as isize);
