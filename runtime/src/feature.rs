@@ -50,6 +50,8 @@ struct TapeNode {
 #[derive(Debug, Clone)]
 pub struct TapeWork {
     m: usize,
+    /// The constant nodes' values are current (see [`TapeWork::inputs_changed`]).
+    primed: bool,
     vals: Vec<f64>,
     jac: Vec<f64>,
     scratch_q: Vec<f64>,
@@ -130,7 +132,8 @@ impl Tape {
 
     /// Marks node `node` as depending on no local column (a dependency analysis found none,
     /// e.g. a sensed object's position in the short path): its Jacobian rows keep the zeros of
-    /// [`Tape::work`] and are not computed.
+    /// [`Tape::work`] and are not computed, and its value is computed once per set of inputs
+    /// (until [`TapeWork::inputs_changed`]).
     pub fn mark_constant(&mut self, node: usize) {
         if let Some(n) = self.nodes.get_mut(node) {
             n.constant = true;
@@ -151,6 +154,7 @@ impl Tape {
     pub fn work(&self, m: usize, n_joints: usize) -> TapeWork {
         let mut w = TapeWork {
             m,
+            primed: false,
             vals: vec![0.0; self.vals],
             jac: vec![0.0; self.rows * m],
             scratch_q: vec![0.0; 3 * n_joints],
@@ -186,6 +190,9 @@ impl Tape {
     /// Jacobian slice is then empty).
     fn run(&self, ctx: &EvalContext<'_>, w: &mut TapeWork, m: usize) {
         for n in &self.nodes {
+            if n.constant && w.primed {
+                continue;
+            }
             let m = if n.constant { 0 } else { m };
             match n.op {
                 Op::Const { .. } => {}
@@ -193,6 +200,7 @@ impl Tape {
                 _ => compute(n, &self.nodes, w, m, |n, vals, jac| leaf(n, ctx, vals, jac, m)),
             }
         }
+        w.primed = true;
     }
 
     /// The output value after [`Tape::eval`].
@@ -212,6 +220,12 @@ impl TapeWork {
     /// Number of local columns.
     pub fn columns(&self) -> usize {
         self.m
+    }
+
+    /// The inputs that are no local column (sensed poses, held DOFs) changed: the constant
+    /// nodes' values are computed again at the next evaluation.
+    pub fn inputs_changed(&mut self) {
+        self.primed = false;
     }
 }
 
@@ -257,7 +271,7 @@ pub fn fold(op: &Op, args: &[(ValueType, &[f64])]) -> Option<(ValueType, Vec<f64
         TapeNode { op: op.clone(), args: a, nargs: args.len(), ty, val: vals.len(), row: args.len(), constant: true };
     vals.resize(vals.len() + ty.storage(), 0.0);
     nodes.push(out.clone());
-    let mut w = TapeWork { m: 0, vals, jac: Vec::new(), scratch_q: Vec::new(), scratch_qd: Vec::new() };
+    let mut w = TapeWork { m: 0, primed: false, vals, jac: Vec::new(), scratch_q: Vec::new(), scratch_qd: Vec::new() };
     compute(&out, &nodes, &mut w, 0, |_, _, _| {});
     let value = w.vals[out.val..out.val + ty.storage()].to_vec();
     value.iter().all(|v| v.is_finite()).then_some((ty, value))

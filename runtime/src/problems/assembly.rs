@@ -307,6 +307,14 @@ impl Assembly {
         }
     }
 
+    /// The inputs that are no variable (sensed poses, held DOFs) changed: every instance's
+    /// constant nodes are computed again at the next evaluation.
+    pub fn inputs_changed(&mut self) {
+        for inst in &mut self.instances {
+            inst.work.inputs_changed();
+        }
+    }
+
     /// The rows of an instance in the stacked `f`.
     pub fn rows_of(&self, instance: usize) -> std::ops::Range<usize> {
         let inst = &self.instances[instance];

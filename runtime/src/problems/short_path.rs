@@ -233,6 +233,7 @@ impl ShortPathProblem {
     pub fn set_inputs(&mut self, inputs: &ShortPathInputs<'_>) {
         let ShortPathInputs { q0, v0, a0, reference, dofs, q_measured, objects, active_phase } = *inputs;
         let (n, dt) = (self.n, self.dt);
+        self.assembly.inputs_changed();
         self.q0.copy_from_slice(q0);
         for j in 0..n {
             self.q_prev[j] = q0[j] - dt * v0[j] + 0.5 * dt * dt * a0[j];

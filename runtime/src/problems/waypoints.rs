@@ -541,6 +541,7 @@ impl WaypointProblem {
     /// # Real-time
     /// No allocation.
     pub fn set_inputs(&mut self, q_start: &[f64], q_measured: &[f64], objects: &[Pose]) {
+        self.assembly.inputs_changed();
         for (r, j) in self.start_rows.clone().zip(0..self.n) {
             self.assembly.linear[r].target = q_start[j];
         }
