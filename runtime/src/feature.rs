@@ -22,7 +22,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::distance::Shapes;
 use crate::geom::{exp_so3, left_jacobian_so3};
-use crate::kin::{FrameTable, Kinematics};
+use crate::kin::{FrameTable, Kinematics, Scope};
 use crate::program::{Dof, FeatureGraph, Op, ValueType};
 
 /// A feature graph prepared for repeated evaluation.
@@ -43,12 +43,16 @@ struct TapeNode {
     ty: ValueType,
     val: usize,
     row: usize,
+    /// The value depends on no local column: the Jacobian rows stay zero and are skipped.
+    constant: bool,
 }
 
 /// Buffers for evaluating one tape in a local space of `m` columns.
 #[derive(Debug, Clone)]
 pub struct TapeWork {
     m: usize,
+    /// The constant nodes' values are current (see [`TapeWork::inputs_changed`]).
+    primed: bool,
     vals: Vec<f64>,
     jac: Vec<f64>,
     scratch_q: Vec<f64>,
@@ -74,33 +78,67 @@ pub struct EvalContext<'a> {
     pub shapes: &'a Shapes,
 }
 
-/// A tape that cannot be built: the graph has a node with more than four arguments.
+/// A graph that cannot be prepared as a tape.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("feature graph node {0} has more than four arguments")]
-pub struct TooManyArgs(pub usize);
+pub enum TapeError {
+    #[error("feature graph node {0} has more than four arguments")]
+    TooManyArgs(usize),
+    #[error("feature graph node {node} reads frame #{frame}, which is outside the evaluation's scope")]
+    OutOfScope { node: usize, frame: usize },
+}
 
 impl Tape {
-    /// Prepares a graph (which must be valid for `dofs`, see `Program::validate`).
+    /// Prepares a graph (which must be valid for `dofs`, see `Program::validate`) for the
+    /// frames of `scope`: the tape reads frames by their local index there.
     ///
     /// # Errors
-    /// A node with more than four arguments.
-    pub fn new(graph: &FeatureGraph, dofs: &[Dof]) -> Result<Tape, TooManyArgs> {
+    /// A node with more than four arguments, or one reading a frame outside the scope.
+    pub fn new(graph: &FeatureGraph, dofs: &[Dof], scope: &Scope) -> Result<Tape, TapeError> {
         let types = graph.node_types(dofs);
         let mut nodes = Vec::with_capacity(graph.nodes.len());
         let (mut vals, mut rows) = (0, 0);
         for (i, n) in graph.nodes.iter().enumerate() {
             if n.args.len() > 4 {
-                return Err(TooManyArgs(i));
+                return Err(TapeError::TooManyArgs(i));
             }
             let mut args = [0; 4];
             args[..n.args.len()].copy_from_slice(&n.args);
             let ty = types[i];
-            nodes.push(TapeNode { op: n.op.clone(), args, nargs: n.args.len(), ty, val: vals, row: rows });
+            let local = |frame: usize| scope.frame(frame).ok_or(TapeError::OutOfScope { node: i, frame });
+            let op = match n.op {
+                Op::FramePos { frame } => Op::FramePos { frame: local(frame)? },
+                Op::FrameRot { frame } => Op::FrameRot { frame: local(frame)? },
+                Op::FramePose { frame } => Op::FramePose { frame: local(frame)? },
+                Op::FrameVel { frame } => Op::FrameVel { frame: local(frame)? },
+                Op::Distance { a, b } => Op::Distance { a: local(a)?, b: local(b)? },
+                ref op => op.clone(),
+            };
+            nodes.push(TapeNode { op, args, nargs: n.args.len(), ty, val: vals, row: rows, constant: false });
             vals += ty.storage();
             rows += ty.tangent();
         }
         let uses_velocity = graph.reads_velocity();
         Ok(Tape { nodes, output: graph.output, vals, rows, uses_velocity })
+    }
+
+    /// Each node's operation (frames by local index) and arguments, in evaluation order.
+    pub fn nodes(&self) -> impl Iterator<Item = (&Op, &[usize])> {
+        self.nodes.iter().map(|n| (&n.op, &n.args[..n.nargs]))
+    }
+
+    /// The output node.
+    pub fn output(&self) -> usize {
+        self.output
+    }
+
+    /// Marks node `node` as depending on no local column (a dependency analysis found none,
+    /// e.g. a sensed object's position in the short path): its Jacobian rows keep the zeros of
+    /// [`Tape::work`] and are not computed, and its value is computed once per set of inputs
+    /// (until [`TapeWork::inputs_changed`]).
+    pub fn mark_constant(&mut self, node: usize) {
+        if let Some(n) = self.nodes.get_mut(node) {
+            n.constant = true;
+        }
     }
 
     /// The output's dimension (rows of the residual).
@@ -117,6 +155,7 @@ impl Tape {
     pub fn work(&self, m: usize, n_joints: usize) -> TapeWork {
         let mut w = TapeWork {
             m,
+            primed: false,
             vals: vec![0.0; self.vals],
             jac: vec![0.0; self.rows * m],
             scratch_q: vec![0.0; 3 * n_joints],
@@ -136,13 +175,33 @@ impl Tape {
     /// # Real-time
     /// No allocation.
     pub fn eval(&self, ctx: &EvalContext<'_>, w: &mut TapeWork) {
+        self.run(ctx, w, w.m);
+    }
+
+    /// [`Tape::eval`] without Jacobians: afterwards [`Tape::value`] holds the output's value
+    /// (exactly as `eval` computes it), and the Jacobians are stale.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn eval_values(&self, ctx: &EvalContext<'_>, w: &mut TapeWork) {
+        self.run(ctx, w, 0);
+    }
+
+    /// Evaluates every node with Jacobians of `m` columns (`w.m`, or 0 for none: every
+    /// Jacobian slice is then empty).
+    fn run(&self, ctx: &EvalContext<'_>, w: &mut TapeWork, m: usize) {
         for n in &self.nodes {
+            if n.constant && w.primed {
+                continue;
+            }
+            let m = if n.constant { 0 } else { m };
             match n.op {
                 Op::Const { .. } => {}
-                Op::FrameVel { frame } => velocity_leaf(n, frame, ctx, w),
-                _ => compute(n, &self.nodes, w, |n, vals, jac| leaf(n, ctx, vals, jac)),
+                Op::FrameVel { frame } => velocity_leaf(n, frame, ctx, w, m),
+                _ => compute(n, &self.nodes, w, m, |n, vals, jac| leaf(n, ctx, vals, jac, m)),
             }
         }
+        w.primed = true;
     }
 
     /// The output value after [`Tape::eval`].
@@ -162,6 +221,12 @@ impl TapeWork {
     /// Number of local columns.
     pub fn columns(&self) -> usize {
         self.m
+    }
+
+    /// The inputs that are no local column (sensed poses, held DOFs) changed: the constant
+    /// nodes' values are computed again at the next evaluation.
+    pub fn inputs_changed(&mut self) {
+        self.primed = false;
     }
 }
 
@@ -196,6 +261,7 @@ pub fn fold(op: &Op, args: &[(ValueType, &[f64])]) -> Option<(ValueType, Vec<f64
             ty: *t,
             val: vals.len(),
             row: i,
+            constant: true,
         });
         vals.extend_from_slice(v);
     }
@@ -203,11 +269,12 @@ pub fn fold(op: &Op, args: &[(ValueType, &[f64])]) -> Option<(ValueType, Vec<f64
     for (i, slot) in a.iter_mut().enumerate().take(args.len()) {
         *slot = i;
     }
-    let out = TapeNode { op: op.clone(), args: a, nargs: args.len(), ty, val: vals.len(), row: args.len() };
+    let out =
+        TapeNode { op: op.clone(), args: a, nargs: args.len(), ty, val: vals.len(), row: args.len(), constant: true };
     vals.resize(vals.len() + ty.storage(), 0.0);
     nodes.push(out.clone());
-    let mut w = TapeWork { m: 0, vals, jac: Vec::new(), scratch_q: Vec::new(), scratch_qd: Vec::new() };
-    compute(&out, &nodes, &mut w, |_, _, _| {});
+    let mut w = TapeWork { m: 0, primed: false, vals, jac: Vec::new(), scratch_q: Vec::new(), scratch_qd: Vec::new() };
+    compute(&out, &nodes, &mut w, 0, |_, _, _| {});
     let value = w.vals[out.val..out.val + ty.storage()].to_vec();
     value.iter().all(|v| v.is_finite()).then_some((ty, value))
 }
@@ -244,9 +311,15 @@ fn put3(j: &mut [f64], m: usize, c: usize, v: &Vector3<f64>) {
     j[2 * m + c] = v.z;
 }
 
-/// Evaluates node `n` into `w`; `leaf` handles frames, DOFs and distances.
-fn compute(n: &TapeNode, nodes: &[TapeNode], w: &mut TapeWork, leaf: impl FnOnce(&TapeNode, &mut [f64], &mut [f64])) {
-    let m = w.m;
+/// Evaluates node `n` into `w` with Jacobians of `m` columns (0: values only); `leaf` handles
+/// frames, DOFs and distances.
+fn compute(
+    n: &TapeNode,
+    nodes: &[TapeNode],
+    w: &mut TapeWork,
+    m: usize,
+    leaf: impl FnOnce(&TapeNode, &mut [f64], &mut [f64]),
+) {
     let (before_v, rest_v) = w.vals.split_at_mut(n.val);
     let out_v = &mut rest_v[..n.ty.storage()];
     let (before_j, rest_j) = w.jac.split_at_mut(n.row * m);
@@ -502,23 +575,30 @@ fn rot_diff(av: &[f64], aj: &[f64], bv: &[f64], bj: &[f64], out_v: &mut [f64], o
     }
 }
 
-/// Frames, DOFs, velocities and distances, read from the context.
-fn leaf(n: &TapeNode, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f64]) {
-    let m = ctx.frames.columns();
+/// Frames, DOFs, velocities and distances, read from the context, with Jacobians of `m`
+/// columns (the table's, or 0 for values only).
+fn leaf(n: &TapeNode, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f64], m: usize) {
+    let jac = m > 0;
     match n.op {
         Op::FramePos { frame } => {
             out_v.copy_from_slice(ctx.frames.pos(frame).as_slice());
-            out_j.copy_from_slice(ctx.frames.jac_p(frame));
+            if jac {
+                out_j.copy_from_slice(ctx.frames.jac_p(frame));
+            }
         }
         Op::FrameRot { frame } => {
             out_v.copy_from_slice(ctx.frames.rot(frame).as_slice());
-            out_j.copy_from_slice(ctx.frames.jac_w(frame));
+            if jac {
+                out_j.copy_from_slice(ctx.frames.jac_w(frame));
+            }
         }
         Op::FramePose { frame } => {
             out_v[..3].copy_from_slice(ctx.frames.pos(frame).as_slice());
             out_v[3..].copy_from_slice(ctx.frames.rot(frame).as_slice());
-            out_j[..3 * m].copy_from_slice(ctx.frames.jac_p(frame));
-            out_j[3 * m..].copy_from_slice(ctx.frames.jac_w(frame));
+            if jac {
+                out_j[..3 * m].copy_from_slice(ctx.frames.jac_p(frame));
+                out_j[3 * m..].copy_from_slice(ctx.frames.jac_w(frame));
+            }
         }
         Op::Dof { dof } => dof_leaf(dof, ctx, out_v, out_j, m),
         Op::Distance { a, b } | Op::Clearance { a, b, .. } => {
@@ -552,7 +632,7 @@ fn leaf(n: &TapeNode, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f64
 
 fn dof_leaf(dof: usize, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f64], m: usize) {
     let off = ctx.dof_offsets[dof];
-    let col = ctx.dof_columns[dof];
+    let col = ctx.dof_columns[dof].filter(|_| m > 0);
     out_j.fill(0.0);
     if out_v.len() == 12 {
         // A pose DOF: translation t and rotation vector φ; R = exp(φ), ε = J_l(φ) dφ.
@@ -578,8 +658,7 @@ fn dof_leaf(dof: usize, ctx: &EvalContext<'_>, out_v: &mut [f64], out_j: &mut [f
     }
 }
 
-fn velocity_leaf(n: &TapeNode, frame: usize, ctx: &EvalContext<'_>, w: &mut TapeWork) {
-    let m = w.m;
+fn velocity_leaf(n: &TapeNode, frame: usize, ctx: &EvalContext<'_>, w: &mut TapeWork, m: usize) {
     let nj = ctx.kin.joints();
     let v = ctx.kin.velocity(frame, ctx.qdot, ctx.frames, &mut w.scratch_q, &mut w.scratch_qd);
     w.vals[n.val..n.val + 3].copy_from_slice(v.as_slice());

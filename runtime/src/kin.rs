@@ -15,6 +15,11 @@
 //! Objects are roots whose pose (and Jacobian, when a mode makes it depend on decision
 //! variables) is set by the caller; frames fixed on an object follow it.
 //!
+//! A [`Kinematics`] covers a [`Scope`]: the frames one problem reads and their ancestors, and
+//! the objects among them, numbered locally in program order. A problem of a long skeleton
+//! reads a handful of frames however many objects the scene has, so its tables, and the work
+//! of every evaluation, do not grow with the scene.
+//!
 //! The velocity of a robot frame's origin is `v = Σ_k u_k θ̇_k` over the motions k on its
 //! chain (root first), `u_k = a_k × (p_f − p_k)` for a revolute motion and `a_k` for a
 //! prismatic one, `θ̇_k = s_k q̇_{j_k}`. Its exact derivative (for constraints on velocities) is
@@ -66,9 +71,80 @@ pub enum ObjectSource {
     Free { pose: [f64; 6], col: Option<usize> },
 }
 
-/// The kinematic structure of a program's scene.
+/// A part of a program's scene: a set of frames closed under parents, and the objects whose
+/// frames are among them. Local index i is the i-th of them in program order (parents precede
+/// children, as in the program).
+///
+/// # Memory
+/// Linear in the frames and objects it holds, not in the scene's.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Scope {
+    frames: Vec<usize>,
+    objects: Vec<usize>,
+}
+
+impl Scope {
+    /// The whole scene.
+    pub fn all(program: &Program) -> Self {
+        Self { frames: (0..program.scene.frames.len()).collect(), objects: (0..program.objects.len()).collect() }
+    }
+
+    /// The frames `used` with their ancestors and — for every object among them — the frames
+    /// `placement(object, out)` adds (where the object's modes put it: the frame it is attached
+    /// to, the surface it slides on), closed again. Indices out of range are ignored.
+    pub fn new(
+        program: &Program,
+        used: impl IntoIterator<Item = usize>,
+        mut placement: impl FnMut(usize, &mut Vec<usize>),
+    ) -> Self {
+        let frames = &program.scene.frames;
+        let mut scope = Scope::default();
+        let mut todo: Vec<usize> = used.into_iter().collect();
+        let mut more = Vec::new();
+        while let Some(f) = todo.pop() {
+            let mut cur = Some(f);
+            while let Some(c) = cur.filter(|&c| c < frames.len()) {
+                let Err(at) = scope.frames.binary_search(&c) else { break };
+                scope.frames.insert(at, c);
+                if let Some(o) = frames[c].object
+                    && let Err(at) = scope.objects.binary_search(&o)
+                {
+                    scope.objects.insert(at, o);
+                    placement(o, &mut more);
+                    todo.append(&mut more);
+                }
+                cur = frames[c].parent;
+            }
+        }
+        scope
+    }
+
+    /// The local index of program frame `frame`, if it is in the scope.
+    pub fn frame(&self, frame: usize) -> Option<usize> {
+        self.frames.binary_search(&frame).ok()
+    }
+
+    /// The local index of program object `object`, if it is in the scope.
+    pub fn object(&self, object: usize) -> Option<usize> {
+        self.objects.binary_search(&object).ok()
+    }
+
+    /// The program frames, by local index.
+    pub fn frames(&self) -> &[usize] {
+        &self.frames
+    }
+
+    /// The program objects, by local index.
+    pub fn objects(&self) -> &[usize] {
+        &self.objects
+    }
+}
+
+/// The kinematic structure of a [`Scope`] of a program's scene; frames and objects are its
+/// local indices.
 #[derive(Debug, Clone)]
 pub struct Kinematics {
+    scope: Scope,
     frames: Vec<KinFrame>,
     n_joints: usize,
     /// Frames of each object's subtree (the object frame first), flattened.
@@ -131,6 +207,19 @@ impl FrameTable {
         &self.jac_w[f * 3 * self.m..(f + 1) * 3 * self.m]
     }
 
+    /// Column c of the Jacobians of the frame at block offset `dst` from its parent's at
+    /// `src`, with lever r: `J_ω = J_ω(p)`, `J_p = J_p(p) − [r]× J_ω(p)`.
+    #[inline(always)]
+    fn shift_column(&mut self, src: usize, dst: usize, c: usize, r: &Vector3<f64>) {
+        let m = self.m;
+        let w = Vector3::new(self.jac_w[src + c], self.jac_w[src + m + c], self.jac_w[src + 2 * m + c]);
+        let dp = w.cross(r);
+        for k in 0..3 {
+            self.jac_w[dst + k * m + c] = w[k];
+            self.jac_p[dst + k * m + c] = self.jac_p[src + k * m + c] + dp[k];
+        }
+    }
+
     /// Sets a frame's pose and Jacobians (zero Jacobians if `jac` is `None`).
     pub fn set(&mut self, f: usize, pos: Vector3<f64>, rot: Matrix3<f64>, jac: Option<(&[f64], &[f64])>) {
         self.pos[f] = pos;
@@ -151,21 +240,54 @@ impl FrameTable {
 }
 
 impl Kinematics {
-    /// The kinematics of a program's scene (which must be valid).
+    /// The kinematics of a program's whole scene (which must be valid).
     pub fn new(program: &Program) -> Self {
-        let frames: Vec<KinFrame> = program
-            .scene
+        Self::scoped(program, Scope::all(program))
+    }
+
+    /// The kinematics of a scope of a (valid) program's scene.
+    ///
+    /// # Memory
+    /// Linear in the scope's frames (times their depth).
+    pub fn scoped(program: &Program, scope: Scope) -> Self {
+        let mut frames: Vec<KinFrame> = scope
             .frames
             .iter()
-            .map(|f| {
+            .map(|&g| {
+                let f = &program.scene.frames[g];
                 let (origin_t, origin_r) = pose_parts(&f.origin);
                 let motion = f.joint.map(|j| {
                     let jt = &program.joints[j];
                     Motion { col: j, kind: jt.kind, axis: Vector3::from(jt.axis), scale: 1.0, offset: 0.0 }
                 });
-                KinFrame { parent: f.parent, origin_t, origin_r, motion, under_object: None }
+                KinFrame {
+                    parent: f.parent.and_then(|p| scope.frame(p)),
+                    origin_t,
+                    origin_r,
+                    motion,
+                    under_object: None,
+                }
             })
             .collect();
+        for m in &program.mimics {
+            if let Some(f) = scope.frame(m.frame) {
+                frames[f].motion = Some(Motion {
+                    col: m.driver,
+                    kind: m.kind,
+                    axis: Vector3::from(m.axis),
+                    scale: m.multiplier,
+                    offset: m.offset,
+                });
+            }
+        }
+        for i in 0..frames.len() {
+            let under = match (program.scene.frames[scope.frames[i]].object, frames[i].parent) {
+                (Some(o), _) => scope.object(o),
+                (None, Some(p)) => frames[p].under_object,
+                (None, None) => None,
+            };
+            frames[i].under_object = under;
+        }
         let mut kin = Kinematics {
             frames,
             n_joints: program.joints.len(),
@@ -175,27 +297,18 @@ impl Kinematics {
             chain_ranges: Vec::new(),
             motion_chain: Vec::new(),
             motion_ranges: Vec::new(),
+            scope,
         };
-        for m in &program.mimics {
-            kin.frames[m.frame].motion = Some(Motion {
-                col: m.driver,
-                kind: m.kind,
-                axis: Vector3::from(m.axis),
-                scale: m.multiplier,
-                offset: m.offset,
-            });
+        // Each object's subtree: its frame first (it precedes the frames fixed on it).
+        let mut by_object: Vec<Vec<usize>> = vec![Vec::new(); kin.scope.objects.len()];
+        for (f, fr) in kin.frames.iter().enumerate() {
+            if let Some(o) = fr.under_object {
+                by_object[o].push(f);
+            }
         }
-        for i in 0..kin.frames.len() {
-            let under = match (program.scene.frames[i].object, kin.frames[i].parent) {
-                (Some(o), _) => Some(o),
-                (None, Some(p)) => kin.frames[p].under_object,
-                (None, None) => None,
-            };
-            kin.frames[i].under_object = under;
-        }
-        for o in 0..program.objects.len() {
+        for list in by_object {
             let start = kin.object_frames.len();
-            kin.object_frames.extend((0..kin.frames.len()).filter(|&f| kin.frames[f].under_object == Some(o)));
+            kin.object_frames.extend(list);
             kin.object_ranges.push((start, kin.object_frames.len()));
         }
         for f in 0..kin.frames.len() {
@@ -219,6 +332,11 @@ impl Kinematics {
             kin.chain_ranges.push((chain_start, kin.chain.len()));
         }
         kin
+    }
+
+    /// The part of the scene these kinematics cover (local index → program index).
+    pub fn scope(&self) -> &Scope {
+        &self.scope
     }
 
     /// Number of frames.
@@ -249,8 +367,29 @@ impl Kinematics {
     /// # Real-time
     /// No allocation.
     pub fn update_robot(&self, q: &[f64], table: &mut FrameTable) {
-        let m = table.m;
-        for f in 0..self.frames.len() {
+        self.update(q, 0..self.frames.len(), table, true);
+    }
+
+    /// [`Kinematics::update_robot`] without Jacobians: the robot frames' poses only (their
+    /// Jacobians are left as they were, stale).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn update_robot_poses(&self, q: &[f64], table: &mut FrameTable) {
+        self.update(q, 0..self.frames.len(), table, false);
+    }
+
+    /// [`Kinematics::update_robot`] for some frames only: `frames` (local indices, each after
+    /// its parent, their parents computed before or listed too).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn update_robot_frames(&self, q: &[f64], frames: impl IntoIterator<Item = usize>, table: &mut FrameTable) {
+        self.update(q, frames, table, true);
+    }
+
+    fn update(&self, q: &[f64], frames: impl IntoIterator<Item = usize>, table: &mut FrameTable, jacobians: bool) {
+        for f in frames {
             let fr = &self.frames[f];
             if fr.under_object.is_some() {
                 continue;
@@ -259,7 +398,7 @@ impl Kinematics {
                 table.set(f, Vector3::zeros(), Matrix3::identity(), None);
                 continue;
             };
-            self.propagate(f, p, q, table, m);
+            self.propagate(f, p, q, table, jacobians);
         }
     }
 
@@ -347,7 +486,7 @@ impl Kinematics {
         table.rot[of] = rot;
         for &f in &self.object_frames[s + 1..e] {
             if let Some(p) = self.frames[f].parent {
-                self.propagate(f, p, &[], table, m);
+                self.propagate(f, p, &[], table, true);
             }
         }
     }
@@ -359,7 +498,12 @@ impl Kinematics {
     }
 
     /// Pose and Jacobian of frame f from its (already computed) parent p.
-    fn propagate(&self, f: usize, p: usize, q: &[f64], table: &mut FrameTable, m: usize) {
+    ///
+    /// A robot frame's Jacobian is nonzero only in the columns of its chain
+    /// ([`Kinematics::ancestor_joints`]); the other columns are zero from
+    /// [`FrameTable::new`] and are never written, so only the chain's columns are visited.
+    /// Frames fixed on an object follow its Jacobian in every column.
+    fn propagate(&self, f: usize, p: usize, q: &[f64], table: &mut FrameTable, jacobians: bool) {
         let fr = &self.frames[f];
         let (pp, rp) = (table.pos[p], table.rot[p]);
         let mut pos = pp + rp * fr.origin_t;
@@ -369,10 +513,7 @@ impl Kinematics {
             let theta = scale * q.get(col).copied().unwrap_or(0.0) + offset;
             let a_world = rot * axis;
             match kind {
-                JointKind::Revolute | JointKind::Continuous => {
-                    rot *=
-                        nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), theta).into_inner();
-                }
+                JointKind::Revolute | JointKind::Continuous => rot = rotate(&rot, &axis, theta),
                 JointKind::Prismatic => pos += a_world * theta,
             }
             joint_col = Some((col, kind, a_world * scale));
@@ -380,13 +521,18 @@ impl Kinematics {
         let r = pos - pp;
         table.pos[f] = pos;
         table.rot[f] = rot;
+        if !jacobians {
+            return;
+        }
+        let m = table.m;
         let (src, dst) = (p * 3 * m, f * 3 * m);
-        for c in 0..m {
-            let w = Vector3::new(table.jac_w[src + c], table.jac_w[src + m + c], table.jac_w[src + 2 * m + c]);
-            let dp = w.cross(&r);
-            for k in 0..3 {
-                table.jac_w[dst + k * m + c] = w[k];
-                table.jac_p[dst + k * m + c] = table.jac_p[src + k * m + c] + dp[k];
+        if fr.under_object.is_some() {
+            for c in 0..m {
+                table.shift_column(src, dst, c, &r);
+            }
+        } else {
+            for &c in self.ancestor_joints(f).iter().filter(|&&c| c < m) {
+                table.shift_column(src, dst, c, &r);
             }
         }
         if let Some((j, kind, a)) = joint_col
@@ -451,5 +597,48 @@ impl Kinematics {
             }
         }
         v
+    }
+}
+
+/// `R · Rot(a, θ)` for a unit axis a. About a coordinate axis e_k, `Rot` has the entries 1, c
+/// and ±s only (exactly so in [`nalgebra::Rotation3::from_axis_angle`]), so the product is
+/// two columns mixed and one kept — the same numbers as the general product, for a third of
+/// its work (URDF joints mostly turn about z).
+fn rotate(r: &Matrix3<f64>, axis: &Vector3<f64>, theta: f64) -> Matrix3<f64> {
+    let Some(k) = (0..3).find(|&k| axis[k] == 1.0 && axis[(k + 1) % 3] == 0.0 && axis[(k + 2) % 3] == 0.0) else {
+        return r * nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(*axis), theta).into_inner();
+    };
+    if theta == 0.0 {
+        return *r;
+    }
+    // Columns i, j follow k cyclically: Rot e_i = c e_i + s e_j, Rot e_j = −s e_i + c e_j.
+    let (s, c) = theta.sin_cos();
+    let col = |i: usize| Vector3::new(r[(0, i)], r[(1, i)], r[(2, i)]);
+    let (ri, rj) = (col((k + 1) % 3), col((k + 2) % 3));
+    let (ni, nj) = (ri * c + rj * s, ri * -s + rj * c);
+    match k {
+        0 => Matrix3::from_columns(&[col(0), ni, nj]),
+        1 => Matrix3::from_columns(&[nj, col(1), ni]),
+        _ => Matrix3::from_columns(&[ni, nj, col(2)]),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The coordinate-axis rotation gives the general product's numbers.
+    #[test]
+    fn rotation_about_a_coordinate_axis_equals_the_general_product() {
+        let r = nalgebra::Rotation3::from_euler_angles(0.3, -1.1, 2.5).into_inner();
+        for k in 0..3 {
+            let axis = Vector3::ith(k, 1.0);
+            for step in -20..=20 {
+                let theta = 0.37 * f64::from(step);
+                let general =
+                    r * nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), theta).into_inner();
+                assert_eq!(rotate(&r, &axis, theta), general, "axis {k}, θ = {theta}");
+            }
+        }
     }
 }

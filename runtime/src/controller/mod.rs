@@ -174,7 +174,7 @@ pub enum SetupError {
     #[error(transparent)]
     Eval(#[from] crate::eval::StateError),
     #[error(transparent)]
-    Graph(#[from] crate::feature::TooManyArgs),
+    Graph(#[from] crate::feature::TapeError),
     #[error("invalid setting: {0}")]
     Setting(&'static str),
 }
@@ -1227,7 +1227,7 @@ fn worst_violation(
     phase: usize,
     kind: Kind,
 ) -> Violation {
-    if checks.set_state(state, Some(phase)).is_err() {
+    if checks.set_phase_state(state, phase).is_err() {
         return Violation::default();
     }
     checks.worst_violation(program, phase, kind)

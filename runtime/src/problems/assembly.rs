@@ -15,7 +15,8 @@
 //! structurally nonzero global columns, found once by a dependency analysis of the graph.
 
 use crate::eval::ConstraintRef;
-use crate::feature::{EvalContext, Tape, TapeWork};
+use crate::feature::{EvalContext, Tape, TapeError, TapeWork};
+use crate::kin::Scope;
 use crate::nlp::Dims;
 use crate::program::{Dof, FeatureGraph, Op};
 
@@ -92,8 +93,10 @@ pub struct InstanceSpec<'a> {
     pub factor: f64,
     /// For every local column, the global columns it maps to with their factors.
     pub local_to_global: &'a [Vec<(usize, f64)>],
-    /// Local columns each leaf can depend on (see [`Dependencies`]).
+    /// Local columns each leaf can depend on (see [`Dependencies`]), by local frame index.
     pub deps: &'a dyn Dependencies,
+    /// The frames the context computes (the graph reads them by their local index there).
+    pub scope: &'a Scope,
     pub origin: RowOrigin,
 }
 
@@ -107,12 +110,12 @@ pub trait Dependencies {
     fn dof(&self, dof: usize, out: &mut Vec<usize>);
 }
 
-/// The local columns a graph's output can depend on.
-pub fn graph_columns(graph: &FeatureGraph, deps: &dyn Dependencies) -> Vec<usize> {
-    let mut sets: Vec<Vec<usize>> = Vec::with_capacity(graph.nodes.len());
-    for n in &graph.nodes {
+/// The local columns each node of a tape can depend on.
+pub fn node_columns(tape: &Tape, deps: &dyn Dependencies) -> Vec<Vec<usize>> {
+    let mut sets: Vec<Vec<usize>> = Vec::new();
+    for (op, args) in tape.nodes() {
         let mut s = Vec::new();
-        match n.op {
+        match *op {
             Op::FramePos { frame } | Op::FrameRot { frame } | Op::FramePose { frame } => deps.frame(frame, &mut s),
             Op::FrameVel { frame } => deps.velocity(frame, &mut s),
             Op::Dof { dof } => deps.dof(dof, &mut s),
@@ -121,7 +124,7 @@ pub fn graph_columns(graph: &FeatureGraph, deps: &dyn Dependencies) -> Vec<usize
                 deps.frame(b, &mut s);
             }
             _ => {
-                for &a in &n.args {
+                for &a in args {
                     s.extend_from_slice(&sets[a]);
                 }
             }
@@ -130,7 +133,7 @@ pub fn graph_columns(graph: &FeatureGraph, deps: &dyn Dependencies) -> Vec<usize
         s.dedup();
         sets.push(s);
     }
-    sets.get(graph.output).cloned().unwrap_or_default()
+    sets
 }
 
 impl Assembly {
@@ -148,17 +151,23 @@ impl Assembly {
     /// Adds a graph instance; `m` is the local column count, `n_joints` the robot joints.
     ///
     /// # Errors
-    /// A graph the evaluator cannot run.
+    /// A graph the evaluator cannot run, or one reading a frame outside `spec.scope`.
     pub fn add_instance(
         &mut self,
         spec: &InstanceSpec<'_>,
         dofs: &[Dof],
         m: usize,
         n_joints: usize,
-    ) -> Result<usize, crate::feature::TooManyArgs> {
-        let tape = Tape::new(spec.graph, dofs)?;
+    ) -> Result<usize, TapeError> {
+        let mut tape = Tape::new(spec.graph, dofs, spec.scope)?;
+        let sets = node_columns(&tape, spec.deps);
+        for (node, set) in sets.iter().enumerate() {
+            if set.is_empty() {
+                tape.mark_constant(node);
+            }
+        }
         let work = tape.work(m, n_joints);
-        let locals = graph_columns(spec.graph, spec.deps);
+        let locals = sets.get(tape.output()).cloned().unwrap_or_default();
         let mut columns: Vec<GlobalColumn> = Vec::new();
         for l in locals {
             for &(g, f) in spec.local_to_global.get(l).map_or(&[][..], Vec::as_slice) {
@@ -227,25 +236,36 @@ impl Assembly {
         self.structure.clone()
     }
 
-    /// Evaluates the linear rows into `values` and `jac`.
-    pub fn eval_linear(&self, x: &[f64], values: &mut [f64], jac: &mut [f64]) {
+    /// Evaluates the linear rows into `values` and, if given, their Jacobian entries into
+    /// `jac`.
+    pub fn eval_linear(&self, x: &[f64], values: &mut [f64], mut jac: Option<&mut [f64]>) {
         let mut k = 0;
         for (r, l) in self.linear.iter().enumerate() {
             let mut v = -l.target;
             for &(c, a) in &l.terms {
                 v += a * x[c];
-                jac[k] = l.weight * a;
+                if let Some(jac) = jac.as_deref_mut() {
+                    jac[k] = l.weight * a;
+                }
                 k += 1;
             }
             values[r] = l.weight * v;
         }
     }
 
-    /// Evaluates the instances of one context (whose frames are set in `ctx`).
+    /// Evaluates the instances of one context (whose frames are set in `ctx`) into `values`
+    /// and, if given, their Jacobian entries into `jac` (else only values: the frames'
+    /// Jacobians in `ctx` are not read, except for velocities).
     ///
     /// # Real-time
     /// No allocation.
-    pub fn eval_context(&mut self, context: usize, ctx: &EvalContext<'_>, values: &mut [f64], jac: &mut [f64]) {
+    pub fn eval_context(
+        &mut self,
+        context: usize,
+        ctx: &EvalContext<'_>,
+        values: &mut [f64],
+        mut jac: Option<&mut [f64]>,
+    ) {
         let (r0, e0) = (self.rows[0], self.rows[0] + self.rows[1]);
         for inst in self.instances.iter_mut().filter(|i| i.context == context) {
             let base = match inst.kind {
@@ -257,9 +277,19 @@ impl Assembly {
             let nc = inst.columns.len();
             if !inst.active {
                 values[base..base + dim].fill(0.0);
-                jac[inst.jac_start..inst.jac_start + dim * nc].fill(0.0);
+                if let Some(jac) = jac.as_deref_mut() {
+                    jac[inst.jac_start..inst.jac_start + dim * nc].fill(0.0);
+                }
                 continue;
             }
+            let Some(jac) = jac.as_deref_mut() else {
+                inst.tape.eval_values(ctx, &mut inst.work);
+                let v = inst.tape.value(&inst.work);
+                for r in 0..dim {
+                    values[base + r] = inst.factor * v[r];
+                }
+                continue;
+            };
             inst.tape.eval(ctx, &mut inst.work);
             let v = inst.tape.value(&inst.work);
             let j = inst.tape.jacobian(&inst.work);
@@ -274,6 +304,14 @@ impl Assembly {
                     jac[inst.jac_start + r * nc + k] = inst.factor * s;
                 }
             }
+        }
+    }
+
+    /// The inputs that are no variable (sensed poses, held DOFs) changed: every instance's
+    /// constant nodes are computed again at the next evaluation.
+    pub fn inputs_changed(&mut self) {
+        for inst in &mut self.instances {
+            inst.work.inputs_changed();
         }
     }
 

@@ -33,12 +33,12 @@ use nalgebra::{Matrix3, Vector3};
 use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind, RowOrigin};
 use crate::distance::Shapes;
 use crate::eval::{ConstraintRef, Kind};
-use crate::feature::{EvalContext, TooManyArgs};
+use crate::feature::{EvalContext, TapeError};
 use crate::geom::{pose_parts, relative_pose};
-use crate::kin::{FrameTable, Kinematics, ObjectSource};
-use crate::nlp::{Dims, EvalError, Problem};
+use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
+use crate::nlp::{Dims, EvalError, Evaluated, Problem};
 use crate::program::{ConstraintKind, DofLayout, Mode, Pose, Program};
-use crate::sequence::Sequence;
+use crate::sequence::{ModeState, Sequence};
 use crate::spline::hermite;
 
 /// How many phases ahead of the current one the short path carries running constraints for.
@@ -245,21 +245,22 @@ impl ShortPathProblem {
     ///
     /// # Errors
     /// A graph the evaluator cannot run.
-    pub fn new(program: &Program, seq: &Sequence, v0: usize, smoothness: f64) -> Result<Self, TooManyArgs> {
+    pub fn new(program: &Program, seq: &Sequence, v0: usize, smoothness: f64) -> Result<Self, TapeError> {
         let n = program.joints.len();
         let dt = program.options.step;
         let steps = program.options.short_path_steps();
-        let kin = Kinematics::new(program);
-        let attached: Vec<Option<usize>> = seq
-            .modes(v0)
-            .iter()
-            .map(|m| match m.mode {
-                Some(Mode::Attached { frame }) if m.since.is_some_and(|s| s <= v0) => Some(frame),
-                _ => None,
-            })
-            .collect();
         let candidates: Vec<usize> =
             (v0..v0 + seq.window_len(v0).clamp(1, PHASES_AHEAD)).map(|v| seq.phase(v)).collect();
+        // The frame an object is attached to from the current phase on.
+        let attached_to = |o: usize| match seq.mode(v0, o) {
+            ModeState { mode: Some(Mode::Attached { frame }), since } if since.is_some_and(|s| s <= v0) => Some(frame),
+            _ => None,
+        };
+        let graphs = candidates.iter().flat_map(|&p| &program.phases[p].running);
+        let scope = Scope::new(program, graphs.flat_map(|c| c.graph.frames()), |o, out| out.extend(attached_to(o)));
+        let kin = Kinematics::scoped(program, scope);
+        let attached: Vec<Option<usize>> =
+            kin.scope().objects().iter().map(|&o| attached_to(o).and_then(|f| kin.scope().frame(f))).collect();
         let uses_velocity =
             candidates.iter().flat_map(|&p| &program.phases[p].running).any(|c| c.graph.reads_velocity());
         let m = if uses_velocity { 2 * n } else { n };
@@ -310,6 +311,7 @@ impl ShortPathProblem {
                         factor: c.scale,
                         local_to_global: &map,
                         deps: &deps,
+                        scope: kin.scope(),
                         origin: RowOrigin::Constraint(ConstraintRef { phase: p, kind: Kind::Running, index: k }),
                     };
                     assembly.add_instance(&spec, &program.dofs, m, n)?;
@@ -319,11 +321,11 @@ impl ShortPathProblem {
         }
         assembly.finish();
         let dof_layout = program.dof_layout();
-        let frames = program.scene.frames.len();
+        let (frames, objects) = (kin.frames(), attached.len());
         let lower = (0..vars).map(|i| program.joints[i % n].lower).collect();
         let upper = (0..vars).map(|i| program.joints[i % n].upper).collect();
         Ok(Self {
-            shapes: Shapes::new(program),
+            shapes: Shapes::scoped(program, kin.scope()),
             n,
             steps,
             dt,
@@ -340,8 +342,8 @@ impl ShortPathProblem {
             dof_layout,
             no_dof_columns: vec![None; program.dofs.len()],
             qdot_column: uses_velocity.then_some(n),
-            sensed: vec![(Vector3::zeros(), Matrix3::identity()); program.objects.len()],
-            rel: vec![[0.0; 6]; program.objects.len()],
+            sensed: vec![(Vector3::zeros(), Matrix3::identity()); objects],
+            rel: vec![[0.0; 6]; objects],
             lower,
             upper,
             scratch: FrameTable::new(frames, 0),
@@ -367,6 +369,7 @@ impl ShortPathProblem {
     pub fn set_inputs(&mut self, inputs: &ShortPathInputs<'_>) {
         let ShortPathInputs { q0, v0, a0, reference, dofs, q_measured, objects, active_phase } = *inputs;
         let (n, dt) = (self.n, self.dt);
+        self.assembly.inputs_changed();
         self.q0.copy_from_slice(q0);
         for j in 0..n {
             self.q_prev[j] = q0[j] - dt * v0[j] + 0.5 * dt * dt * a0[j];
@@ -388,8 +391,9 @@ impl ShortPathProblem {
             *b = cq * q0[j] + cv * v0[j];
         }
         self.dofs.copy_from_slice(dofs);
-        for (o, p) in objects.iter().enumerate() {
-            self.sensed[o] = pose_parts(p);
+        for (sensed, p) in self.sensed.iter_mut().zip(self.kin.scope().objects().iter().filter_map(|&o| objects.get(o)))
+        {
+            *sensed = pose_parts(p);
         }
         self.kin.update_robot(q_measured, &mut self.scratch);
         for o in 0..self.rel.len() {
@@ -448,13 +452,27 @@ impl Problem for ShortPathProblem {
     }
 
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
-        self.assembly.eval_linear(x, values, jacobian);
+        self.evaluate(x, values, Some(jacobian))
+    }
+
+    fn eval_values(&mut self, x: &[f64], values: &mut [f64], _: &mut [f64]) -> Result<Evaluated, EvalError> {
+        self.evaluate(x, values, None).map(|()| Evaluated::Values)
+    }
+}
+
+impl ShortPathProblem {
+    /// [`Problem::eval`], or only the values when `jacobian` is `None` (the frames' poses
+    /// without their Jacobians, unless a graph reads a velocity: its value needs them).
+    fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) -> Result<(), EvalError> {
+        self.assembly.eval_linear(x, values, jacobian.as_deref_mut());
         // The limit rows are linear: constant Jacobian entries, a sparse product for the values.
         let (values, limit_values) = values.split_at_mut(self.assembly.dims().rows());
         let limits = &self.limits;
-        let first_entry = jacobian.len() - limits.terms.len();
-        for (entry, &(_, c)) in jacobian[first_entry..].iter_mut().zip(&limits.terms) {
-            *entry = c;
+        if let Some(jacobian) = jacobian.as_deref_mut() {
+            let first_entry = jacobian.len() - limits.terms.len();
+            for (entry, &(_, c)) in jacobian[first_entry..].iter_mut().zip(&limits.terms) {
+                *entry = c;
+            }
         }
         for (r, (value, &b)) in limit_values.iter_mut().zip(&limits.constant).enumerate() {
             *value = limits.row(r).iter().fold(b - 1.0, |e, &(k, c)| e + c * x[k]);
@@ -470,7 +488,11 @@ impl Problem for ShortPathProblem {
             for j in 0..n {
                 self.qdot[j] = (q[j] - prev[j]) / self.dt;
             }
-            self.kin.update_robot(q, &mut self.tables[t]);
+            if jacobian.is_some() || self.qdot_column.is_some() {
+                self.kin.update_robot(q, &mut self.tables[t]);
+            } else {
+                self.kin.update_robot_poses(q, &mut self.tables[t]);
+            }
             for o in 0..self.sensed.len() {
                 let (tr, r) = self.sensed[o];
                 let source = match self.attached[o] {
@@ -489,9 +511,9 @@ impl Problem for ShortPathProblem {
                 qdot_column: self.qdot_column,
                 shapes: &self.shapes,
             };
-            self.assembly.eval_context(t, &ctx, values, jacobian);
+            self.assembly.eval_context(t, &ctx, values, jacobian.as_deref_mut());
         }
-        if values.iter().chain(jacobian.iter()).all(|v| v.is_finite()) {
+        if values.iter().chain(jacobian.iter().flat_map(|j| j.iter())).all(|v| v.is_finite()) {
             Ok(())
         } else {
             Err(EvalError("a running constraint is not finite"))
