@@ -265,7 +265,7 @@ fn eval_leaf(p: &Program, shapes: &Shapes, op: Op, q: &[f64]) -> (f64, Vec<f64>)
     let (kin, table) = table_at(p, q);
     let n = p.joints.len();
     let graph = FeatureGraph { nodes: vec![Node { op, args: vec![] }], output: 0 };
-    let tape = Tape::new(&graph, &p.dofs).expect("tape");
+    let tape = Tape::new(&graph, &p.dofs, kin.scope()).expect("tape");
     let ctx = EvalContext {
         kin: &kin,
         frames: &table,

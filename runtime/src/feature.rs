@@ -111,6 +111,7 @@ impl Tape {
                 Op::FramePose { frame } => Op::FramePose { frame: local(frame)? },
                 Op::FrameVel { frame } => Op::FrameVel { frame: local(frame)? },
                 Op::Distance { a, b } => Op::Distance { a: local(a)?, b: local(b)? },
+                Op::Clearance { a, b, reach } => Op::Clearance { a: local(a)?, b: local(b)?, reach },
                 ref op => op.clone(),
             };
             nodes.push(TapeNode { op, args, nargs: n.args.len(), ty, val: vals, row: rows, constant: false });

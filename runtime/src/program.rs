@@ -1229,7 +1229,7 @@ impl FeatureGraph {
                 Op::FramePos { frame } | Op::FrameRot { frame } | Op::FramePose { frame } | Op::FrameVel { frame } => {
                     [Some(frame), None]
                 }
-                Op::Distance { a, b } => [Some(a), Some(b)],
+                Op::Distance { a, b } | Op::Clearance { a, b, .. } => [Some(a), Some(b)],
                 _ => [None, None],
             })
             .flatten()
