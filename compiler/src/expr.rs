@@ -270,6 +270,18 @@ impl Checker<'_> {
 
     fn call(&mut self, c: &ast::Call, span: Span) -> TExpr {
         let name = c.func.name.as_str();
+        if crate::scenario::RANDOM.iter().any(|r| r.0 == name) {
+            self.diags.push(
+                Diagnostic::error(
+                    "random-not-allowed",
+                    format!("`{name}(..)` cannot be part of an expression"),
+                    c.span,
+                    "a random value",
+                )
+                .with_help("a random value is a whole scenario argument: a trigger time, a delay, or an action's number or vector"),
+            );
+            return TExpr::error(span);
+        }
         if !BUILTINS.contains(&name) {
             let is_macro = self.is_global(name) && matches!(self.lookup(name), Some(Binding::Macro(_)));
             let mut d = Diagnostic::error(

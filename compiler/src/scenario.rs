@@ -9,13 +9,22 @@
 //!   at 1.5 shove(panda, speed: 0.8, joint: 2)           // joint-velocity impulse (all joints without `joint`)
 //!   at 2.0 hold(panda, duration: 0.5)                    // the robot is held still
 //!   at 0.0 wander(green, sigma: 0.01, duration: 5)       // random walk [m/√s]
+//!   at 1.0 drift(green, velocity: (0, 0.05, 0), duration: 4)  // conveyor [m/s]
+//!   at uniform(1, 3) move(green, to: uniform((0.6, 0.1, 0.03), (0.8, 0.3, 0.03)))
+//!   when enter push.slide after normal(0.3, 0.1) shift(red, by: (0, 0, 0), yaw: uniform(-0.5, 0.5))
 //! }
 //! ```
+//!
+//! Every number or vector of a trigger or an action may be random, drawn once per run from
+//! the run's seed: `uniform(LO, HI)` (componentwise for vectors, `LO ≤ HI`) or
+//! `normal(MEAN, STD)` (`STD ≥ 0`). A random value is a whole argument; it cannot be part of
+//! an expression, a rotation or a joint number (`random-not-allowed`). A drawn time, delay,
+//! duration, sigma or speed that must not be negative is clamped to 0 by the plant's run.
 
 use secmpc_dsl::Diagnostic;
 use secmpc_dsl::ast::{self, Trigger as AstTrigger};
 use secmpc_dsl::diag::did_you_mean;
-use secmpc_runtime::program::{Action, Pose, Trigger};
+use secmpc_runtime::program::{Action, Components, Placement, Scalar, Trigger, Value, Vector};
 
 use crate::check::{Binding, Checker};
 use crate::index::Target;
@@ -31,7 +40,22 @@ pub const ACTIONS: &[(&str, &[&str], &[&str])] = &[
     ("shove", &["speed"], &["joint"]),
     ("hold", &["duration"], &[]),
     ("wander", &["sigma", "duration"], &[]),
+    ("drift", &["velocity", "duration"], &[]),
 ];
+
+/// The random values a scenario argument may be: name and parameter names.
+pub const RANDOM: &[(&str, [&str; 2])] = &[("uniform", ["LO", "HI"]), ("normal", ["MEAN", "STD"])];
+
+/// What a scenario number must satisfy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Sign {
+    /// Any value.
+    Any,
+    /// ≥ 0 (times, delays).
+    NonNegative,
+    /// > 0 (durations, sigmas).
+    Positive,
+}
 
 impl Checker<'_> {
     /// Checks every scenario block (after the skeleton, so phases can be named).
@@ -64,12 +88,14 @@ impl Checker<'_> {
             let mut events = Vec::new();
             for ev in &s.events {
                 let trigger = match &ev.trigger {
-                    AstTrigger::At(t) => self.nonnegative(t, "a trigger time").map(|t| Trigger::Time { t }),
+                    AstTrigger::At(t) => {
+                        self.scalar(t, "a trigger time", Sign::NonNegative).map(|t| Trigger::Time { t })
+                    }
                     AstTrigger::Enter { phase, after } => {
                         let dotted = phase.dotted();
                         let delay = match after {
-                            Some(d) => self.nonnegative(d, "a delay"),
-                            None => Some(0.0),
+                            Some(d) => self.scalar(d, "a delay", Sign::NonNegative),
+                            None => Some(Value::Fixed(0.0)),
                         };
                         match self.out.phases.iter().position(|p| p.name == dotted) {
                             Some(p) => {
@@ -102,14 +128,76 @@ impl Checker<'_> {
         }
     }
 
-    fn nonnegative(&mut self, e: &ast::Expr, what: &str) -> Option<f64> {
-        let v = self.number(e, what, false)?;
-        if v < 0.0 {
+    /// A scenario scalar: a constant, or `uniform(LO, HI)` / `normal(MEAN, STD)` of constants.
+    /// A fixed value and a uniform's bounds must satisfy `sign`; a normal's draws are
+    /// clamped at run time instead.
+    fn scalar(&mut self, e: &ast::Expr, what: &str, sign: Sign) -> Option<Scalar> {
+        let v = self.random_or_constant(e, Ty::SCALAR, what, |v| v[0])?;
+        let lowest = match v {
+            Value::Fixed(x) | Value::Uniform { lo: x, .. } => x,
+            Value::Normal { .. } => return Some(v),
+        };
+        let problem = match sign {
+            Sign::Any => None,
+            Sign::NonNegative => (lowest < 0.0).then_some("cannot be negative"),
+            Sign::Positive => (!(lowest > 0.0)).then_some("must be positive"),
+        };
+        if let Some(problem) = problem {
+            let lower = if v.is_random() { " (its lower bound)" } else { "" };
             self.diags.push(Diagnostic::error(
                 "invalid-value",
-                format!("{what} cannot be negative"),
+                format!("{what} {problem}, found {lowest}{lower}"),
                 e.span,
-                "negative",
+                "out of range",
+            ));
+            return None;
+        }
+        Some(v)
+    }
+
+    /// A scenario 3-vector: a constant, or a random vector drawn componentwise.
+    fn vector(&mut self, e: &ast::Expr, what: &str) -> Option<Vector> {
+        self.random_or_constant(e, Ty::VEC3, what, |v| [v[0], v[1], v[2]])
+    }
+
+    /// A constant of type `ty`, or a call of a [`RANDOM`] value whose two arguments are
+    /// constants of type `ty`, checked (`LO ≤ HI`, `STD ≥ 0`).
+    fn random_or_constant<T: Components>(
+        &mut self,
+        e: &ast::Expr,
+        ty: Ty,
+        what: &str,
+        of: impl Fn(&[f64]) -> T,
+    ) -> Option<Value<T>> {
+        let random = match &e.kind {
+            ast::ExprKind::Call(c) => RANDOM.iter().find(|r| r.0 == c.func.name).map(|r| (c, r)),
+            _ => None,
+        };
+        let Some((c, &(name, params))) = random else {
+            return self.constant(e, ty, what).map(|v| Value::Fixed(of(&v)));
+        };
+        if c.args.len() != 2 || c.args.iter().any(|a| a.name.is_some()) {
+            self.diags.push(
+                Diagnostic::error(
+                    "invalid-random",
+                    format!("`{name}` takes two positional arguments, {} and {}", params[0], params[1]),
+                    c.span,
+                    format!("{} argument{}", c.args.len(), if c.args.len() == 1 { "" } else { "s" }),
+                )
+                .with_help(format!("e.g. `{name}(0.1, 0.5)`, or with vectors for a vector {what}")),
+            );
+            return None;
+        }
+        let a = self.constant(&c.args[0].value, ty, &format!("{}, {}", params[0], what));
+        let b = self.constant(&c.args[1].value, ty, &format!("{}, {}", params[1], what));
+        let (a, b) = (of(&a?), of(&b?));
+        let v = if name == "uniform" { Value::Uniform { lo: a, hi: b } } else { Value::Normal { mean: a, std: b } };
+        if let Some(why) = v.invalid() {
+            self.diags.push(Diagnostic::error(
+                "invalid-random",
+                format!("{what}: {why}"),
+                c.span,
+                if name == "uniform" { "empty range" } else { "negative deviation" },
             ));
             return None;
         }
@@ -204,12 +292,12 @@ impl Checker<'_> {
             };
             return match name {
                 "hold" => get("duration")
-                    .and_then(|e| self.number(e, "a duration", true))
+                    .and_then(|e| self.scalar(e, "a duration", Sign::Positive))
                     .map(|duration| Action::Hold { duration }),
                 _ => {
-                    let speed = self.number(get("speed")?, "a speed", false)?;
+                    let speed = self.scalar(get("speed")?, "a speed", Sign::Any)?;
                     let joints = self.out.scene.robots[robot].joints.clone();
-                    let mut velocity = vec![0.0; self.out.scene.joints.len()];
+                    let mut velocity = vec![Value::Fixed(0.0); self.out.scene.joints.len()];
                     match get("joint") {
                         Some(e) => {
                             let k = self.number(e, "a joint number", true)?;
@@ -256,25 +344,30 @@ impl Checker<'_> {
         Some(match name {
             "remove" => Action::Remove { object },
             "shift" => {
-                let by = self.constant(get("by")?, Ty::VEC3, "a displacement")?;
+                let by = self.vector(get("by")?, "a displacement")?;
                 let yaw = match get("yaw") {
-                    Some(e) => self.number(e, "a yaw angle", false)?,
-                    None => 0.0,
+                    Some(e) => self.scalar(e, "a yaw angle", Sign::Any)?,
+                    None => Value::Fixed(0.0),
                 };
-                Action::Shift { object, by: [by[0], by[1], by[2]], yaw }
+                Action::Shift { object, by, yaw }
             }
             "wander" => Action::Wander {
                 object,
-                sigma: self.number(get("sigma")?, "a random-walk sigma", true)?,
-                duration: self.number(get("duration")?, "a duration", true)?,
+                sigma: self.scalar(get("sigma")?, "a random-walk sigma", Sign::Positive)?,
+                duration: self.scalar(get("duration")?, "a duration", Sign::Positive)?,
+            },
+            "drift" => Action::Drift {
+                object,
+                velocity: self.vector(get("velocity")?, "a velocity")?,
+                duration: self.scalar(get("duration")?, "a duration", Sign::Positive)?,
             },
             _ => {
-                let to = self.constant(get("to")?, Ty::VEC3, "a position")?;
+                let translation = self.vector(get("to")?, "a position")?;
                 let rotation = match get("rot") {
                     Some(e) => Checker::rotation_quat(&self.constant(e, Ty::Rot, "a rotation")?),
                     None => self.out.scene.objects[object].pose.rotation,
                 };
-                let pose = Pose { translation: [to[0], to[1], to[2]], rotation };
+                let pose = Placement { translation, rotation };
                 if name == "move" { Action::Move { object, pose } } else { Action::Restore { object, pose } }
             }
         })

@@ -14,8 +14,9 @@ use serde::{Deserialize, Serialize};
 
 /// Version of this format; bumped on every incompatible change. Version 2 added
 /// [`Program::mimics`] and typed events ([`EventKind`]); a version-1 file without events
-/// (which has no mimics) still loads.
-pub const FORMAT_VERSION: u32 = 2;
+/// (which has no mimics) still loads. Version 3 added random scenario values ([`Value`]) and
+/// the `drift` action; a fixed value is written as before, so version-2 files still load.
+pub const FORMAT_VERSION: u32 = 3;
 
 /// The oldest format version this runtime reads.
 pub const OLDEST_FORMAT_VERSION: u32 = 1;
@@ -653,33 +654,206 @@ pub struct ScenarioEvent {
     pub at: SourceLoc,
 }
 
+/// A scenario number or vector that may be random: drawn once per run from the run's seed
+/// (componentwise for a vector). A fixed value is stored as the bare value, so files without
+/// random values read as before.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", tag = "type")]
-pub enum Trigger {
-    /// At a simulated time [s].
-    Time { t: f64 },
-    /// When a phase is entered (the first time), after a delay [s].
-    Enter { phase: usize, delay: f64 },
+#[serde(rename_all = "snake_case")]
+pub enum Value<T> {
+    /// Uniform on `[lo, hi]` (`lo ≤ hi` componentwise).
+    Uniform { lo: T, hi: T },
+    /// Gaussian with this mean and standard deviation (`std ≥ 0` componentwise).
+    Normal { mean: T, std: T },
+    #[serde(untagged)]
+    Fixed(T),
 }
 
-/// What a scenario event does to the plant.
+/// A scalar of a scenario, possibly random.
+pub type Scalar = Value<f64>;
+/// A 3-vector of a scenario, possibly random.
+pub type Vector = Value<[f64; 3]>;
+
+impl<T: Copy> Value<T> {
+    /// Whether this value is drawn at random.
+    pub fn is_random(&self) -> bool {
+        !matches!(self, Value::Fixed(_))
+    }
+}
+
+/// The components of a scenario value (a scalar or a 3-vector), for checks and sampling
+/// that work componentwise.
+pub trait Components: Copy {
+    /// The components, in order.
+    fn components(&self) -> &[f64];
+    /// The value with each component replaced by `f(component index)`.
+    #[must_use]
+    fn from_fn(f: impl FnMut(usize) -> f64) -> Self;
+}
+
+impl Components for f64 {
+    fn components(&self) -> &[f64] {
+        std::slice::from_ref(self)
+    }
+    fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
+        f(0)
+    }
+}
+
+impl Components for [f64; 3] {
+    fn components(&self) -> &[f64] {
+        self
+    }
+    fn from_fn(f: impl FnMut(usize) -> f64) -> Self {
+        std::array::from_fn(f)
+    }
+}
+
+impl<T: Components> Value<T> {
+    /// Why this value cannot be drawn (a bound or parameter that is not finite, `lo > hi`,
+    /// `std < 0`), or `None` if it can.
+    pub fn invalid(&self) -> Option<&'static str> {
+        let finite = |v: &T| v.components().iter().all(|x| x.is_finite());
+        let pairs = |a: &T, b: &T, ok: fn(f64, f64) -> bool| {
+            a.components().iter().zip(b.components()).all(|(&x, &y)| ok(x, y))
+        };
+        match self {
+            Value::Fixed(v) => (!finite(v)).then_some("a value is not finite"),
+            Value::Uniform { lo, hi } => {
+                if !(finite(lo) && finite(hi)) {
+                    Some("uniform bounds must be finite")
+                } else {
+                    (!pairs(lo, hi, |l, h| l <= h)).then_some("uniform(LO, HI) needs LO ≤ HI")
+                }
+            }
+            Value::Normal { mean, std } => {
+                if !(finite(mean) && finite(std)) {
+                    Some("normal parameters must be finite")
+                } else {
+                    (!pairs(mean, std, |_, s| s >= 0.0)).then_some("normal(MEAN, STD) needs STD ≥ 0")
+                }
+            }
+        }
+    }
+}
+
+/// What triggers a scenario event; `S` is a (possibly random, [`Scalar`]) time or, once drawn, an `f64`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "type")]
+pub enum Trigger<S = Scalar> {
+    /// At a simulated time [s].
+    Time { t: S },
+    /// When a phase is entered (the first time), after a delay [s].
+    Enter { phase: usize, delay: S },
+}
+
+impl<S> Trigger<S> {
+    /// The same trigger with its time or delay mapped by `f(name, value)` (name `at` or
+    /// `after`, as written).
+    pub fn map<S2>(&self, mut f: impl FnMut(&str, &S) -> S2) -> Trigger<S2> {
+        match self {
+            Trigger::Time { t } => Trigger::Time { t: f("at", t) },
+            Trigger::Enter { phase, delay } => Trigger::Enter { phase: *phase, delay: f("after", delay) },
+        }
+    }
+}
+
+/// A pose whose translation may be random: a translation [m] and a unit quaternion
+/// `[w, x, y, z]` (serialised like [`Pose`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Placement<V = Vector> {
+    pub translation: V,
+    pub rotation: [f64; 4],
+}
+
+/// What a scenario event does to the plant. `S` and `V` are its scalars and 3-vectors:
+/// possibly random ([`Scalar`], [`Vector`]) in a program, drawn (`f64`, `[f64; 3]`) in a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "type")]
-pub enum Action {
+pub enum Action<S = Scalar, V = Vector> {
     /// Teleport an object to a pose.
-    Move { object: usize, pose: Pose },
+    Move { object: usize, pose: Placement<V> },
     /// Displace an object by a translation [m] and a yaw [rad].
-    Shift { object: usize, by: [f64; 3], yaw: f64 },
+    Shift { object: usize, by: V, yaw: S },
     /// Take an object out of the scene (it is no longer sensed).
     Remove { object: usize },
     /// Put a removed object back at a pose.
-    Restore { object: usize, pose: Pose },
+    Restore { object: usize, pose: Placement<V> },
     /// A joint-velocity impulse on the robot [rad/s or m/s per joint].
-    Shove { velocity: Vec<f64> },
+    Shove { velocity: Vec<S> },
     /// Hold the robot still for a duration [s].
-    Hold { duration: f64 },
+    Hold { duration: S },
     /// Random-walk an object's position with this standard deviation per second [m/√s].
-    Wander { object: usize, sigma: f64, duration: f64 },
+    Wander { object: usize, sigma: S, duration: S },
+    /// Move an object at a constant velocity [m/s] for a duration [s], as on a conveyor (a
+    /// resting object moves in the plane of its support; it stops when grasped).
+    Drift { object: usize, velocity: V, duration: S },
+}
+
+impl<S, V> Action<S, V> {
+    /// The action's name as written in a scenario (`move`, `shift`, ...).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Action::Move { .. } => "move",
+            Action::Shift { .. } => "shift",
+            Action::Remove { .. } => "remove",
+            Action::Restore { .. } => "restore",
+            Action::Shove { .. } => "shove",
+            Action::Hold { .. } => "hold",
+            Action::Wander { .. } => "wander",
+            Action::Drift { .. } => "drift",
+        }
+    }
+
+    /// The object acted on (`None` for the robot actions `shove` and `hold`).
+    pub fn object(&self) -> Option<usize> {
+        match self {
+            Action::Move { object, .. }
+            | Action::Shift { object, .. }
+            | Action::Remove { object }
+            | Action::Restore { object, .. }
+            | Action::Wander { object, .. }
+            | Action::Drift { object, .. } => Some(*object),
+            Action::Shove { .. } | Action::Hold { .. } => None,
+        }
+    }
+
+    /// The same action with every scalar mapped by `fs(name, value)` and every vector by
+    /// `fv(name, value)`, in the order they are written; names are `ACTION.ARGUMENT`
+    /// (`move.to`, `shift.yaw`, `shove.speed[J]` for joint J, counted from 1).
+    pub fn map<S2, V2>(
+        &self,
+        mut fs: impl FnMut(&str, &S) -> S2,
+        mut fv: impl FnMut(&str, &V) -> V2,
+    ) -> Action<S2, V2> {
+        match self {
+            Action::Move { object, pose } => Action::Move {
+                object: *object,
+                pose: Placement { translation: fv("move.to", &pose.translation), rotation: pose.rotation },
+            },
+            Action::Shift { object, by, yaw } => {
+                Action::Shift { object: *object, by: fv("shift.by", by), yaw: fs("shift.yaw", yaw) }
+            }
+            Action::Remove { object } => Action::Remove { object: *object },
+            Action::Restore { object, pose } => Action::Restore {
+                object: *object,
+                pose: Placement { translation: fv("restore.to", &pose.translation), rotation: pose.rotation },
+            },
+            Action::Shove { velocity } => Action::Shove {
+                velocity: velocity.iter().enumerate().map(|(j, v)| fs(&format!("shove.speed[{}]", j + 1), v)).collect(),
+            },
+            Action::Hold { duration } => Action::Hold { duration: fs("hold.duration", duration) },
+            Action::Wander { object, sigma, duration } => Action::Wander {
+                object: *object,
+                sigma: fs("wander.sigma", sigma),
+                duration: fs("wander.duration", duration),
+            },
+            Action::Drift { object, velocity, duration } => Action::Drift {
+                object: *object,
+                velocity: fv("drift.velocity", velocity),
+                duration: fs("drift.duration", duration),
+            },
+        }
+    }
 }
 
 /// A typed expression DAG: `nodes[i]` may only use nodes before it; `output` is the value.
@@ -1067,7 +1241,44 @@ impl Program {
         if self.repeat_from.is_some_and(|r| r >= self.phases.len()) {
             return bad("repeat_from is past the last phase".into());
         }
+        for s in &self.scenarios {
+            for e in &s.events {
+                self.validate_scenario_event(e).map_err(|m| InvalidProgram(format!("scenario `{}` at {}: {m}", s.name, e.at)))?;
+            }
+        }
         Ok(())
+    }
+
+    /// Checks one scenario event: its object, phase and joint indices, and that every value
+    /// can be drawn.
+    fn validate_scenario_event(&self, e: &ScenarioEvent) -> Result<(), String> {
+        if let Trigger::Enter { phase, .. } = e.trigger
+            && phase >= self.phases.len()
+        {
+            return Err("the trigger names a missing phase".into());
+        }
+        if e.action.object().is_some_and(|o| o >= self.objects.len()) {
+            return Err(format!("`{}` acts on a missing object", e.action.name()));
+        }
+        if let Action::Shove { velocity } = &e.action
+            && velocity.len() != self.joints.len()
+        {
+            return Err("`shove` needs one velocity per joint".into());
+        }
+        if let Action::Move { pose, .. } | Action::Restore { pose, .. } = &e.action {
+            check_pose(&Pose { translation: [0.0; 3], rotation: pose.rotation }, e.action.name())
+                .map_err(|err| err.0)?;
+        }
+        // The first value that cannot be drawn (set once; both mappers share it).
+        let first = std::cell::OnceCell::new();
+        let note = |name: &str, why: Option<&'static str>| {
+            if let Some(why) = why {
+                let _ = first.set(format!("`{name}`: {why}"));
+            }
+        };
+        e.trigger.map(|name, v| note(name, v.invalid()));
+        e.action.map(|name, v| note(name, v.invalid()), |name, v| note(name, v.invalid()));
+        first.into_inner().map_or(Ok(()), Err)
     }
 }
 

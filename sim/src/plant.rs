@@ -156,6 +156,15 @@ struct Walk {
     until: f64,
 }
 
+/// A scripted constant-velocity motion of an object (a conveyor).
+#[derive(Debug, Clone, Copy)]
+struct Drift {
+    object: usize,
+    /// [m/s]
+    velocity: Vector3<f64>,
+    until: f64,
+}
+
 /// The simulated world.
 pub struct Plant {
     config: PlantConfig,
@@ -181,6 +190,7 @@ pub struct Plant {
     commands: Vec<(f64, ShortPath)>,
     held_until: f64,
     walks: Vec<Walk>,
+    drifts: Vec<Drift>,
     /// Simulated time is `steps · dt` (no accumulated rounding).
     steps: u64,
     time: f64,
@@ -398,6 +408,7 @@ impl Plant {
             commands: Vec::new(),
             held_until: f64::NEG_INFINITY,
             walks: Vec::new(),
+            drifts: Vec::new(),
             steps: 0,
             time: 0.0,
             rng: StdRng::seed_from_u64(seed),
@@ -426,6 +437,12 @@ impl Plant {
     /// Whether an object is currently removed from the scene.
     pub fn is_removed(&self, object: usize) -> bool {
         self.removed[object]
+    }
+
+    /// Whether an object is a dynamic rigid body (it rests on a support and can fall), not a
+    /// marker.
+    pub fn is_dynamic(&self, object: usize) -> bool {
+        matches!(self.objects[object], Body::Dynamic(_))
     }
 
     /// Which objects are grasped (attached to a frame).
@@ -557,6 +574,45 @@ impl Plant {
         self.walks.push(Walk { object: o, sigma, until: self.time + duration });
     }
 
+    /// Moves an object at `velocity` [m/s] for `duration` [s], as a conveyor would: a dynamic
+    /// object's horizontal velocity is set to `(v_x, v_y)` every step (its vertical motion and
+    /// rotation stay the physics', so it keeps resting on its support) and to zero when the
+    /// drift ends; a marker is moved by `v·dt` every step. The drift ends after `duration`, or
+    /// when the object is grasped or removed.
+    pub fn drift(&mut self, o: usize, velocity: [f64; 3], duration: f64) {
+        self.drifts.push(Drift { object: o, velocity: Vector3::from(velocity), until: self.time + duration });
+    }
+
+    /// One step of the drifts in force (before the physics step); ended drifts are dropped.
+    fn step_drifts(&mut self) {
+        let dt = self.config.dt;
+        for d in std::mem::take(&mut self.drifts) {
+            let o = d.object;
+            let grasped = self.is_grasped(o);
+            let active = self.time < d.until && !grasped && !self.removed[o];
+            match self.objects[o] {
+                Body::Dynamic(h) if !grasped => {
+                    if let Some(b) = self.world.bodies.get_mut(h) {
+                        let (vx, vy) = if active { (d.velocity.x, d.velocity.y) } else { (0.0, 0.0) };
+                        let vz = b.linvel().z;
+                        b.set_linvel(rapier3d_f64::math::Vector::new(vx, vy, vz), true);
+                    }
+                }
+                Body::Marker(_) if active => {
+                    let mut p = self.poses[o];
+                    for k in 0..3 {
+                        p.translation[k] += d.velocity[k] * dt;
+                    }
+                    self.move_object(o, &p);
+                }
+                _ => {}
+            }
+            if active {
+                self.drifts.push(d);
+            }
+        }
+    }
+
     /// Advances the simulation by `duration` [s] in steps of `dt`.
     pub fn advance(&mut self, duration: f64) {
         let steps = (duration / self.config.dt).round().max(1.0) as usize;
@@ -634,6 +690,7 @@ impl Plant {
                 b.set_position(to_pose(&t, &r), true);
             }
         }
+        self.step_drifts();
         self.world.step();
         for (o, body) in self.objects.iter().enumerate() {
             if let Body::Dynamic(h) = body

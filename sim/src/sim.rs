@@ -11,9 +11,12 @@
 
 use secmpc_runtime::controller::{Command, Controller, Observation, Settings, Warning};
 use secmpc_runtime::eval::{Evaluator, Kind, State};
-use secmpc_runtime::program::{Action, Pose, Program, ScenarioEvent, Trigger};
+use secmpc_runtime::problems::waypoints::RowOrigin;
+use secmpc_runtime::program::{Pose, Program, Trigger};
 
+use crate::perturbation::{DrawnValue, Perturbation, apply, draw};
 use crate::plant::{Plant, PlantConfig, PlantError};
+use crate::trials::percentile;
 
 /// How to run.
 #[derive(Debug, Clone)]
@@ -22,7 +25,8 @@ pub struct RunConfig {
     pub cycle: f64,
     /// Simulated time limit [s]. Default 60.
     pub duration: f64,
-    /// Seed of the plant's noise and random walks.
+    /// Seed of the plant's noise and random walks, and (in a separate stream) of the
+    /// scenario's random values.
     pub seed: u64,
     /// The scenario (`None` or `"none"`: no perturbation).
     pub scenario: Option<String>,
@@ -76,6 +80,12 @@ pub struct Summary {
     pub events: Vec<String>,
     /// Scripted perturbations applied.
     pub perturbations: usize,
+    /// The scenario's values drawn at random for this run (`uniform`, `normal`).
+    pub perturbation_values: Vec<DrawnValue>,
+    /// Why the run failed (`None` on success).
+    pub reason: Option<FailureReason>,
+    /// The name of the phase the run ended in.
+    pub phase: String,
     /// Largest violation of the final waypoint constraints on the true state at the end,
     /// relative to their tolerance (≤ 1: holds).
     pub final_violation: f64,
@@ -86,6 +96,69 @@ pub struct Summary {
     pub joint_limit_ratio: JointLimitRatio,
     pub cycle_us: CycleTimes,
 }
+
+/// Why a run did not succeed; serialised as `{"kind": "time_limit", "message": "…", …}` with
+/// the variant's fields.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FailureReason {
+    /// The simulated time limit was reached.
+    TimeLimit,
+    /// The time limit was reached while the waypoint problem was infeasible; its most violated
+    /// constraint (name and source text) and where it is written.
+    Infeasible { constraint: String, at: String },
+    /// An object fell off its support (its centre more than [`FALL_DEPTH`] below where it
+    /// started).
+    ObjectFell { object: String },
+    /// The controller made no progress.
+    Stuck,
+}
+
+impl FailureReason {
+    /// The variant as a `snake_case` word.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            FailureReason::TimeLimit => "time_limit",
+            FailureReason::Infeasible { .. } => "infeasible",
+            FailureReason::ObjectFell { .. } => "object_fell",
+            FailureReason::Stuck => "stuck",
+        }
+    }
+}
+
+impl std::fmt::Display for FailureReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FailureReason::TimeLimit => write!(f, "time limit"),
+            FailureReason::Infeasible { constraint, at } => {
+                write!(f, "infeasible at the time limit: {constraint} at {at}")
+            }
+            FailureReason::ObjectFell { object } => write!(f, "`{object}` fell off its support"),
+            FailureReason::Stuck => write!(f, "stuck: no progress"),
+        }
+    }
+}
+
+impl serde::Serialize for FailureReason {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = serializer.serialize_map(None)?;
+        m.serialize_entry("kind", self.kind())?;
+        match self {
+            FailureReason::Infeasible { constraint, at } => {
+                m.serialize_entry("constraint", constraint)?;
+                m.serialize_entry("at", at)?;
+            }
+            FailureReason::ObjectFell { object } => m.serialize_entry("object", object)?,
+            FailureReason::TimeLimit | FailureReason::Stuck => {}
+        }
+        m.serialize_entry("message", &self.to_string())?;
+        m.end()
+    }
+}
+
+/// How far below its initial height a dynamic object's centre must be to have fallen off its
+/// support [m].
+pub const FALL_DEPTH: f64 = 0.1;
 
 /// The largest `|q̇_j| / limit_j` of the commanded short paths over a run (joints with a
 /// finite speed limit; ≤ 1: within the limits).
@@ -153,13 +226,16 @@ pub struct Simulation {
     qdot: Vec<f64>,
     /// The objects as sensed this cycle, in program order.
     sensed: Vec<Option<Pose>>,
-    /// The scenario's perturbations.
-    perturbations: Vec<ScenarioEvent>,
+    /// The scenario's perturbations, their values drawn.
+    perturbations: Vec<Perturbation>,
     /// When each perturbation is due: time triggers at their time, phase entries once entered.
     due: Vec<Option<f64>>,
     fired: Vec<bool>,
     /// Which program phases have been entered.
     entered: Vec<bool>,
+    /// The waypoint problem's most violated constraint in the last cycle, if it was
+    /// infeasible there (name and text, source location).
+    infeasible: Option<(String, String)>,
     summary: Summary,
     /// The controller's cycle times so far [µs].
     cycle_us: Vec<f64>,
@@ -181,10 +257,10 @@ impl Simulation {
         if config.duration / config.cycle > MAX_CYCLES {
             return Err(RunError::Setting("duration / cycle exceeds 10⁷ cycles"));
         }
-        let perturbations = match config.scenario.as_deref() {
-            None | Some("none") => Vec::new(),
+        let events = match config.scenario.as_deref() {
+            None | Some("none") => &[][..],
             Some(name) => match program.scenarios.iter().find(|s| s.name == name) {
-                Some(s) => s.events.clone(),
+                Some(s) => &s.events[..],
                 None => {
                     let mut known: Vec<&str> = vec!["none"];
                     known.extend(program.scenarios.iter().map(|s| s.name.as_str()));
@@ -192,6 +268,7 @@ impl Simulation {
                 }
             },
         };
+        let (perturbations, perturbation_values) = draw(events, config.seed);
         let plant = Plant::new(program, config.plant.clone(), config.seed)?;
         let controller = Controller::new(program, config.controller.clone())?;
         let n = program.joints.len();
@@ -206,8 +283,9 @@ impl Simulation {
                 .collect(),
             fired: vec![false; perturbations.len()],
             entered: vec![false; program.phases.len()],
+            infeasible: None,
             perturbations,
-            summary: Summary::default(),
+            summary: Summary { perturbation_values, ..Summary::default() },
             cycle_us: Vec::new(),
             cycles: 0,
             max_cycles: (config.duration / config.cycle).ceil() as usize + 1,
@@ -252,8 +330,17 @@ impl Simulation {
         summary.phases += cmd.progressed;
         summary.backtracks += cmd.backtracks;
         summary.retargets += cmd.retargets;
-        summary.infeasible_cycles +=
-            usize::from(cmd.warnings.iter().any(|w| matches!(w, Warning::WaypointInfeasible { .. })));
+        let infeasible = cmd.warnings.iter().find_map(|w| match w {
+            Warning::WaypointInfeasible { worst, .. } => Some(*worst),
+            _ => None,
+        });
+        summary.infeasible_cycles += usize::from(infeasible.is_some());
+        self.infeasible = match infeasible {
+            Some(Some(RowOrigin::Constraint(c))) => {
+                c.get(&self.program).map(|k| (format!("`{}` ({})", k.name, k.text), k.at.to_string()))
+            }
+            _ => None,
+        };
         summary.holding_cycles += usize::from(cmd.holding);
         for e in &cmd.events {
             let Some(ev) = e.get(&self.program) else { continue };
@@ -294,11 +381,18 @@ impl Simulation {
         }
         summary.time_s = t;
         summary.success = success;
-        if success || self.cycles >= self.max_cycles {
+        summary.phase.clone_from(&self.program.phases[cmd.phase].name);
+        let fell = fallen(&self.program, &self.plant);
+        if success || fell.is_some() || self.cycles >= self.max_cycles {
             self.finished = true;
             if !success && self.program.repeat_from.is_none() {
                 summary.final_violation = final_violation(&self.program, &mut self.checks, &self.plant, &cmd.dofs)?;
             }
+            summary.reason = (!success).then(|| match (fell, self.infeasible.take()) {
+                (Some(o), _) => FailureReason::ObjectFell { object: self.program.objects[o].name.clone() },
+                (None, Some((constraint, at))) => FailureReason::Infeasible { constraint, at },
+                (None, None) => FailureReason::TimeLimit,
+            });
         }
         Ok(Some(CycleRecord { program: &self.program, plant: &self.plant, command: cmd, summary: &self.summary }))
     }
@@ -312,10 +406,14 @@ impl Simulation {
     pub fn summary(&self) -> Summary {
         let mut sorted = self.cycle_us.clone();
         sorted.sort_by(f64::total_cmp);
-        let pick =
-            |p: f64| sorted.get(((sorted.len().saturating_sub(1)) as f64 * p).round() as usize).copied().unwrap_or(0.0);
-        let cycle_us = CycleTimes { median: pick(0.5), p99: pick(0.99), max: sorted.last().copied().unwrap_or(0.0) };
+        let cycle_us =
+            CycleTimes { median: percentile(&sorted, 0.5), p99: percentile(&sorted, 0.99), max: percentile(&sorted, 1.0) };
         Summary { cycle_us, ..self.summary.clone() }
+    }
+
+    /// The controller's time of every cycle so far [µs].
+    pub fn cycle_times(&self) -> &[f64] {
+        &self.cycle_us
     }
 
     /// The plant.
@@ -360,28 +458,16 @@ pub fn run(
     Ok(sim.summary())
 }
 
-/// Applies a scripted perturbation.
-fn apply(plant: &mut Plant, action: &Action) {
-    match action {
-        Action::Move { object, pose } => plant.move_object(*object, pose),
-        Action::Shift { object, by, yaw } => {
-            let p = plant.object_poses()[*object];
-            let (t, r) = secmpc_runtime::geom::pose_parts(&p);
-            let moved = secmpc_runtime::geom::pose_from_parts(
-                &(t + nalgebra::Vector3::from(*by)),
-                &(secmpc_runtime::geom::rot_z(*yaw) * r),
-            );
-            plant.move_object(*object, &moved);
-        }
-        Action::Remove { object } => plant.set_present(*object, false),
-        Action::Restore { object, pose } => {
-            plant.set_present(*object, true);
-            plant.move_object(*object, pose);
-        }
-        Action::Shove { velocity } => plant.shove(velocity),
-        Action::Hold { duration } => plant.hold(*duration),
-        Action::Wander { object, sigma, duration } => plant.wander(*object, *sigma, *duration),
-    }
+/// The first dynamic object (not grasped, not removed) whose centre is more than
+/// [`FALL_DEPTH`] below its initial height.
+fn fallen(program: &Program, plant: &Plant) -> Option<usize> {
+    let poses = plant.object_poses();
+    program.objects.iter().enumerate().position(|(o, obj)| {
+        plant.is_dynamic(o)
+            && !plant.is_grasped(o)
+            && !plant.is_removed(o)
+            && poses[o].translation[2] < obj.initial_pose.translation[2] - FALL_DEPTH
+    })
 }
 
 /// The largest violation of the last phase's waypoint constraints on the plant's true state,
