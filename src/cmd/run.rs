@@ -1,5 +1,7 @@
 //! `secmpc run FILE [--scenario NAME] [--seed N] [--duration S] [--cycle S] [--log OUT.mcap]
-//! [--json] [--quiet] [--plant NAME=VALUE]...`: the controller against the built-in plant.
+//! [--trials N [--jobs J]] [--json] [--quiet] [--plant NAME=VALUE]...`: the controller against
+//! the built-in plant, once or as Monte-Carlo trials (seeds `N … N+trials−1`, aggregated by
+//! `secmpc::sim::trials`).
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -9,6 +11,7 @@ use secmpc::runtime::program::Program;
 use secmpc::sim::log::McapLogger;
 use secmpc::sim::plant::PlantConfig;
 use secmpc::sim::sim::{RunConfig, Summary, run};
+use secmpc::sim::trials::{Report, run_trials};
 
 /// Arguments of `secmpc run`.
 #[derive(Debug, clap::Args)]
@@ -18,9 +21,16 @@ pub struct RunArgs {
     /// The scenario of scripted perturbations (default: none).
     #[arg(long)]
     pub scenario: Option<String>,
-    /// Seed of the plant's noise and random walks.
+    /// Seed of the plant's noise, random walks and the scenario's random values (with
+    /// `--trials`: the first seed).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Run this many trials (seeds SEED, SEED+1, …) in parallel and print their statistics.
+    #[arg(long, value_name = "N", conflicts_with = "log")]
+    pub trials: Option<usize>,
+    /// Worker threads for `--trials` (default: one per core).
+    #[arg(long, value_name = "J", requires = "trials")]
+    pub jobs: Option<usize>,
     /// Simulated time limit [s].
     #[arg(long, default_value_t = 60.0)]
     pub duration: f64,
@@ -60,7 +70,8 @@ fn plant_config(overrides: &[String]) -> Result<PlantConfig, String> {
     Ok(config)
 }
 
-/// Exit 0 on success, 3 if the task was not completed in the duration, 1 on errors.
+/// Exit 0 on success (with `--trials`: every trial succeeded), 3 if the task was not
+/// completed in the duration (in some trial), 1 on errors.
 pub fn run_cmd(args: &RunArgs) -> ExitCode {
     let (program, sources) = match load(&args.file) {
         Ok(p) => p,
@@ -69,8 +80,118 @@ pub fn run_cmd(args: &RunArgs) -> ExitCode {
             return ExitCode::from(1);
         }
     };
+    let config = match run_config(args) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    match args.trials {
+        Some(n) => trials_cmd(args, &program, &config, n),
+        None => single_cmd(args, &program, &sources, &config),
+    }
+}
+
+/// The run's settings from the arguments.
+fn run_config(args: &RunArgs) -> Result<RunConfig, String> {
+    let plant = plant_config(&args.plant)?;
+    let budget = match args.budget {
+        Some(ms) if !(ms > 0.0 && ms <= 10_000.0) => {
+            return Err(format!("`--budget {ms}`: the cycle budget must be in (0, 10000] ms"));
+        }
+        Some(ms) => Some(std::time::Duration::from_secs_f64(ms * 1e-3)),
+        None => None,
+    };
+    let controller = secmpc::runtime::controller::Settings { cycle_budget: budget, ..Default::default() };
+    Ok(RunConfig {
+        controller,
+        plant,
+        cycle: args.cycle,
+        duration: args.duration,
+        seed: args.seed,
+        scenario: args.scenario.clone(),
+        laps: args.laps,
+    })
+}
+
+/// `--trials N`: the runs in parallel, a progress bar, then the table or the JSON report.
+fn trials_cmd(args: &RunArgs, program: &Program, config: &RunConfig, n: usize) -> ExitCode {
+    let progress = (!args.quiet && !args.json && std::io::stderr().is_terminal()).then(|| {
+        let bar = indicatif::ProgressBar::new(n as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials  {msg}  ({elapsed}, ~{eta} left)")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar
+    });
+    let failed = std::sync::atomic::AtomicUsize::new(0);
+    let result = run_trials(program, config, n, args.jobs.unwrap_or(0), |s| {
+        if let Some(bar) = &progress {
+            if !s.success {
+                let f = failed.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                bar.set_message(format!("{f} failed"));
+            }
+            bar.inc(1);
+        }
+    });
+    if let Some(bar) = &progress {
+        bar.finish_and_clear();
+    }
+    let report = match result {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if args.json {
+        super::emit(&(serde_json::to_string(&report).unwrap_or_default() + "\n"));
+    } else {
+        let scenario = config.scenario.as_deref().unwrap_or("none");
+        print_report(&format!("{} --scenario {scenario}", args.file.display()), config.seed, &report);
+    }
+    if report.successes == report.trials { ExitCode::SUCCESS } else { ExitCode::from(3) }
+}
+
+fn print_report(what: &str, first_seed: u64, r: &Report) {
+    use std::fmt::Write;
+    let mut t = String::new();
+    let last = first_seed + r.trials as u64 - 1;
+    let _ = writeln!(
+        t,
+        "{what}: {}/{} trials succeeded ({:.1} %, 95 % interval {:.1}–{:.1} %; seeds {first_seed}–{last})",
+        r.successes,
+        r.trials,
+        100.0 * r.rate,
+        100.0 * r.ci95[0],
+        100.0 * r.ci95[1]
+    );
+    match r.time_s {
+        Some(ts) => {
+            let _ = writeln!(t, "  time (successes)   median {:.2} s, p90 {:.2} s, max {:.2} s", ts.median, ts.p90, ts.max);
+        }
+        None => {
+            let _ = writeln!(t, "  time (successes)   -");
+        }
+    }
+    let _ = writeln!(t, "  backtracks         median {}, max {}", r.backtracks.median, r.backtracks.max);
+    let _ = writeln!(
+        t,
+        "  cycle time         median {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+        r.cycle_us.median, r.cycle_us.p99, r.cycle_us.max
+    );
+    for f in &r.failures {
+        let reason = f.reason.as_ref().map_or_else(|| "?".to_string(), ToString::to_string);
+        let _ = writeln!(t, "  failed: seed {:<6} {reason}, in phase {} at {:.2} s", f.seed, f.phase, f.time_s);
+    }
+    super::emit(&t);
+}
+
+/// One run, with its progress line and optional log.
+fn single_cmd(args: &RunArgs, program: &Program, sources: &[(String, String)], config: &RunConfig) -> ExitCode {
     let mut logger = match &args.log {
-        Some(path) => match McapLogger::create(path, &program, &sources) {
+        Some(path) => match McapLogger::create(path, program, sources) {
             Ok(l) => Some(l),
             Err(e) => {
                 eprintln!("error: `{}`: {e}", path.display());
@@ -79,32 +200,7 @@ pub fn run_cmd(args: &RunArgs) -> ExitCode {
         },
         None => None,
     };
-    let plant = match plant_config(&args.plant) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(1);
-        }
-    };
-    let budget = match args.budget {
-        Some(ms) if !(ms > 0.0 && ms <= 10_000.0) => {
-            eprintln!("error: `--budget {ms}`: the cycle budget must be in (0, 10000] ms");
-            return ExitCode::from(1);
-        }
-        Some(ms) => Some(std::time::Duration::from_secs_f64(ms * 1e-3)),
-        None => None,
-    };
-    let controller = secmpc::runtime::controller::Settings { cycle_budget: budget, ..Default::default() };
     let mut log_error = None;
-    let config = RunConfig {
-        controller,
-        plant,
-        cycle: args.cycle,
-        duration: args.duration,
-        seed: args.seed,
-        scenario: args.scenario.clone(),
-        laps: args.laps,
-    };
     let progress = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
         let bar = indicatif::ProgressBar::new_spinner();
         bar.set_style(
@@ -113,7 +209,7 @@ pub fn run_cmd(args: &RunArgs) -> ExitCode {
         );
         bar
     });
-    let result = run(&program, &config, |r| {
+    let result = run(program, config, |r| {
         if let Some(l) = &mut logger
             && log_error.is_none()
             && let Err(e) = l.record(r)
@@ -157,7 +253,11 @@ pub fn run_cmd(args: &RunArgs) -> ExitCode {
 
 fn print_summary(file: &str, s: &Summary) {
     use std::fmt::Write;
-    let verdict = if s.success { "success" } else { "not completed" };
+    let verdict = match &s.reason {
+        None if s.success => "success".to_string(),
+        None => "not completed".to_string(),
+        Some(reason) => format!("not completed ({reason}, in phase {})", s.phase),
+    };
     let laps = if s.laps > 0 { format!(" ({} laps)", s.laps) } else { String::new() };
     let mut t = String::new();
     let _ = writeln!(t, "{file}: {verdict} after {:.2} s simulated", s.time_s);
@@ -166,6 +266,13 @@ fn print_summary(file: &str, s: &Summary) {
     let _ = writeln!(t, "  re-targets         {}", s.retargets);
     let _ = writeln!(t, "  infeasible cycles  {}", s.infeasible_cycles);
     let _ = writeln!(t, "  perturbations      {}", s.perturbations);
+    for v in &s.perturbation_values {
+        let value = match v.value {
+            secmpc::sim::perturbation::Drawn::Scalar(x) => format!("{x:.4}"),
+            secmpc::sim::perturbation::Drawn::Vector([x, y, z]) => format!("({x:.4}, {y:.4}, {z:.4})"),
+        };
+        let _ = writeln!(t, "    event {} {:<18} {value}", v.event, v.name);
+    }
     if !s.events.is_empty() {
         let _ = writeln!(t, "  events             {}", s.events.join(", "));
     }
