@@ -278,7 +278,10 @@ impl Checker<'_> {
                     c.span,
                     "a random value",
                 )
-                .with_help("a random value is a whole scenario argument: a trigger time, a delay, or an action's number or vector"),
+                .with_help(
+                    "a random value is a whole scenario argument (a trigger time, a delay, an action's number or \
+                     vector); for one random component use a vector range: uniform((0, 0.1, 0), (0, 0.3, 0))",
+                ),
             );
             return TExpr::error(span);
         }

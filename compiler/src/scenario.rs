@@ -184,12 +184,12 @@ impl Checker<'_> {
                     c.span,
                     format!("{} argument{}", c.args.len(), if c.args.len() == 1 { "" } else { "s" }),
                 )
-                .with_help(format!("e.g. `{name}(0.1, 0.5)`, or with vectors for a vector {what}")),
+                .with_help(format!("e.g. `{name}(0.1, 0.5)`; for a vector argument, two vectors")),
             );
             return None;
         }
-        let a = self.constant(&c.args[0].value, ty, &format!("{}, {}", params[0], what));
-        let b = self.constant(&c.args[1].value, ty, &format!("{}, {}", params[1], what));
+        let a = self.constant(&c.args[0].value, ty, &format!("{} of {what}", params[0]));
+        let b = self.constant(&c.args[1].value, ty, &format!("{} of {what}", params[1]));
         let (a, b) = (of(&a?), of(&b?));
         let v = if name == "uniform" { Value::Uniform { lo: a, hi: b } } else { Value::Normal { mean: a, std: b } };
         if let Some(why) = v.invalid() {
