@@ -91,7 +91,8 @@ fn a_random_value_does_not_change_the_plant_noise() {
     plant.set("joint_noise", 0.5).expect("setting");
     plant.set("measure_noise", 0.001).expect("setting");
     let go = |scenario: &str| {
-        let config = RunConfig { scenario: Some(scenario.into()), seed: 3, plant: plant.clone(), ..RunConfig::default() };
+        let config =
+            RunConfig { scenario: Some(scenario.into()), seed: 3, plant: plant.clone(), ..RunConfig::default() };
         run(&program, &config, |_| {}).expect("runs")
     };
     let (a, b) = (go("fixed"), go("drawn"));
@@ -160,9 +161,8 @@ fn drift_stops_when_the_object_is_grasped() {
 
 #[test]
 fn a_scenario_drift_is_applied_and_its_values_listed() {
-    let program = conveyor(
-        "scenario belt { at 0.1 drift(crate, velocity: uniform((0.02, 0, 0), (0.04, 0, 0)), duration: 1) }",
-    );
+    let program =
+        conveyor("scenario belt { at 0.1 drift(crate, velocity: uniform((0.02, 0, 0), (0.04, 0, 0)), duration: 1) }");
     let s = run_with(&program, "belt", 1);
     assert_eq!(s.perturbations, 1);
     let Some(Drawn::Vector(v)) = s.perturbation_values.first().map(|v| v.value) else { panic!("{s:?}") };
@@ -202,7 +202,10 @@ fn a_program_file_with_an_impossible_random_value_is_rejected() {
     assert_ne!(bad, json);
     let err = Program::from_json(&bad).expect_err("lo > hi");
     assert!(err.to_string().contains("LO ≤ HI"), "{err}");
-    assert!(matches!(program.scenarios[1].events[0].trigger, secmpc::runtime::program::Trigger::Time { t: Value::Uniform { .. } }));
+    assert!(matches!(
+        program.scenarios[1].events[0].trigger,
+        secmpc::runtime::program::Trigger::Time { t: Value::Uniform { .. } }
+    ));
 }
 
 fn secmpc_run(args: &[&str]) -> std::process::Output {
@@ -217,9 +220,11 @@ fn trials_print_one_json_report_and_exit_by_outcome() {
     assert_eq!((v["trials"].as_u64(), v["successes"].as_u64(), v["rate"].as_f64()), (Some(6), Some(6), Some(1.0)));
     let ci = v["ci95"].as_array().expect("ci95");
     assert!(ci.len() == 2 && ci[0].as_f64().is_some_and(|lo| lo > 0.5 && lo < 1.0) && ci[1] == 1.0, "{ci:?}");
-    for (group, keys) in
-        [("time_s", &["median", "p90", "max"][..]), ("backtracks", &["median", "max"]), ("cycle_us", &["median", "p99", "max"])]
-    {
+    for (group, keys) in [
+        ("time_s", &["median", "p90", "max"][..]),
+        ("backtracks", &["median", "max"]),
+        ("cycle_us", &["median", "p99", "max"]),
+    ] {
         for k in keys {
             assert!(v[group][k].as_f64().is_some(), "{group}.{k}");
         }

@@ -179,7 +179,7 @@ that does not move with the robot, a tuple of more than three entries. The messa
 robots `at`, `home` and `limits`.",
         "frame f on world at (0, 0, 0) home (1)";
     "unknown-action" => "A scenario names an action that does not exist. The actions are move, shift, remove, \
-restore, shove, hold and wander.",
+restore, shove, hold, wander and drift.",
         "scenario s {\n  at 1 mvoe(red, to: (0, 0, 0))\n}";
     "unknown-argument" => "A call names a parameter that the macro, shape or action does not have. The help lists \
 the parameters.",

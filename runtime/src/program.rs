@@ -713,9 +713,8 @@ impl<T: Components> Value<T> {
     /// `std < 0`), or `None` if it can.
     pub fn invalid(&self) -> Option<&'static str> {
         let finite = |v: &T| v.components().iter().all(|x| x.is_finite());
-        let pairs = |a: &T, b: &T, ok: fn(f64, f64) -> bool| {
-            a.components().iter().zip(b.components()).all(|(&x, &y)| ok(x, y))
-        };
+        let pairs =
+            |a: &T, b: &T, ok: fn(f64, f64) -> bool| a.components().iter().zip(b.components()).all(|(&x, &y)| ok(x, y));
         match self {
             Value::Fixed(v) => (!finite(v)).then_some("a value is not finite"),
             Value::Uniform { lo, hi } => {
@@ -1243,7 +1242,8 @@ impl Program {
         }
         for s in &self.scenarios {
             for e in &s.events {
-                self.validate_scenario_event(e).map_err(|m| InvalidProgram(format!("scenario `{}` at {}: {m}", s.name, e.at)))?;
+                self.validate_scenario_event(e)
+                    .map_err(|m| InvalidProgram(format!("scenario `{}` at {}: {m}", s.name, e.at)))?;
             }
         }
         Ok(())

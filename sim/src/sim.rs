@@ -406,8 +406,11 @@ impl Simulation {
     pub fn summary(&self) -> Summary {
         let mut sorted = self.cycle_us.clone();
         sorted.sort_by(f64::total_cmp);
-        let cycle_us =
-            CycleTimes { median: percentile(&sorted, 0.5), p99: percentile(&sorted, 0.99), max: percentile(&sorted, 1.0) };
+        let cycle_us = CycleTimes {
+            median: percentile(&sorted, 0.5),
+            p99: percentile(&sorted, 0.99),
+            max: percentile(&sorted, 1.0),
+        };
         Summary { cycle_us, ..self.summary.clone() }
     }
 

@@ -257,7 +257,8 @@ mod tests {
 
     #[test]
     fn a_report_aggregates_successes_times_and_failures() {
-        let trials = [trial(3, false, 60.0, 4), trial(1, true, 2.0, 0), trial(2, true, 4.0, 1), trial(0, false, 60.0, 2)];
+        let trials =
+            [trial(3, false, 60.0, 4), trial(1, true, 2.0, 0), trial(2, true, 4.0, 1), trial(0, false, 60.0, 2)];
         let r = Report::new(&trials);
         assert_eq!((r.trials, r.successes, r.rate), (4, 2, 0.5));
         assert_eq!(r.ci95, wilson(2, 4, Z95));

@@ -169,7 +169,8 @@ fn print_report(what: &str, first_seed: u64, r: &Report) {
     );
     match r.time_s {
         Some(ts) => {
-            let _ = writeln!(t, "  time (successes)   median {:.2} s, p90 {:.2} s, max {:.2} s", ts.median, ts.p90, ts.max);
+            let _ =
+                writeln!(t, "  time (successes)   median {:.2} s, p90 {:.2} s, max {:.2} s", ts.median, ts.p90, ts.max);
         }
         None => {
             let _ = writeln!(t, "  time (successes)   -");
