@@ -194,6 +194,17 @@ fn an_object_pushed_off_the_table_ends_the_run() {
 }
 
 #[test]
+fn fixed_scenario_values_are_written_as_in_format_2() {
+    // A version-2 reader's shape: bare numbers and vectors.
+    let program = point1d_with("");
+    let shoved = serde_json::to_value(&program.scenarios[0].events[0]).expect("json");
+    assert_eq!(shoved["trigger"], serde_json::json!({"type": "time", "t": 0.5}));
+    assert_eq!(shoved["action"], serde_json::json!({"type": "shove", "velocity": [1.0]}));
+    let old = program.to_json().replace("\"format_version\": 3", "\"format_version\": 2");
+    assert_eq!(Program::from_json(&old).expect("a version-2 file loads").scenarios, program.scenarios);
+}
+
+#[test]
 fn a_program_file_with_an_impossible_random_value_is_rejected() {
     let program = point1d_with("scenario r { at uniform(0.2, 0.6) shove(bot, speed: 1) }");
     let json = program.to_json();
