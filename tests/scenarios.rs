@@ -182,6 +182,14 @@ fn a_failed_run_says_why_and_where() {
     let ok = run(&program, &RunConfig::default(), |_| {}).expect("runs");
     assert!(ok.success && ok.reason.is_none());
     assert_eq!(serde_json::to_value(&ok).expect("json")["reason"], serde_json::Value::Null);
+    // A waypoint outside the joint's limits: the waypoint problem is infeasible to the end,
+    // and the reason names the constraint and where it is written.
+    let text = "robot bot = point(1) home (0) limits [-1, 1]\n\
+                skeleton {\n  phase reach {\n    waypoint pos(bot.body).x == 5\n  }\n}\n";
+    let program = secmpc::compile_text("far.seq", text).unwrap_or_else(|e| panic!("{e}"));
+    let s = run(&program, &RunConfig { duration: 1.0, ..RunConfig::default() }, |_| {}).expect("runs");
+    let Some(FailureReason::Infeasible { constraint, at }) = &s.reason else { panic!("{s:?}") };
+    assert!(constraint.contains("pos(bot.body).x == 5") && at == "far.seq:4:14", "{constraint} at {at}");
 }
 
 #[test]
