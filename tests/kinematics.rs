@@ -13,7 +13,7 @@ use secmpc::runtime::distance::Shapes;
 use secmpc::runtime::feature::{EvalContext, Tape};
 use secmpc::runtime::geom::log_so3;
 use secmpc::runtime::kin::{FrameTable, Kinematics};
-use secmpc::runtime::program::{FeatureGraph, Node, Op, Program};
+use secmpc::runtime::program::{FORMAT_VERSION, FeatureGraph, Node, Op, Program};
 
 fn panda_program(extra: &str) -> Program {
     let src = format!("robot panda = urdf(\"std/robots/panda.urdf\")\n{extra}\n");
@@ -389,7 +389,8 @@ fn mimic_joints_survive_the_program_format_and_bad_indices_are_rejected() {
         assert!(bad.validate().is_err(), "{:?}", bad.mimics);
     }
     // A version-1 program (no mimics) still loads.
-    let old = panda_program("").to_json().replace("\"format_version\": 2", "\"format_version\": 1");
+    let current = format!("\"format_version\": {FORMAT_VERSION}");
+    let old = panda_program("").to_json().replace(&current, "\"format_version\": 1");
     assert!(old.contains("\"format_version\": 1") && !old.contains("mimics"));
     assert!(Program::from_json(&old).is_ok());
 }

@@ -270,7 +270,7 @@ impl Checker<'_> {
 
     fn call(&mut self, c: &ast::Call, span: Span) -> TExpr {
         let name = c.func.name.as_str();
-        if crate::scenario::RANDOM.iter().any(|r| r.0 == name) {
+        if crate::scenario::Random::of(name).is_some() {
             self.diags.push(
                 Diagnostic::error(
                     "random-not-allowed",

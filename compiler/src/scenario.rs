@@ -18,8 +18,9 @@
 //! Every number or vector of a trigger or an action may be random, drawn once per run from
 //! the run's seed: `uniform(LO, HI)` (componentwise for vectors, `LO ≤ HI`) or
 //! `normal(MEAN, STD)` (`STD ≥ 0`). A random value is a whole argument; it cannot be part of
-//! an expression, a rotation or a joint number (`random-not-allowed`). A drawn time, delay,
-//! duration, sigma or speed that must not be negative is clamped to 0 by the plant's run.
+//! an expression, a rotation or a joint number (`random-not-allowed`). A fixed time, delay,
+//! duration or sigma, and a uniform's lower bound, must be in range; a `normal` draw below
+//! zero acts as 0 in the run.
 
 use secmpc_dsl::Diagnostic;
 use secmpc_dsl::ast::{self, Trigger as AstTrigger};
@@ -43,8 +44,49 @@ pub const ACTIONS: &[(&str, &[&str], &[&str])] = &[
     ("drift", &["velocity", "duration"], &[]),
 ];
 
-/// The random values a scenario argument may be: name and parameter names.
-pub const RANDOM: &[(&str, [&str; 2])] = &[("uniform", ["LO", "HI"]), ("normal", ["MEAN", "STD"])];
+/// The random values a scenario argument may be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Random {
+    /// `uniform(LO, HI)`
+    Uniform,
+    /// `normal(MEAN, STD)`
+    Normal,
+}
+
+impl Random {
+    /// The random value a function name calls, if any.
+    pub fn of(name: &str) -> Option<Random> {
+        match name {
+            "uniform" => Some(Random::Uniform),
+            "normal" => Some(Random::Normal),
+            _ => None,
+        }
+    }
+
+    /// The name as written.
+    pub fn name(self) -> &'static str {
+        match self {
+            Random::Uniform => "uniform",
+            Random::Normal => "normal",
+        }
+    }
+
+    /// The names of the two parameters.
+    fn params(self) -> [&'static str; 2] {
+        match self {
+            Random::Uniform => ["LO", "HI"],
+            Random::Normal => ["MEAN", "STD"],
+        }
+    }
+
+    /// The value with these parameters.
+    fn value<T>(self, a: T, b: T) -> Value<T> {
+        match self {
+            Random::Uniform => Value::Uniform { lo: a, hi: b },
+            Random::Normal => Value::Normal { mean: a, std: b },
+        }
+    }
+}
 
 /// What a scenario number must satisfy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -129,8 +171,8 @@ impl Checker<'_> {
     }
 
     /// A scenario scalar: a constant, or `uniform(LO, HI)` / `normal(MEAN, STD)` of constants.
-    /// A fixed value and a uniform's bounds must satisfy `sign`; a normal's draws are
-    /// clamped at run time instead.
+    /// A fixed value and a uniform's bounds must satisfy `sign`; a normal's draw below zero
+    /// acts as 0 at run time instead.
     fn scalar(&mut self, e: &ast::Expr, what: &str, sign: Sign) -> Option<Scalar> {
         let v = self.random_or_constant(e, Ty::SCALAR, what, |v| v[0])?;
         let lowest = match v {
@@ -160,7 +202,7 @@ impl Checker<'_> {
         self.random_or_constant(e, Ty::VEC3, what, |v| [v[0], v[1], v[2]])
     }
 
-    /// A constant of type `ty`, or a call of a [`RANDOM`] value whose two arguments are
+    /// A constant of type `ty`, or a call of a [`Random`] value whose two arguments are
     /// constants of type `ty`, checked (`LO ≤ HI`, `STD ≥ 0`).
     fn random_or_constant<T: Components>(
         &mut self,
@@ -170,12 +212,13 @@ impl Checker<'_> {
         of: impl Fn(&[f64]) -> T,
     ) -> Option<Value<T>> {
         let random = match &e.kind {
-            ast::ExprKind::Call(c) => RANDOM.iter().find(|r| r.0 == c.func.name).map(|r| (c, r)),
+            ast::ExprKind::Call(c) => Random::of(&c.func.name).map(|r| (c, r)),
             _ => None,
         };
-        let Some((c, &(name, params))) = random else {
+        let Some((c, random)) = random else {
             return self.constant(e, ty, what).map(|v| Value::Fixed(of(&v)));
         };
+        let (name, params) = (random.name(), random.params());
         if c.args.len() != 2 || c.args.iter().any(|a| a.name.is_some()) {
             self.diags.push(
                 Diagnostic::error(
@@ -191,13 +234,16 @@ impl Checker<'_> {
         let a = self.constant(&c.args[0].value, ty, &format!("{} of {what}", params[0]));
         let b = self.constant(&c.args[1].value, ty, &format!("{} of {what}", params[1]));
         let (a, b) = (of(&a?), of(&b?));
-        let v = if name == "uniform" { Value::Uniform { lo: a, hi: b } } else { Value::Normal { mean: a, std: b } };
+        let v = random.value(a, b);
         if let Some(why) = v.invalid() {
             self.diags.push(Diagnostic::error(
                 "invalid-random",
                 format!("{what}: {why}"),
                 c.span,
-                if name == "uniform" { "empty range" } else { "negative deviation" },
+                match random {
+                    Random::Uniform => "empty range",
+                    Random::Normal => "negative deviation",
+                },
             ));
             return None;
         }
