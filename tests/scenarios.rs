@@ -81,6 +81,28 @@ fn draws_stay_within_their_bounds_and_have_the_right_moments() {
 }
 
 #[test]
+fn a_vector_with_random_components_draws_them_and_keeps_the_fixed_ones() {
+    let program = point1d_with(
+        "object tag at (0, 0, 0)\n\
+         scenario r { at 0 move(tag, to: (uniform(0.6, 0.8), 0.1, uniform(0, 0.05))) }\n\
+         scenario n { at 0 move(tag, to: (normal(1, 0.1), 2, 3)) }",
+    );
+    let events = |name: &str| program.scenarios.iter().find(|s| s.name == name).expect("scenario").events.clone();
+    let pick = |v: &Drawn| if let Drawn::Vector(v) = v { *v } else { panic!("{v:?}") };
+    let mut spread = 0.0_f64;
+    for seed in 0..200 {
+        let (_, values) = draw(&events("r"), seed);
+        let [x, y, z] = pick(&values[0].value);
+        assert!((0.6..=0.8).contains(&x) && y == 0.1 && (0.0..=0.05).contains(&z), "{x} {y} {z}");
+        let (_, values) = draw(&events("n"), seed);
+        let [x, y, z] = pick(&values[0].value);
+        assert!((y, z) == (2.0, 3.0), "the fixed components of a normal vector stay: {y} {z}");
+        spread = spread.max((x - 1.0).abs());
+    }
+    assert!(spread > 0.1 && spread < 0.6, "normal(1, 0.1) over 200 draws: {spread}");
+}
+
+#[test]
 fn a_random_value_does_not_change_the_plant_noise() {
     // uniform(0.5, 0.5) always draws 0.5: the run equals the fixed one, with sensing and joint
     // noise on, because the scenario's draws do not come from the plant's generator.

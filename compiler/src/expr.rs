@@ -280,7 +280,7 @@ impl Checker<'_> {
                 )
                 .with_help(
                     "a random value is a whole scenario argument (a trigger time, a delay, an action's number or \
-                     vector); for one random component use a vector range: uniform((0, 0.1, 0), (0, 0.3, 0))",
+                     vector) or a component of a vector argument: (uniform(0.6, 0.8), 0.1, 0.03)",
                 ),
             );
             return TExpr::error(span);

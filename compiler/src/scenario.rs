@@ -17,8 +17,9 @@
 //!
 //! Every number or vector of a trigger or an action may be random, drawn once per run from
 //! the run's seed: `uniform(LO, HI)` (componentwise for vectors, `LO ≤ HI`) or
-//! `normal(MEAN, STD)` (`STD ≥ 0`). A random value is a whole argument; it cannot be part of
-//! an expression, a rotation or a joint number (`random-not-allowed`). A fixed time, delay,
+//! `normal(MEAN, STD)` (`STD ≥ 0`). A random value is a whole argument or a component of a
+//! vector argument; it cannot be part of a larger expression, a rotation or a joint number
+//! (`random-not-allowed`). A fixed time, delay,
 //! duration or sigma, and a uniform's lower bound, must be in range; a `normal` draw below
 //! zero acts as 0 in the run.
 
@@ -197,9 +198,62 @@ impl Checker<'_> {
         Some(v)
     }
 
-    /// A scenario 3-vector: a constant, or a random vector drawn componentwise.
+    /// A scenario 3-vector: a constant, a random vector drawn componentwise
+    /// (`uniform((..), (..))`), or a tuple with random components (`(uniform(0.6, 0.8), 0.1,
+    /// 0.03)`).
     fn vector(&mut self, e: &ast::Expr, what: &str) -> Option<Vector> {
-        self.random_or_constant(e, Ty::VEC3, what, |v| [v[0], v[1], v[2]])
+        let is_random = |x: &ast::Expr| matches!(&x.kind, ast::ExprKind::Call(c) if Random::of(&c.func.name).is_some());
+        match &e.kind {
+            ast::ExprKind::Tuple(items) if items.len() == 3 && items.iter().any(is_random) => {
+                self.random_components(e, items, what)
+            }
+            _ => self.random_or_constant(e, Ty::VEC3, what, |v| [v[0], v[1], v[2]]),
+        }
+    }
+
+    /// A vector of three scalars, some random, all of the random ones of one kind: a fixed
+    /// component `x` becomes `uniform(x, x)` or `normal(x, 0)`.
+    fn random_components(&mut self, e: &ast::Expr, items: &[ast::Expr], what: &str) -> Option<Vector> {
+        let mut parts = [Value::Fixed(0.0); 3];
+        let mut ok = true;
+        for (k, item) in items.iter().enumerate() {
+            match self.random_or_constant(item, Ty::SCALAR, &format!("component {} of {what}", k + 1), |v| v[0]) {
+                Some(v) => parts[k] = v,
+                None => ok = false,
+            }
+        }
+        if !ok {
+            return None;
+        }
+        let kind = |v: &Scalar| match v {
+            Value::Uniform { .. } => Some(Random::Uniform),
+            Value::Normal { .. } => Some(Random::Normal),
+            Value::Fixed(_) => None,
+        };
+        let kinds: Vec<Random> = parts.iter().filter_map(kind).collect();
+        let random = *kinds.first()?;
+        if kinds.iter().any(|&k| k != random) {
+            self.diags.push(
+                Diagnostic::error(
+                    "invalid-random",
+                    format!("the random components of {what} mix `uniform` and `normal`"),
+                    e.span,
+                    "mixed kinds",
+                )
+                .with_help("draw every random component of one vector the same way"),
+            );
+            return None;
+        }
+        let (a, b): (Vec<f64>, Vec<f64>) = parts
+            .iter()
+            .map(|p| match (*p, random) {
+                (Value::Uniform { lo, hi }, _) => (lo, hi),
+                (Value::Normal { mean, std }, _) => (mean, std),
+                (Value::Fixed(x), Random::Uniform) => (x, x),
+                (Value::Fixed(x), Random::Normal) => (x, 0.0),
+            })
+            .unzip();
+        Some(random.value([a[0], a[1], a[2]], [b[0], b[1], b[2]]))
     }
 
     /// A constant of type `ty`, or a call of a [`Random`] value whose two arguments are

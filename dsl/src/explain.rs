@@ -96,7 +96,8 @@ constants, `let`s of constants, and positions of frames.",
     "invalid-random" => "A random scenario value that cannot be drawn: `uniform(LO, HI)` needs LO <= HI and \
 `normal(MEAN, STD)` needs STD >= 0 (componentwise for vectors), both take exactly two positional arguments, and \
 the arguments must be constants of the argument's type (numbers for a time or a speed, vec3s for a position or a \
-velocity). A time, delay or duration whose lower bound is negative is `invalid-value`.",
+velocity). The random components of one vector, `(uniform(..), 0.1, normal(..))`, must all be uniform or all \
+normal. A time, delay or duration whose lower bound is negative is `invalid-value`.",
         "scenario s {\n  at uniform(3, 1) shove(panda, speed: 0.5)\n}";
     "invalid-utf8" => "The file is not UTF-8 text. The diagnostic points at the first byte that is not; re-save the \
 file as UTF-8.",
@@ -151,10 +152,10 @@ the world.",
         "let big = 1e999";
     "random-not-allowed" => "`uniform(..)` and `normal(..)` draw one scenario argument as a whole: a trigger time \
 (`at uniform(1, 3)`), a delay (`after normal(0.3, 0.1)`), or an action's number or vector \
-(`to: uniform((0.6, 0.1, 0.03), (0.8, 0.3, 0.03))`). They cannot be part of an expression, a constraint, a \
-rotation or a joint number. For one random component of a vector, give a vector range whose other components \
-are equal: `uniform((0, 0.02, 0), (0, 0.04, 0))`; for a random rotation about z, use `shift(.., yaw: uniform(..))`.",
-        "scenario s {\n  at 1 move(box, to: (uniform(0.6, 0.8), 0.1, 0.03))\n}";
+(`to: uniform((0.6, 0.1, 0.03), (0.8, 0.3, 0.03))`), or a component of a vector argument \
+(`to: (uniform(0.6, 0.8), 0.1, 0.03)`). They cannot be part of a larger expression, a constraint, a rotation or \
+a joint number; for a random rotation about z, use `shift(.., yaw: uniform(..))`.",
+        "scenario s {\n  at 1 move(box, to: (0.1, 0, 0) + uniform((0.5, 0, 0), (0.7, 0, 0)))\n}";
     "recursive-macro" => "A macro calls itself, directly or through other macros (or calls are nested deeper than \
 32). Macros are expanded at compile time, so recursion would never end; use `repeat N { }`.",
         "macro loop(n = 1) {\n  loop()\n}";
