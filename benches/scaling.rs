@@ -2,16 +2,18 @@
 //! point through K targets drawn from a fixed seed inside its workspace) for K = 4, 16, 64,
 //! 256, and the examples push, pick_place and gates. For each: `Controller::new` time, the
 //! heap it holds (a counting allocator: bytes live after `new`), and the cycle median and p99
-//! over up to 300 cycles of perfect tracking (the first, cold cycle included).
+//! over up to 300 cycles of perfect tracking (the first, cold cycle included), also over the
+//! cycles whose planning window is full (`lookahead` phases ahead).
 //!
 //! `cargo bench --bench scaling`
+
+#[path = "../tests/support/reach.rs"]
+mod reach;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicIsize, Ordering};
 use std::time::{Duration, Instant};
 
-use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
 use secmpc::runtime::controller::{Controller, Settings};
 use secmpc::runtime::program::Program;
 use secmpc::sim::tracking::PerfectTracking;
@@ -45,25 +47,6 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// The `.seq` text of a K-target reach: targets at radius 0.35–0.65 m from the base axis,
-/// azimuth ±1 rad, height 0.2–0.6 m, from a fixed seed.
-fn reach_text(k: usize) -> String {
-    let mut rng = StdRng::seed_from_u64(7);
-    let mut text = String::from(
-        "import std.reach\nrobot panda = urdf(\"std/robots/panda.urdf\") home (0, -0.785, 0, -2.356, 0, 1.571, 0.785)\n",
-    );
-    for i in 0..k {
-        let (r, a, z) = (rng.random_range(0.35..0.65), rng.random_range(-1.0..1.0f64), rng.random_range(0.2..0.6));
-        text.push_str(&format!("object t{i} shape sphere(0.02) at ({:.3}, {:.3}, {z:.3})\n", r * a.cos(), r * a.sin()));
-    }
-    text.push_str("skeleton {\n");
-    for i in 0..k {
-        text.push_str(&format!("  reach(tool: panda.tcp, target: t{i})\n"));
-    }
-    text.push_str("}\n");
-    text
-}
-
 fn percentile(sorted: &[Duration], p: f64) -> Duration {
     sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
 }
@@ -80,32 +63,46 @@ fn measure(name: &str, program: &Program, cycle: f64) {
     let held = LIVE.load(Ordering::Relaxed) - before;
     drop(controller);
     let mut host = PerfectTracking::new(program, Settings::default()).expect("controller");
-    let mut times = Vec::with_capacity(300);
+    // All cycles, and those whose planning window is full (`lookahead` phases: not yet near
+    // the end, where a short skeleton's windows shrink and its cycles get cheaper).
+    let (mut times, mut full) = (Vec::with_capacity(300), Vec::with_capacity(300));
+    let lookahead = program.options.lookahead;
     for _ in 0..300 {
+        let phase = host.controller().phase();
         let start = Instant::now();
         let done = host.cycle().expect("cycle").done;
-        times.push(start.elapsed());
+        let elapsed = start.elapsed();
+        times.push(elapsed);
+        if phase + lookahead <= program.phases.len() {
+            full.push(elapsed);
+        }
         host.follow(cycle, 1, |_, _, _| {});
         if done {
             break;
         }
     }
     times.sort();
+    full.sort();
+    let stat = |t: &[Duration], p: f64| {
+        if t.is_empty() { "–".to_string() } else { format!("{:.0} µs", micros(percentile(t, p))) }
+    };
     println!(
-        "| {name} | {} | {:.1} ms | {:.1} MB | {:.0} µs | {:.0} µs |",
+        "| {name} | {} | {:.1} ms | {:.1} MB | {} | {} | {} / {} |",
         program.phases.len(),
         setup.as_secs_f64() * 1e3,
         held as f64 / 1e6,
-        micros(percentile(&times, 0.5)),
-        micros(percentile(&times, 0.99)),
+        stat(&times, 0.5),
+        stat(&times, 0.99),
+        stat(&full, 0.5),
+        stat(&full, 0.99),
     );
 }
 
 fn main() {
-    println!("| task | phases | Controller::new | heap held | cycle median | cycle p99 |");
-    println!("|---|---|---|---|---|---|");
+    println!("| task | phases | Controller::new | heap held | cycle median | cycle p99 | full window: median / p99 |");
+    println!("|---|---|---|---|---|---|---|");
     for k in [4, 16, 64, 256] {
-        let program = secmpc::compile_text("reach.seq", &reach_text(k)).unwrap_or_else(|e| panic!("{e}"));
+        let program = secmpc::compile_text("reach.seq", &reach::reach_text(k)).unwrap_or_else(|e| panic!("{e}"));
         measure(&format!("reach-{k}"), &program, 0.03);
     }
     for file in ["examples/push.seq", "examples/pick_place.seq", "examples/gates.seq"] {

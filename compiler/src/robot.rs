@@ -1,4 +1,5 @@
-//! Robot declarations: `robot NAME = MODEL(...) [at ...] [home (...)] [limits [lo, hi]]`.
+//! Robot declarations: `robot NAME = MODEL(...) [at ...] [home (...)] [limits [lo, hi]]
+//! [max_acceleration (...)]`.
 //!
 //! Every model is first a [`LinkTree`] — links in tree order with the joint that moves each —
 //! whether it comes from a URDF file ([`crate::urdf::parse_urdf`]) or is built in
@@ -23,8 +24,6 @@ use crate::urdf::parse_urdf;
 pub struct LinkTree {
     pub name: String,
     pub links: Vec<Link>,
-    /// Mesh collision elements that were skipped, for a warning.
-    pub skipped_meshes: usize,
     /// Other parts of the description that were ignored, for warnings.
     pub warnings: Vec<String>,
 }
@@ -40,6 +39,21 @@ pub struct Link {
     /// The joint moving this link (`None`: fixed or root).
     pub joint: Option<TreeJoint>,
     pub shapes: Vec<Shape>,
+    /// Collision meshes still to be read (they become [`Geometry::Convex`] shapes).
+    pub meshes: Vec<MeshRef>,
+}
+
+/// A URDF `<collision>` mesh: `<mesh filename scale>` under an `<origin>`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshRef {
+    /// As written: relative to the URDF, `package://NAME/...` or `file://...`.
+    pub filename: String,
+    /// Per-axis scale of the mesh's coordinates (non-zero).
+    pub scale: [f64; 3],
+    /// Pose of the mesh in the link.
+    pub origin: Pose,
+    /// Line of the `<collision>` element.
+    pub line: u32,
 }
 
 /// A movable joint of a [`LinkTree`].
@@ -54,6 +68,8 @@ pub struct TreeJoint {
     pub upper: f64,
     /// Speed limit [rad/s or m/s]; infinite when not given.
     pub max_velocity: f64,
+    /// Acceleration limit [rad/s² or m/s²]; infinite when not given.
+    pub max_acceleration: f64,
     /// `Some`: the joint follows another and is no configuration coordinate.
     pub mimic: Option<TreeMimic>,
 }
@@ -78,16 +94,28 @@ pub enum Builtin {
     Quadrotor,
 }
 
+/// The quadrotor's acceleration limit [m/s²]: the norm of the acceleration the built-in
+/// plant's vehicle can produce (`PlantConfig::drone_max_accel`). The plan limits each axis to
+/// `8/√3 ≈ 4.62` m/s², so that the box of per-axis limits lies inside that ball.
+pub const QUADROTOR_MAX_ACCELERATION: f64 = 8.0;
+
 /// The link tree of a built-in robot: `base`, then one stage per axis (`x_stage`,
 /// `y_stage`, …), the last one named `body` and carrying the shape. Joints are named `x`,
-/// `y`, `z` and share the position limits `[lo, hi]` [m].
+/// `y`, `z` and share the position limits `[lo, hi]` [m]; the quadrotor's have the
+/// acceleration limit [`QUADROTOR_MAX_ACCELERATION`]` / √3`, a point's none.
 pub fn builtin(model: Builtin, (lo, hi): (f64, f64)) -> LinkTree {
-    let dim = match model {
-        Builtin::Point { dim } => dim as usize,
-        Builtin::Quadrotor => 3,
+    let (dim, max_acceleration) = match model {
+        Builtin::Point { dim } => (dim as usize, f64::INFINITY),
+        Builtin::Quadrotor => (3, QUADROTOR_MAX_ACCELERATION / 3.0_f64.sqrt()),
     };
-    let mut links =
-        vec![Link { name: "base".into(), parent: None, origin: Pose::IDENTITY, joint: None, shapes: Vec::new() }];
+    let mut links = vec![Link {
+        name: "base".into(),
+        parent: None,
+        origin: Pose::IDENTITY,
+        joint: None,
+        shapes: Vec::new(),
+        meshes: Vec::new(),
+    }];
     for (k, axis_name) in ["x", "y", "z"].iter().enumerate().take(dim) {
         let mut axis = [0.0; 3];
         axis[k] = 1.0;
@@ -107,16 +135,18 @@ pub fn builtin(model: Builtin, (lo, hi): (f64, f64)) -> LinkTree {
                 lower: lo,
                 upper: hi,
                 max_velocity: f64::INFINITY,
+                max_acceleration,
                 mimic: None,
             }),
             shapes: if last { vec![Shape { geometry, origin: Pose::IDENTITY }] } else { Vec::new() },
+            meshes: Vec::new(),
         });
     }
     let name = match model {
         Builtin::Point { .. } => "point",
         Builtin::Quadrotor => "quadrotor",
     };
-    LinkTree { name: name.into(), links, skipped_meshes: 0, warnings: Vec::new() }
+    LinkTree { name: name.into(), links, warnings: Vec::new() }
 }
 
 impl<'a> Checker<'a> {
@@ -125,7 +155,8 @@ impl<'a> Checker<'a> {
         let mut base = Pose::IDENTITY;
         let mut home: Option<(Vec<f64>, Span)> = None;
         let mut limits: Option<(f64, f64)> = None;
-        for c in self.unique_clauses(&r.clauses, &["at", "home", "limits"], "a robot") {
+        let mut max_acceleration: Option<(Vec<f64>, Span)> = None;
+        for c in self.unique_clauses(&r.clauses, &["at", "home", "limits", "max_acceleration"], "a robot") {
             match &c.kind {
                 ClauseKind::At { position, rotation } => base = self.placement(position, rotation.as_ref())?,
                 ClauseKind::Home(values) => {
@@ -134,6 +165,23 @@ impl<'a> Checker<'a> {
                         v.push(self.number(e, "a home joint position", false)?);
                     }
                     home = Some((v, c.span));
+                }
+                ClauseKind::MaxAcceleration(values) => {
+                    let mut v = Vec::new();
+                    for e in values {
+                        let a = self.number(e, "an acceleration limit", false)?;
+                        if !(a > 0.0) {
+                            self.diags.push(Diagnostic::error(
+                                "invalid-value",
+                                format!("an acceleration limit must be > 0, got {a}"),
+                                e.span,
+                                "not a positive limit",
+                            ));
+                            return None;
+                        }
+                        v.push(a);
+                    }
+                    max_acceleration = Some((v, c.span));
                 }
                 ClauseKind::Limits(lo, hi) => {
                     let (l, h) = (self.number(lo, "a joint limit", false)?, self.number(hi, "a joint limit", false)?);
@@ -157,6 +205,9 @@ impl<'a> Checker<'a> {
         let links = self.add_link_tree(&tree, &r.name.name, base, r.name.span);
         let joints: Vec<usize> = (first_joint..self.out.scene.joints.len()).collect();
         self.set_home(&joints, home, r);
+        if let Some((values, span)) = max_acceleration {
+            self.set_max_acceleration(&joints, &values, span, r);
+        }
         let base_frame = links.first().map_or(0, |(_, f)| *f);
         let name = r.name.name.clone();
         self.out.scene.robots.push(RobotIr { name, model, base_frame, joints, links, span: r.name.span });
@@ -178,8 +229,8 @@ impl<'a> Checker<'a> {
         let limits = limits.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
         match call.func.name.as_str() {
             "urdf" => {
-                let (path, text) = self.read_description(call, file)?;
-                let tree = match parse_urdf(&text) {
+                let (path, full, text) = self.read_description(call, file)?;
+                let mut tree = match parse_urdf(&text) {
                     Ok(t) => t,
                     Err(e) => {
                         self.diags.push(Diagnostic::error(
@@ -199,13 +250,28 @@ impl<'a> Checker<'a> {
                         "part of the description ignored",
                     ));
                 }
-                if tree.skipped_meshes > 0 {
-                    self.diags.push(Diagnostic::warning(
-                        "mesh-skipped",
-                        format!("{} mesh collision shape(s) in `{path}` are ignored", tree.skipped_meshes),
-                        call.span,
-                        "meshes are not used",
-                    ));
+                let mut broken = false;
+                for link in &mut tree.links {
+                    for m in std::mem::take(&mut link.meshes) {
+                        match crate::mesh::shape(self.loader, &full, &m) {
+                            Ok(s) => link.shapes.push(s),
+                            Err(e) => {
+                                broken = true;
+                                self.diags.push(Diagnostic::error(
+                                    "bad-mesh",
+                                    format!(
+                                        "in `{path}`: link `{}` (line {}): collision mesh `{}`: {e}",
+                                        link.name, m.line, m.filename
+                                    ),
+                                    call.span,
+                                    "a collision mesh that cannot be used",
+                                ));
+                            }
+                        }
+                    }
+                }
+                if broken {
+                    return None;
                 }
                 Some((tree, RobotModel::Urdf { path }))
             }
@@ -254,9 +320,11 @@ impl<'a> Checker<'a> {
         }
     }
 
-    /// The path as written and the text of `urdf("path")`'s file: `std/...` paths are the
-    /// stdlib's resources, others are relative to the declaring file's directory.
-    fn read_description(&mut self, call: &ast::Call, file: FileId) -> Option<(String, String)> {
+    /// The path as written, the path read and the text of `urdf("path")`'s file: `std/...`
+    /// paths are the stdlib's resources, `package://NAME/...` is found over the package path
+    /// ([`crate::Loader::resolve_package`]), others are relative to the declaring file's
+    /// directory.
+    fn read_description(&mut self, call: &ast::Call, file: FileId) -> Option<(String, PathBuf, String)> {
         let [arg] = call.args.as_slice() else {
             self.diags.push(Diagnostic::error(
                 "wrong-arguments",
@@ -275,14 +343,30 @@ impl<'a> Checker<'a> {
             ));
             return None;
         };
+        let dir = self.dirs.get(&file).cloned().unwrap_or_default();
         let full = if path.value.starts_with(crate::load::STD_PREFIX) {
             PathBuf::from(&path.value)
+        } else if path.value.starts_with("package://") {
+            match self.loader.resolve_package(&path.value, &dir.join("robot.urdf")) {
+                Ok(p) => p,
+                Err(e) => {
+                    let d = Diagnostic::error(
+                        "missing-file",
+                        format!("cannot find `{}`: {e}", path.value),
+                        call.span,
+                        "URDF file",
+                    )
+                    .with_help("add the folder that holds the package with --package-path DIR or SECMPC_PACKAGE_PATH");
+                    self.diags.push(d);
+                    return None;
+                }
+            }
         } else {
-            self.dirs.get(&file).cloned().unwrap_or_default().join(&path.value)
+            dir.join(&path.value)
         };
         self.index.use_(path.span, path.span, Target::File(full.clone()));
         match self.loader.read(&full) {
-            Ok(b) => Some((path.value.clone(), String::from_utf8_lossy(&b).into_owned())),
+            Ok(b) => Some((path.value.clone(), full, String::from_utf8_lossy(&b).into_owned())),
             Err(e) => {
                 self.diags.push(Diagnostic::error(
                     "missing-file",
@@ -315,6 +399,7 @@ impl<'a> Checker<'a> {
                     lower: j.lower,
                     upper: j.upper,
                     max_velocity: j.max_velocity,
+                    max_acceleration: j.max_acceleration,
                     home: 0.0,
                     frame: 0,
                 });
@@ -354,6 +439,38 @@ impl<'a> Checker<'a> {
         links
     }
 
+    /// Acceleration limits from `max_acceleration (...)` [rad/s² or m/s²]: one value for every
+    /// joint, or one per joint in order (replacing the description's).
+    fn set_max_acceleration(&mut self, joints: &[usize], values: &[f64], span: Span, r: &ast::Robot) {
+        if values.len() != 1 && values.len() != joints.len() {
+            let d = Diagnostic::error(
+                "wrong-arity",
+                format!(
+                    "`{}` has {} joints but `max_acceleration` gives {} values",
+                    r.name.name,
+                    joints.len(),
+                    values.len()
+                ),
+                span,
+                format!("expected 1 or {} values", joints.len()),
+            )
+            .with_help(self.joint_order(joints));
+            self.diags.push(d);
+            return;
+        }
+        for (k, &j) in joints.iter().enumerate() {
+            self.out.scene.joints[j].max_acceleration = values[k.min(values.len() - 1)];
+        }
+    }
+
+    /// "joints in order: a, b, …", the help of a clause with one value per joint.
+    fn joint_order(&self, joints: &[usize]) -> String {
+        format!(
+            "joints in order: {}",
+            joints.iter().map(|&j| member_path(&self.out.scene.joints[j].name)).collect::<Vec<_>>().join(", ")
+        )
+    }
+
     /// Home positions: given (checked against count and limits), or 0 clamped into the limits.
     fn set_home(&mut self, joints: &[usize], home: Option<(Vec<f64>, Span)>, r: &ast::Robot) {
         match home {
@@ -371,14 +488,7 @@ impl<'a> Checker<'a> {
                             span,
                             format!("expected {} values", joints.len()),
                         )
-                        .with_help(format!(
-                            "joints in order: {}",
-                            joints
-                                .iter()
-                                .map(|&j| member_path(&self.out.scene.joints[j].name))
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        )),
+                        .with_help(self.joint_order(joints)),
                     );
                     return;
                 }

@@ -164,6 +164,8 @@ pub enum ClauseKind {
     Home(Vec<Expr>),
     /// `limits [lo, hi]`
     Limits(Expr, Expr),
+    /// `max_acceleration (a1, a2, ...)` or `max_acceleration (a)` for every joint
+    MaxAcceleration(Vec<Expr>),
 }
 
 /// `macro push(tool: frame, standoff = 0.03) { ... }`.
@@ -213,6 +215,8 @@ pub enum StmtKind {
     Let(Let),
     /// Running constraints that hold during every later phase of the same block.
     Running(Vec<Constraint>),
+    /// `running clear(..)` or `running no_self_collision(..)`, likewise.
+    Clearance(Clearance),
     Phase(Phase),
     /// `repeat { }` repeats forever; `repeat N { }` N times.
     Repeat {
@@ -260,11 +264,23 @@ pub struct PhaseStmt {
 pub enum PhaseStmtKind {
     Waypoint(Vec<Constraint>),
     Running(Vec<Constraint>),
+    Clearance(Clearance),
     Minimize(Cost),
     Mode(Mode),
     Emit(Emit),
     Restart(Path),
     Let(Let),
+}
+
+/// `running [label:] clear(robot, frame, margin: m)` or `running [label:]
+/// no_self_collision(robot, ...)`: a built-in family of running constraints on every collision
+/// link of a robot, which the compiler expands.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Clearance {
+    pub label: Option<Ident>,
+    pub call: Call,
+    #[serde(skip)]
+    pub span: Span,
 }
 
 /// `[label:] lhs OP rhs [scale s] [tol t]`.

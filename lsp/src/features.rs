@@ -132,6 +132,7 @@ fn frame_text(checked: &Checked, f: usize) -> String {
     );
     for s in &fr.shapes {
         let shape = match s.geometry {
+            Geometry::Convex { ref vertices } => format!("convex hull of a mesh ({} vertices)", vertices.len()),
             Geometry::Box { half_extents: h } => format!("box({}, {}, {})", 2.0 * h[0], 2.0 * h[1], 2.0 * h[2]),
             Geometry::Sphere { radius } => format!("sphere(radius: {radius})"),
             Geometry::Capsule { radius, half_length } => {
@@ -145,8 +146,8 @@ fn frame_text(checked: &Checked, f: usize) -> String {
     }
     match fr.joint.and_then(|j| scene.joints.get(j)) {
         Some(j) => out.push_str(&format!(
-            "\n\njoint `{}`: {:?} about ({}, {}, {}), limits [{}, {}], max speed {}",
-            j.name, j.kind, j.axis[0], j.axis[1], j.axis[2], j.lower, j.upper, j.max_velocity
+            "\n\njoint `{}`: {:?} about ({}, {}, {}), limits [{}, {}], max speed {}, max acceleration {}",
+            j.name, j.kind, j.axis[0], j.axis[1], j.axis[2], j.lower, j.upper, j.max_velocity, j.max_acceleration
         )),
         None if scene.driven_by_joints(f) => out.push_str(&format!("\n\nno joint: fixed to `{parent}`")),
         None => {}
@@ -253,6 +254,9 @@ pub fn completion(doc: &Document, offset: usize) -> Vec<CompletionItem> {
     names_in_scope(doc, offset, &mut items);
     for b in expr::BUILTINS {
         items.push(item(b, CompletionItemKind::FUNCTION, expr::signature(b), None));
+    }
+    for (b, signature) in secmpc_compiler::clearance::CLEARANCES.iter().zip(secmpc_compiler::clearance::SIGNATURES) {
+        items.push(item(b, CompletionItemKind::FUNCTION, signature, None));
     }
     items
 }

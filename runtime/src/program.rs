@@ -14,8 +14,10 @@ use serde::{Deserialize, Serialize};
 
 /// Version of this format; bumped on every incompatible change. Version 2 added
 /// [`Program::mimics`] and typed events ([`EventKind`]); a version-1 file without events
-/// (which has no mimics) still loads. Version 3 added random scenario values ([`Value`]) and
-/// the `drift` action; a fixed value is written as before, so version-2 files still load.
+/// (which has no mimics) still loads. Version 3 added convex shapes ([`Geometry::Convex`],
+/// the hulls of URDF collision meshes), [`Op::Clearance`], random scenario values ([`Value`])
+/// and the `drift` action; older files have none of them (a fixed scenario value is written
+/// as before) and still load.
 pub const FORMAT_VERSION: u32 = 3;
 
 /// The oldest format version this runtime reads.
@@ -78,6 +80,25 @@ pub struct Pose {
 impl Pose {
     /// The identity transform.
     pub const IDENTITY: Pose = Pose { translation: [0.0; 3], rotation: [1.0, 0.0, 0.0, 0.0] };
+
+    /// The pose a fraction `w` ∈ [0, 1] of the way from `self` to `other`: the translation
+    /// linearly, the rotation by normalised linear interpolation of the quaternions (on the
+    /// shorter arc). Exact at `w = 0` and `w = 1`.
+    pub fn interpolate(&self, other: &Pose, w: f64) -> Pose {
+        let (a, b) = (self.rotation, other.rotation);
+        let sign = if a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>() < 0.0 { -1.0 } else { 1.0 };
+        let mut q = [0.0; 4];
+        for i in 0..4 {
+            q[i] = (1.0 - w) * a[i] + w * sign * b[i];
+        }
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let rotation = if norm > 1e-12 { q.map(|v| v / norm) } else { a };
+        let mut translation = [0.0; 3];
+        for i in 0..3 {
+            translation[i] = (1.0 - w) * self.translation[i] + w * other.translation[i];
+        }
+        Pose { translation, rotation }
+    }
 
     /// A pure translation.
     pub fn from_translation(t: [f64; 3]) -> Pose {
@@ -146,6 +167,10 @@ pub struct Joint {
     /// Speed limit [rad/s or m/s]; infinite if unknown.
     #[serde(with = "ext_f64")]
     pub max_velocity: f64,
+    /// Acceleration limit `|q̈| ≤ max_acceleration` [rad/s² or m/s²]; infinite if unknown
+    /// (and in files written before the field existed, which still load).
+    #[serde(with = "ext_f64", default = "unlimited", skip_serializing_if = "is_unlimited")]
+    pub max_acceleration: f64,
     /// Home position, the target of the home pull in the waypoint problem.
     pub home: f64,
     /// The frame this joint moves.
@@ -182,20 +207,35 @@ pub enum JointKind {
 }
 
 /// A collision shape placed in its frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Shape {
     pub geometry: Geometry,
     pub origin: Pose,
 }
 
 /// Shape geometry. Capsules and cylinders lie along their local z axis.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "type")]
 pub enum Geometry {
-    Box { half_extents: [f64; 3] },
-    Sphere { radius: f64 },
-    Capsule { radius: f64, half_length: f64 },
-    Cylinder { radius: f64, half_length: f64 },
+    Box {
+        half_extents: [f64; 3],
+    },
+    Sphere {
+        radius: f64,
+    },
+    Capsule {
+        radius: f64,
+        half_length: f64,
+    },
+    Cylinder {
+        radius: f64,
+        half_length: f64,
+    },
+    /// A convex polytope given by its vertices in the shape's frame [m] (the convex hull of a
+    /// URDF collision mesh; at least 4 points, not all in a plane).
+    Convex {
+        vertices: Vec<[f64; 3]>,
+    },
 }
 
 impl Geometry {
@@ -206,6 +246,16 @@ impl Geometry {
             Geometry::Sphere { radius: r } => [2.0 * r; 3],
             Geometry::Capsule { radius: r, half_length: h } => [2.0 * r, 2.0 * r, 2.0 * (h + r)],
             Geometry::Cylinder { radius: r, half_length: h } => [2.0 * r, 2.0 * r, 2.0 * h],
+            Geometry::Convex { ref vertices } => {
+                let mut size = [0.0; 3];
+                for (k, s) in size.iter_mut().enumerate() {
+                    let (lo, hi) = vertices
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v[k]), hi.max(v[k])));
+                    *s = if hi >= lo { hi - lo } else { 0.0 };
+                }
+                size
+            }
         }
     }
 }
@@ -369,23 +419,61 @@ impl ModeState {
     }
 }
 
-/// Every object's [`ModeState`] at each phase of a sequence: `phases` yields, in order, each
-/// phase's mode changes `(object, mode)`; entry `k` of the result holds the modes in force at
-/// phase `k` (a mode lasts until the object's next change).
-pub fn mode_timeline<P, C>(objects: usize, phases: P) -> Vec<Vec<ModeState>>
+/// Every object's [`ModeState`] at each phase of a sequence, stored as each object's mode
+/// changes (so its memory is linear in the phases plus the changes, not their product).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ModeTimeline {
+    phases: usize,
+    /// Per object, `(phase, mode)` for every change, in phase order.
+    changes: Vec<Vec<(usize, Mode)>>,
+}
+
+impl ModeTimeline {
+    /// Number of phases.
+    pub fn len(&self) -> usize {
+        self.phases
+    }
+
+    /// Whether there are no phases.
+    pub fn is_empty(&self) -> bool {
+        self.phases == 0
+    }
+
+    /// The mode in force for `object` at phase `phase` (the last change at or before it);
+    /// the default (none) for an object or phase out of range.
+    pub fn get(&self, phase: usize, object: usize) -> ModeState {
+        let Some(changes) = self.changes.get(object).filter(|_| phase < self.phases) else {
+            return ModeState::default();
+        };
+        match changes.partition_point(|&(k, _)| k <= phase) {
+            0 => ModeState::default(),
+            i => ModeState { mode: Some(changes[i - 1].1), since: Some(changes[i - 1].0) },
+        }
+    }
+}
+
+/// The [`ModeTimeline`] of a sequence: `phases` yields, in order, each phase's mode changes
+/// `(object, mode)`; a mode lasts until the object's next change. Objects out of range are
+/// ignored.
+pub fn mode_timeline<P, C>(objects: usize, phases: P) -> ModeTimeline
 where
     P: IntoIterator<Item = C>,
     C: IntoIterator<Item = (usize, Mode)>,
 {
-    let mut state = vec![ModeState::default(); objects];
-    let mut out = Vec::new();
+    let mut timeline = ModeTimeline { phases: 0, changes: vec![Vec::new(); objects] };
     for (k, changes) in phases.into_iter().enumerate() {
         for (o, mode) in changes {
-            state[o] = ModeState { mode: Some(mode), since: Some(k) };
+            if let Some(list) = timeline.changes.get_mut(o) {
+                // A second change of the same object in one phase replaces the first.
+                if list.last().is_some_and(|&(j, _)| j == k) {
+                    list.pop();
+                }
+                list.push((k, mode));
+            }
         }
-        out.push(state.clone());
+        timeline.phases = k + 1;
     }
-    out
+    timeline
 }
 
 /// An event the host acts on when a phase's waypoint is reached, e.g. `close(panda.tcp)`.
@@ -920,6 +1008,11 @@ pub enum Op {
     Dof { dof: usize },
     /// Signed distance between the shapes of two frames (scalar, negative in penetration).
     Distance { a: usize, b: usize },
+    /// The distance between two frames' shapes saturated at `reach` [m]: `min(d, reach)`,
+    /// with a zero Jacobian where `d > reach`. Beyond reach the value is known from bounding
+    /// spheres alone, so a clearance constraint `min(d, reach) ≥ margin` (`reach > margin`)
+    /// costs a narrow-phase query only for pairs that are near (`clear`, `no_self_collision`).
+    Clearance { a: usize, b: usize, reach: f64 },
     /// a + b (same vector type).
     Add,
     /// a − b (same vector type).
@@ -974,6 +1067,16 @@ pub enum Op {
     RotDiff,
     /// Position difference then chordal rotation difference (12 entries).
     PoseDiff,
+}
+
+/// The default of a limit a file does not give: none (`+∞`).
+fn unlimited() -> f64 {
+    f64::INFINITY
+}
+
+/// Whether a limit is none (not written, so files without limits read as before).
+fn is_unlimited(v: &f64) -> bool {
+    *v == f64::INFINITY
 }
 
 /// Serde for an f64 that may be infinite: JSON numbers, or the strings `"inf"` / `"-inf"`.
@@ -1123,6 +1226,14 @@ impl Program {
         self.objects.iter().position(|o| o.name == name)
     }
 
+    /// One limit of every joint in configuration order (`limit` reads it, e.g.
+    /// `|j| j.max_velocity`; `+∞` where a joint has none), or `None` if no joint has one.
+    #[must_use]
+    pub fn joint_limit(&self, limit: impl Fn(&Joint) -> f64) -> Option<Vec<f64>> {
+        let values: Vec<f64> = self.joints.iter().map(limit).collect();
+        values.iter().any(|v| v.is_finite()).then_some(values)
+    }
+
     /// Checks every index and every graph, so the runtime can trust the program.
     ///
     /// # Errors
@@ -1160,7 +1271,12 @@ impl Program {
             if j.frame >= nf || self.scene.frames[j.frame].joint != Some(i) {
                 return bad(format!("joint `{}` does not match its frame", j.name));
             }
-            if (norm - 1.0).abs() > 1e-9 || !(j.lower <= j.upper) || j.home.is_nan() || !(j.max_velocity > 0.0) {
+            if (norm - 1.0).abs() > 1e-9
+                || !(j.lower <= j.upper)
+                || j.home.is_nan()
+                || !(j.max_velocity > 0.0)
+                || !(j.max_acceleration > 0.0)
+            {
                 return bad(format!("joint `{}` has an invalid axis, limits or home", j.name));
             }
         }
@@ -1298,6 +1414,7 @@ fn check_geometry(g: &Geometry, what: &str) -> Result<(), InvalidProgram> {
         Geometry::Capsule { radius, half_length } | Geometry::Cylinder { radius, half_length } => {
             radius.is_finite() && radius > 0.0 && half_length.is_finite() && half_length >= 0.0
         }
+        Geometry::Convex { ref vertices } => vertices.len() >= 4 && vertices.iter().flatten().all(|v| v.is_finite()),
     };
     if ok { Ok(()) } else { Err(InvalidProgram(format!("`{what}` has an invalid shape"))) }
 }
@@ -1313,6 +1430,20 @@ impl FeatureGraph {
     /// inputs or decision variables).
     pub fn reads_velocity(&self) -> bool {
         self.nodes.iter().any(|n| matches!(n.op, Op::FrameVel { .. }))
+    }
+
+    /// The frames the graph reads (a distance reads two), in node order, with repeats.
+    pub fn frames(&self) -> impl Iterator<Item = usize> + '_ {
+        self.nodes
+            .iter()
+            .flat_map(|n| match n.op {
+                Op::FramePos { frame } | Op::FrameRot { frame } | Op::FramePose { frame } | Op::FrameVel { frame } => {
+                    [Some(frame), None]
+                }
+                Op::Distance { a, b } => [Some(a), Some(b)],
+                _ => [None, None],
+            })
+            .flatten()
     }
 
     /// Checks arguments and types of every node; returns the output type.
@@ -1359,7 +1490,7 @@ pub fn result_type(op: &Op, args: &[ValueType]) -> Option<ValueType> {
         (Op::FramePos { .. } | Op::FrameVel { .. }, []) => V(3),
         (Op::FrameRot { .. }, []) => R,
         (Op::FramePose { .. }, []) => P,
-        (Op::Distance { a, b }, []) if a != b => V(1),
+        (Op::Distance { a, b } | Op::Clearance { a, b, .. }, []) if a != b => V(1),
         (Op::Add | Op::Sub, [V(a), V(b)]) if a == b => V(*a),
         (Op::Neg, [V(a)]) => V(*a),
         (Op::Scale, [V(1), V(a)]) => V(*a),
@@ -1403,8 +1534,39 @@ fn node_type(op: &Op, args: &[ValueType], ctx: &GraphContext<'_>) -> Option<Valu
             None
         }
         Op::Distance { a, b } if a >= ctx.frames || b >= ctx.frames => None,
+        Op::Clearance { a, b, reach } if a >= ctx.frames || b >= ctx.frames || !(reach > 0.0 && reach.is_finite()) => {
+            None
+        }
         Op::Dof { dof } if args.is_empty() => ctx.dofs.get(dof).map(|d| d.kind.value_type()),
         Op::Dof { .. } => None,
         _ => result_type(op, args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The change list reads as the phase-by-phase state it replaces: each object's last
+    /// change at or before the phase, a later change in one phase winning.
+    #[test]
+    fn a_mode_timeline_gives_the_last_change_at_or_before_each_phase() {
+        let attach = Mode::Attached { frame: 3 };
+        let slide = Mode::Sliding { surface: None };
+        let phases: Vec<Vec<(usize, Mode)>> =
+            vec![vec![], vec![(0, attach)], vec![], vec![(1, slide), (0, Mode::Released), (1, attach)], vec![]];
+        let t = mode_timeline(2, phases.clone());
+        assert_eq!(t.len(), 5);
+        let mut state = [ModeState::default(); 2];
+        for (k, changes) in phases.iter().enumerate() {
+            for &(o, mode) in changes {
+                state[o] = ModeState { mode: Some(mode), since: Some(k) };
+            }
+            for (o, s) in state.iter().enumerate() {
+                assert_eq!(t.get(k, o), *s, "phase {k}, object {o}");
+            }
+        }
+        assert_eq!(t.get(5, 0), ModeState::default(), "past the end");
+        assert_eq!(t.get(1, 2), ModeState::default(), "no such object");
     }
 }

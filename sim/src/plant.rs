@@ -2,14 +2,16 @@
 //! contact and friction (rapier), grasping, sensing noise, and the scripted perturbations.
 //!
 //! *Robot.* Every joint follows the commanded reference with a PD law at `dt` (1 kHz):
-//! `q̈ = k_p (q_ref(t − d) − q) + k_d (q̇_ref(t − d) − q̇)`, integrated semi-implicitly, with
+//! `q̈ = sat(k_p (q_ref(t − d) − q) + k_d (q̇_ref(t − d) − q̇))`, saturated at the joint's
+//! acceleration limit as a drive's current limit would, integrated semi-implicitly, with
 //! speed and position limits, an optional command delay d and joint-acceleration noise. A
 //! quadrotor is a point mass: the same PD law with its acceleration norm limited, minus drag.
 //!
 //! *Objects.* Frames fixed in the world with shapes (a table) are static colliders. The robot's
 //! links with shapes (and frames fixed on them, such as a stick) are kinematic bodies that follow
 //! the simulated joints. An object that initially rests on a static surface or another object
-//! is a dynamic rigid body (it slides, rotates and can be knocked over); any other object is a
+//! (a flat top under its centre; round objects support nothing) is a dynamic rigid body (it
+//! slides, rotates and can be knocked over); any other object is a
 //! marker that stays where it is put. Objects the skeleton never manipulates (no `mode` in any
 //! phase: targets, obstacles) are [`PlantConfig::passive_mass_factor`] times heavier, so a pushed
 //! box stops against its target instead of shoving it along. `close(F)` attaches the dynamic object nearest to frame
@@ -30,7 +32,7 @@ use rapier3d_f64::prelude::{
 use secmpc_runtime::controller::ShortPath;
 use secmpc_runtime::geom::{pose_parts, rot_z};
 use secmpc_runtime::kin::{FrameTable, Kinematics};
-use secmpc_runtime::program::{EventKind, Geometry, Pose, Program, RobotModel, Shape};
+use secmpc_runtime::program::{EventKind, Geometry, Object, Pose, Program, RobotModel, Shape};
 
 /// Tunables of the plant, with defaults.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,6 +66,12 @@ pub struct PlantConfig {
     pub grasp_radius: f64,
     /// An object rests on a surface if its bottom is within this of the surface's top [m].
     pub support_tolerance: f64,
+    /// The largest force the robot exerts through contact [N] — its links and what it holds,
+    /// on the objects it touches (a Panda delivers about 30–50 N at the hand). A plant step
+    /// that would push harder is not taken: the robot stalls at the contact, as a
+    /// force-limited arm does, so a heavy box is not shoved along and a thin one is not
+    /// pressed through the table. Default 50 (a large value gives an arm of unlimited force).
+    pub max_contact_force: f64,
 }
 
 impl Default for PlantConfig {
@@ -84,13 +92,14 @@ impl Default for PlantConfig {
             passive_mass_factor: 100.0,
             grasp_radius: 0.06,
             support_tolerance: 0.005,
+            max_contact_force: 50.0,
         }
     }
 }
 
 impl PlantConfig {
     /// The settings [`PlantConfig::set`] knows, in declaration order.
-    pub const NAMES: [&'static str; 15] = [
+    pub const NAMES: [&'static str; 16] = [
         "dt",
         "joint_bandwidth",
         "drone_bandwidth",
@@ -106,6 +115,7 @@ impl PlantConfig {
         "passive_mass_factor",
         "grasp_radius",
         "support_tolerance",
+        "max_contact_force",
     ];
 
     /// Sets one setting by its field name (`secmpc run --plant delay=0.02`).
@@ -132,6 +142,7 @@ impl PlantConfig {
             "passive_mass_factor" => &mut self.passive_mass_factor,
             "grasp_radius" => &mut self.grasp_radius,
             "support_tolerance" => &mut self.support_tolerance,
+            "max_contact_force" => &mut self.max_contact_force,
             _ => return Err(PlantError::UnknownSetting(name.to_string())),
         };
         *slot = value;
@@ -147,6 +158,9 @@ enum Body {
     /// A marker that stays where it is put (kinematic, for collisions if it has a shape).
     Marker(Option<RigidBodyHandle>),
 }
+
+/// The time over which the robot's contact force is averaged for its force limit [s].
+const CONTACT_FORCE_WINDOW: f64 = 0.02;
 
 /// A scripted random walk of an object.
 #[derive(Debug, Clone, Copy)]
@@ -178,6 +192,8 @@ pub struct Plant {
     lower: Vec<f64>,
     upper: Vec<f64>,
     vmax: Vec<f64>,
+    /// Acceleration limits [rad/s² or m/s²] (`+∞`: none).
+    amax: Vec<f64>,
     /// Kinematic bodies of robot frames: (frame, body).
     robot_bodies: Vec<(usize, RigidBodyHandle)>,
     objects: Vec<Body>,
@@ -197,6 +213,14 @@ pub struct Plant {
     rng: StdRng,
     q_ref: Vec<f64>,
     qd_ref: Vec<f64>,
+    /// The joints before the current step (restored when the step would push too hard).
+    q_before: Vec<f64>,
+    /// The robot's sustained contact force [N], the largest so far, and the steps it stalled.
+    contact_force: f64,
+    peak_contact_force: f64,
+    stalled_steps: u64,
+    /// The objects the robot touched in the last step (a reused buffer).
+    touched: Vec<usize>,
 }
 
 /// A plant that cannot be built.
@@ -252,6 +276,15 @@ fn collider(shape: &Shape) -> rapier3d_f64::prelude::ColliderBuilder {
             let to_z = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
             return ColliderBuilder::cylinder(half_length, radius).position(to_pose(&t, &(r * to_z)));
         }
+        Geometry::Convex { ref vertices } => {
+            let points: Vec<_> = vertices.iter().map(|v| rapier3d_f64::math::Vector::new(v[0], v[1], v[2])).collect();
+            // A hull rapier cannot build (all points in a plane: only a hand-written program
+            // has one) collides as its bounding box.
+            ColliderBuilder::convex_hull(&points).unwrap_or_else(|| {
+                let s = shape.geometry.size();
+                ColliderBuilder::cuboid(s[0] / 2.0, s[1] / 2.0, s[2] / 2.0)
+            })
+        }
     };
     b.position(to_pose(&t, &r))
 }
@@ -270,6 +303,16 @@ fn aabb(shapes: &[Shape], t: &Vector3<f64>, r: &Matrix3<f64>) -> Option<([f64; 3
             Geometry::Capsule { radius, half_length } | Geometry::Cylinder { radius, half_length } => {
                 Vector3::new(radius, radius, half_length + radius)
             }
+            Geometry::Convex { ref vertices } => {
+                for v in vertices {
+                    let w = c + rr * Vector3::from(*v);
+                    for k in 0..3 {
+                        lo[k] = lo[k].min(w[k]);
+                        hi[k] = hi[k].max(w[k]);
+                    }
+                }
+                continue;
+            }
         };
         for k in 0..3 {
             let ext: f64 = (0..3).map(|j| (rr[(k, j)] * he[j]).abs()).sum();
@@ -286,8 +329,13 @@ impl Plant {
     /// # Errors
     /// Invalid settings, or a program without robot joints.
     pub fn new(program: &Program, config: PlantConfig, seed: u64) -> Result<Self, PlantError> {
-        if !(config.dt > 0.0 && config.dt <= 0.01 && config.joint_bandwidth > 0.0 && config.delay >= 0.0) {
-            return Err(PlantError::Setting("dt in (0, 0.01], joint_bandwidth > 0, delay ≥ 0"));
+        if !(config.dt > 0.0
+            && config.dt <= 0.01
+            && config.joint_bandwidth > 0.0
+            && config.delay >= 0.0
+            && config.max_contact_force > 0.0)
+        {
+            return Err(PlantError::Setting("dt in (0, 0.01], joint_bandwidth > 0, delay ≥ 0, max_contact_force > 0"));
         }
         let n = program.joints.len();
         if n == 0 {
@@ -338,18 +386,28 @@ impl Plant {
                 aabb(&program.scene.frames[o.frame].shapes, &t, &r)
             })
             .collect();
+        // An object rests on a support when its bottom is within the tolerance of the
+        // support's top and its centre lies over that top (otherwise it tips or rolls off);
+        // an object made of spheres and capsules only has no top to rest on. (Two floating
+        // target spheres that merely overlap in plan view are markers, not a stack.)
+        let round = |o: &Object| {
+            program.scene.frames[o.frame]
+                .shapes
+                .iter()
+                .all(|s| matches!(s.geometry, Geometry::Sphere { .. } | Geometry::Capsule { .. }))
+        };
+        let flat_top: Vec<bool> = program.objects.iter().map(|o| !round(o)).collect();
         let supported = |i: usize| -> bool {
             let Some((lo, hi)) = boxes[i] else { return false };
+            let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
             let on = |(slo, shi): &([f64; 3], [f64; 3])| {
                 (lo[2] - shi[2]).abs() <= config.support_tolerance
-                    && lo[0] < shi[0]
-                    && hi[0] > slo[0]
-                    && lo[1] < shi[1]
-                    && hi[1] > slo[1]
+                    && (slo[0]..=shi[0]).contains(&centre[0])
+                    && (slo[1]..=shi[1]).contains(&centre[1])
             };
             lo[2].abs() <= config.support_tolerance && statics.is_empty()
                 || statics.iter().any(on)
-                || boxes.iter().enumerate().any(|(j, b)| j != i && b.as_ref().is_some_and(on))
+                || boxes.iter().enumerate().any(|(j, b)| j != i && flat_top[j] && b.as_ref().is_some_and(on))
         };
         let mut objects = Vec::with_capacity(program.objects.len());
         for (o, obj) in program.objects.iter().enumerate() {
@@ -396,9 +454,15 @@ impl Plant {
             lower: program.joints.iter().map(|j| j.lower).collect(),
             upper: program.joints.iter().map(|j| j.upper).collect(),
             vmax: program.joints.iter().map(|j| j.max_velocity).collect(),
+            amax: program.joints.iter().map(|j| j.max_acceleration).collect(),
             qdot: vec![0.0; n],
             q_ref: q.clone(),
             qd_ref: vec![0.0; n],
+            q_before: vec![0.0; n],
+            contact_force: 0.0,
+            peak_contact_force: 0.0,
+            stalled_steps: 0,
+            touched: Vec::new(),
             q,
             robot_bodies,
             poses: program.objects.iter().map(|o| o.initial_pose).collect(),
@@ -629,6 +693,7 @@ impl Plant {
             path.sample(self.time - self.config.delay + dt, &mut self.q_ref, &mut self.qd_ref);
         }
         let noise = Normal::new(0.0, self.config.joint_noise.max(0.0)).ok();
+        self.q_before.copy_from_slice(&self.q);
         if self.time < self.held_until {
             self.qdot.fill(0.0);
         } else if self.drone {
@@ -648,7 +713,8 @@ impl Plant {
             let (kp, kd) = (w * w, 2.0 * w);
             for j in 0..self.n {
                 let disturbance = noise.as_ref().map_or(0.0, |d| d.sample(&mut self.rng));
-                let a = kp * (self.q_ref[j] - self.q[j]) + kd * (self.qd_ref[j] - self.qdot[j]) + disturbance;
+                let drive = kp * (self.q_ref[j] - self.q[j]) + kd * (self.qd_ref[j] - self.qdot[j]);
+                let a = drive.clamp(-self.amax[j], self.amax[j]) + disturbance;
                 self.qdot[j] = (self.qdot[j] + a * dt).clamp(-self.vmax[j], self.vmax[j]);
                 self.q[j] += self.qdot[j] * dt;
                 if self.q[j] < self.lower[j] || self.q[j] > self.upper[j] {
@@ -692,6 +758,38 @@ impl Plant {
         }
         self.step_drifts();
         self.world.step();
+        // The force limit: a step in which the robot pushed harder than it can is undone (the
+        // objects moved by one step of it at most) and reversed; the robot stalls at the
+        // contact.
+        let mut touched = std::mem::take(&mut self.touched);
+        // The sustained force: low-passed over CONTACT_FORCE_WINDOW, so the impulse of an
+        // impact (a kinematic link meeting a box at speed) does not count as a push.
+        // A step that pushes harder than the limit allows, and harder than the step before, is
+        // the one undone: moving along a contact or away from it stays possible.
+        let force = self.robot_contact_impulse(&mut touched) / dt;
+        let before = self.contact_force;
+        self.contact_force += (dt / CONTACT_FORCE_WINDOW).min(1.0) * (force - self.contact_force);
+        self.peak_contact_force = self.peak_contact_force.max(self.contact_force.min(self.config.max_contact_force));
+        if self.contact_force > self.config.max_contact_force && self.contact_force > before {
+            // It yields: back by the step it tried (so a jammed contact eases instead of
+            // locking the arm), at rest; what it pushed is put back where it was.
+            for (q, before) in self.q.iter_mut().zip(&self.q_before) {
+                *q = before - (*q - before);
+            }
+            self.qdot.fill(0.0);
+            for &o in &touched {
+                if let Body::Dynamic(h) = self.objects[o]
+                    && let Some(b) = self.world.bodies.get_mut(h)
+                {
+                    let (t, r) = pose_parts(&self.poses[o]);
+                    b.set_position(to_pose(&t, &r), true);
+                    b.set_linvel(rapier3d_f64::math::Vector::ZERO, true);
+                    b.set_angvel(rapier3d_f64::math::Vector::ZERO, true);
+                }
+            }
+            self.stalled_steps += 1;
+        }
+        self.touched = touched;
         for (o, body) in self.objects.iter().enumerate() {
             if let Body::Dynamic(h) = body
                 && !self.removed[o]
@@ -703,6 +801,51 @@ impl Plant {
         }
         self.steps += 1;
         self.time = self.steps as f64 * dt;
+    }
+
+    /// The contact impulse of the last step between what the robot moves (its link bodies and
+    /// the objects it holds) and the dynamic objects it touches [N·s]; the objects it touches
+    /// are listed in `touched`.
+    fn robot_contact_impulse(&self, touched: &mut Vec<usize>) -> f64 {
+        touched.clear();
+        let colliders = &self.world.colliders;
+        let body_of = |c| colliders.get(c).and_then(|c: &rapier3d_f64::prelude::Collider| c.parent());
+        let pusher = |c| {
+            let Some(body) = body_of(c) else { return false };
+            self.robot_bodies.iter().any(|&(_, h)| h == body)
+                || self.grasped.iter().any(|g| matches!(self.objects[g.0], Body::Dynamic(h) if h == body))
+        };
+        let dynamic_object = |c| {
+            let body = body_of(c)?;
+            self.world.bodies.get(body).filter(|b| b.is_dynamic())?;
+            self.objects.iter().position(|o| matches!(o, Body::Dynamic(h) if *h == body))
+        };
+        let mut impulse = 0.0;
+        for p in self.world.contact_pairs() {
+            let other = if pusher(p.collider1) {
+                dynamic_object(p.collider2)
+            } else if pusher(p.collider2) {
+                dynamic_object(p.collider1)
+            } else {
+                None
+            };
+            if let Some(o) = other {
+                impulse += p.total_impulse_magnitude();
+                touched.push(o);
+            }
+        }
+        impulse
+    }
+
+    /// The largest sustained contact force the robot has exerted [N] (averaged over 20 ms; at
+    /// most `max_contact_force`).
+    pub fn peak_contact_force(&self) -> f64 {
+        self.peak_contact_force
+    }
+
+    /// Plant steps in which the robot stalled at a contact (its force limit).
+    pub fn stalled_steps(&self) -> u64 {
+        self.stalled_steps
     }
 
     /// A random draw for scripted perturbations, from the plant's seeded generator.

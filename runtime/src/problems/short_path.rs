@@ -5,7 +5,8 @@
 //! ```text
 //! minimise  Σ_{t=1..T} dt |q_t − ξ*(t·dt)|²  +  w dt Σ_{t=0..T−1} |(q_{t+1} − 2q_t + q_{t−1}) / dt²|²
 //! subject to the running constraints of phase k(t) at q_t (velocities (q_t − q_{t−1})/dt),
-//!            joint limits,
+//!            joint position limits, and the joints' speed and acceleration limits along the
+//!            commanded path,
 //! ```
 //! with `w` the program's `path_smoothness` (eq. 18's α), `q_0` the start configuration and
 //! `q_{−1} = q_0 − dt·v_0 + ½dt²·a_0` with the reference's start velocity and acceleration (the
@@ -14,21 +15,39 @@
 //! phases are present at every step and switched on or off by the phase timing, so the
 //! sparsity pattern is fixed. Objects attached at the current phase move with their frame;
 //! all others stay at their sensed poses; DOFs are held at the waypoint solution.
+//!
+//! # Speed and acceleration limits
+//! The host executes the path as the controller commands it: cubic Hermite pieces between the
+//! knots `p_0 = q_0, p_t = q_t` (`ShortPath::sample`) with the knot velocities `u_0 = v_0`,
+//! `u_t = (q_{t+1} − q_{t−1}) / 2dt` and `u_T = (q_T − q_{T−1}) / dt`. All of these are linear
+//! in the variables, and so are the limits that make the whole piece respect
+//! `|q̇_j| ≤ vmax_j`, `|q̈_j| ≤ amax_j` (as in the timing problem): the acceleration is linear
+//! on a piece, so it is bounded by its values at the two ends; the velocity is a quadratic
+//! Bézier curve with control points `u_t`, `3(p_{t+1} − p_t)/dt − u_t − u_{t+1}`, `u_{t+1}`,
+//! so it is bounded by them. Each bound is a pair of rows `±e(x)/((1 − m)·limit) − 1 ≤ 0`
+//! (`m` = [`LIMIT_MARGIN`]) after the running constraints' rows; joints without a limit have
+//! none.
 
 use nalgebra::{Matrix3, Vector3};
 
 use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind, RowOrigin};
 use crate::distance::Shapes;
 use crate::eval::{ConstraintRef, Kind};
-use crate::feature::{EvalContext, TooManyArgs};
+use crate::feature::{EvalContext, TapeError};
 use crate::geom::{pose_parts, relative_pose};
-use crate::kin::{FrameTable, Kinematics, ObjectSource};
-use crate::nlp::{Dims, EvalError, Problem};
+use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
+use crate::nlp::{Dims, EvalError, Evaluated, Problem};
 use crate::program::{ConstraintKind, DofLayout, Mode, Pose, Program};
-use crate::sequence::Sequence;
+use crate::sequence::{ModeState, Sequence};
+use crate::spline::hermite;
 
 /// How many phases ahead of the current one the short path carries running constraints for.
 pub const PHASES_AHEAD: usize = 3;
+
+/// The short path plans to `1 − LIMIT_MARGIN` of each speed and acceleration limit, so that a
+/// solve ending at its constraint tolerance (10⁻⁵ of the limit by default) or at its iteration
+/// or time limit slightly outside still commands a motion within the limits.
+pub const LIMIT_MARGIN: f64 = 0.01;
 
 /// The data of one short-path solve.
 #[derive(Debug, Clone, Copy)]
@@ -80,6 +99,122 @@ pub struct ShortPathProblem {
     lower: Vec<f64>,
     upper: Vec<f64>,
     scratch: FrameTable,
+    /// The speed and acceleration rows, after the assembly's rows and Jacobian entries.
+    limits: LimitRows,
+}
+
+/// A linear function of one joint's path `Σ a_k x_k + c_q q_{0,j} + c_v v_{0,j}`: a knot's
+/// position or velocity, or a Hermite piece's velocity control point or end acceleration.
+#[derive(Debug, Clone, Default)]
+struct Linear {
+    terms: Vec<(usize, f64)>,
+    q0: f64,
+    v0: f64,
+}
+
+impl Linear {
+    /// `Σ c_i · e_i`, with the variable terms merged.
+    fn combine(parts: &[(f64, &Linear)]) -> Linear {
+        let mut out = Linear::default();
+        for &(c, e) in parts {
+            out.q0 += c * e.q0;
+            out.v0 += c * e.v0;
+            for &(k, a) in &e.terms {
+                match out.terms.iter_mut().find(|(m, _)| *m == k) {
+                    Some(t) => t.1 += c * a,
+                    None => out.terms.push((k, c * a)),
+                }
+            }
+        }
+        out.terms.retain(|t| t.1 != 0.0);
+        out.terms.sort_by_key(|t| t.0);
+        out
+    }
+}
+
+/// The speed and acceleration rows `Σ_k c_k x_k + b − 1 ≤ 0`, stored flat: row `r`'s terms
+/// are `terms[start[r]..start[r + 1]]`, already scaled by `±1/((1 − m)·limit)`, and its
+/// constant `b = c_q q_{0,j} + c_v v_{0,j}` is set per solve from the start state. The rows
+/// stay in units of the limit: scaled to unit largest coefficient (joint-position units, like
+/// the tracking rows) the fast reach took 2.8 instead of 3.6 short-path iterations per cycle,
+/// but a solve that stops early enforces them less — `push` under `box_knocked` commanded
+/// 1.012 of an acceleration limit.
+#[derive(Debug, Clone, Default)]
+struct LimitRows {
+    /// (column, coefficient) of every row in turn.
+    terms: Vec<(usize, f64)>,
+    start: Vec<usize>,
+    /// Per row: its joint and the scaled coefficients `c_q`, `c_v` of its start state.
+    start_state: Vec<(usize, f64, f64)>,
+    constant: Vec<f64>,
+}
+
+impl LimitRows {
+    fn len(&self) -> usize {
+        self.constant.len()
+    }
+
+    fn push(&mut self, expr: &Linear, joint: usize, scale: f64) {
+        if self.start.is_empty() {
+            self.start.push(0);
+        }
+        self.terms.extend(expr.terms.iter().map(|&(k, a)| (k, scale * a)));
+        self.start.push(self.terms.len());
+        self.start_state.push((joint, scale * expr.q0, scale * expr.v0));
+        self.constant.push(0.0);
+    }
+
+    /// Row `r`'s terms.
+    fn row(&self, r: usize) -> &[(usize, f64)] {
+        &self.terms[self.start[r]..self.start[r + 1]]
+    }
+}
+
+/// The speed and acceleration rows of the path of `steps` knots after the start, `n` joints,
+/// step `dt` (see the module docs), each at `1 −`[`LIMIT_MARGIN`] of its limit.
+fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> LimitRows {
+    let mut rows = LimitRows::default();
+    for (j, joint) in program.joints.iter().enumerate() {
+        let position = |t: usize| match t {
+            0 => Linear { q0: 1.0, ..Linear::default() },
+            _ => Linear { terms: vec![((t - 1) * n + j, 1.0)], ..Linear::default() },
+        };
+        let velocity = |t: usize| match t {
+            0 => Linear { v0: 1.0, ..Linear::default() },
+            t if t < steps => Linear::combine(&[(0.5 / dt, &position(t + 1)), (-0.5 / dt, &position(t - 1))]),
+            t => Linear::combine(&[(1.0 / dt, &position(t)), (-1.0 / dt, &position(t - 1))]),
+        };
+        for t in 0..steps {
+            let (p0, u0, p1, u1) = (position(t), velocity(t), position(t + 1), velocity(t + 1));
+            // The piece is linear in its end data: its coefficients are the Hermite piece of
+            // each unit datum, `spline::hermite` being the one definition of the cubic.
+            let piece = |f: &dyn Fn(f64, f64, f64, f64) -> f64| {
+                Linear::combine(&[
+                    (f(1.0, 0.0, 0.0, 0.0), &p0),
+                    (f(0.0, 1.0, 0.0, 0.0), &u0),
+                    (f(0.0, 0.0, 1.0, 0.0), &p1),
+                    (f(0.0, 0.0, 0.0, 1.0), &u1),
+                ])
+            };
+            let accel_at = |s: f64| piece(&|a, b, c, d| hermite(a, b, c, d, dt, s).2);
+            // The middle Bézier control point of q̇: 2 q̇(dt/2) − (u_t + u_{t+1})/2.
+            let middle = piece(&|a, b, c, d| 2.0 * hermite(a, b, c, d, dt, 0.5 * dt).1 - 0.5 * (b + d));
+            let bounded = [
+                (joint.max_velocity, &middle),
+                (joint.max_velocity, &u1),
+                (joint.max_acceleration, &accel_at(0.0)),
+                (joint.max_acceleration, &accel_at(dt)),
+            ];
+            for (limit, expr) in bounded {
+                if limit.is_finite() {
+                    for sign in [1.0, -1.0] {
+                        rows.push(expr, j, sign / ((1.0 - LIMIT_MARGIN) * limit));
+                    }
+                }
+            }
+        }
+    }
+    rows
 }
 
 struct Deps<'a> {
@@ -110,21 +245,22 @@ impl ShortPathProblem {
     ///
     /// # Errors
     /// A graph the evaluator cannot run.
-    pub fn new(program: &Program, seq: &Sequence, v0: usize, smoothness: f64) -> Result<Self, TooManyArgs> {
+    pub fn new(program: &Program, seq: &Sequence, v0: usize, smoothness: f64) -> Result<Self, TapeError> {
         let n = program.joints.len();
         let dt = program.options.step;
         let steps = program.options.short_path_steps();
-        let kin = Kinematics::new(program);
-        let attached: Vec<Option<usize>> = seq
-            .modes(v0)
-            .iter()
-            .map(|m| match m.mode {
-                Some(Mode::Attached { frame }) if m.since.is_some_and(|s| s <= v0) => Some(frame),
-                _ => None,
-            })
-            .collect();
         let candidates: Vec<usize> =
             (v0..v0 + seq.window_len(v0).clamp(1, PHASES_AHEAD)).map(|v| seq.phase(v)).collect();
+        // The frame an object is attached to from the current phase on.
+        let attached_to = |o: usize| match seq.mode(v0, o) {
+            ModeState { mode: Some(Mode::Attached { frame }), since } if since.is_some_and(|s| s <= v0) => Some(frame),
+            _ => None,
+        };
+        let graphs = candidates.iter().flat_map(|&p| &program.phases[p].running);
+        let scope = Scope::new(program, graphs.flat_map(|c| c.graph.frames()), |o, out| out.extend(attached_to(o)));
+        let kin = Kinematics::scoped(program, scope);
+        let attached: Vec<Option<usize>> =
+            kin.scope().objects().iter().map(|&o| attached_to(o).and_then(|f| kin.scope().frame(f))).collect();
         let uses_velocity =
             candidates.iter().flat_map(|&p| &program.phases[p].running).any(|c| c.graph.reads_velocity());
         let m = if uses_velocity { 2 * n } else { n };
@@ -175,6 +311,7 @@ impl ShortPathProblem {
                         factor: c.scale,
                         local_to_global: &map,
                         deps: &deps,
+                        scope: kin.scope(),
                         origin: RowOrigin::Constraint(ConstraintRef { phase: p, kind: Kind::Running, index: k }),
                     };
                     assembly.add_instance(&spec, &program.dofs, m, n)?;
@@ -184,11 +321,11 @@ impl ShortPathProblem {
         }
         assembly.finish();
         let dof_layout = program.dof_layout();
-        let frames = program.scene.frames.len();
+        let (frames, objects) = (kin.frames(), attached.len());
         let lower = (0..vars).map(|i| program.joints[i % n].lower).collect();
         let upper = (0..vars).map(|i| program.joints[i % n].upper).collect();
         Ok(Self {
-            shapes: Shapes::new(program),
+            shapes: Shapes::scoped(program, kin.scope()),
             n,
             steps,
             dt,
@@ -205,11 +342,12 @@ impl ShortPathProblem {
             dof_layout,
             no_dof_columns: vec![None; program.dofs.len()],
             qdot_column: uses_velocity.then_some(n),
-            sensed: vec![(Vector3::zeros(), Matrix3::identity()); program.objects.len()],
-            rel: vec![[0.0; 6]; program.objects.len()],
+            sensed: vec![(Vector3::zeros(), Matrix3::identity()); objects],
+            rel: vec![[0.0; 6]; objects],
             lower,
             upper,
             scratch: FrameTable::new(frames, 0),
+            limits: limit_rows(program, n, steps, dt),
             kin,
         })
     }
@@ -231,6 +369,7 @@ impl ShortPathProblem {
     pub fn set_inputs(&mut self, inputs: &ShortPathInputs<'_>) {
         let ShortPathInputs { q0, v0, a0, reference, dofs, q_measured, objects, active_phase } = *inputs;
         let (n, dt) = (self.n, self.dt);
+        self.assembly.inputs_changed();
         self.q0.copy_from_slice(q0);
         for j in 0..n {
             self.q_prev[j] = q0[j] - dt * v0[j] + 0.5 * dt * dt * a0[j];
@@ -247,9 +386,14 @@ impl ShortPathProblem {
                 self.assembly.linear[self.accel_rows + n + j].target = -q0[j];
             }
         }
+        let limits = &mut self.limits;
+        for (b, &(j, cq, cv)) in limits.constant.iter_mut().zip(&limits.start_state) {
+            *b = cq * q0[j] + cv * v0[j];
+        }
         self.dofs.copy_from_slice(dofs);
-        for (o, p) in objects.iter().enumerate() {
-            self.sensed[o] = pose_parts(p);
+        for (sensed, p) in self.sensed.iter_mut().zip(self.kin.scope().objects().iter().filter_map(|&o| objects.get(o)))
+        {
+            *sensed = pose_parts(p);
         }
         self.kin.update_robot(q_measured, &mut self.scratch);
         for o in 0..self.rel.len() {
@@ -289,11 +433,17 @@ impl ShortPathProblem {
 
 impl Problem for ShortPathProblem {
     fn dims(&self) -> Dims {
-        self.assembly.dims()
+        let dims = self.assembly.dims();
+        Dims { inequalities: dims.inequalities + self.limits.len(), ..dims }
     }
 
     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
-        self.assembly.structure()
+        let first = self.assembly.dims().rows();
+        let mut structure = self.assembly.structure();
+        for r in 0..self.limits.len() {
+            structure.extend(self.limits.row(r).iter().map(|&(k, _)| (first + r, k)));
+        }
+        structure
     }
 
     fn bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
@@ -302,7 +452,31 @@ impl Problem for ShortPathProblem {
     }
 
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
-        self.assembly.eval_linear(x, values, jacobian);
+        self.evaluate(x, values, Some(jacobian))
+    }
+
+    fn eval_values(&mut self, x: &[f64], values: &mut [f64], _: &mut [f64]) -> Result<Evaluated, EvalError> {
+        self.evaluate(x, values, None).map(|()| Evaluated::Values)
+    }
+}
+
+impl ShortPathProblem {
+    /// [`Problem::eval`], or only the values when `jacobian` is `None` (the frames' poses
+    /// without their Jacobians, unless a graph reads a velocity: its value needs them).
+    fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) -> Result<(), EvalError> {
+        self.assembly.eval_linear(x, values, jacobian.as_deref_mut());
+        // The limit rows are linear: constant Jacobian entries, a sparse product for the values.
+        let (values, limit_values) = values.split_at_mut(self.assembly.dims().rows());
+        let limits = &self.limits;
+        if let Some(jacobian) = jacobian.as_deref_mut() {
+            let first_entry = jacobian.len() - limits.terms.len();
+            for (entry, &(_, c)) in jacobian[first_entry..].iter_mut().zip(&limits.terms) {
+                *entry = c;
+            }
+        }
+        for (r, (value, &b)) in limit_values.iter_mut().zip(&limits.constant).enumerate() {
+            *value = limits.row(r).iter().fold(b - 1.0, |e, &(k, c)| e + c * x[k]);
+        }
         if self.assembly.instances.is_empty() {
             // No running constraints: the problem is the tracking and smoothness costs alone.
             return Ok(());
@@ -314,7 +488,11 @@ impl Problem for ShortPathProblem {
             for j in 0..n {
                 self.qdot[j] = (q[j] - prev[j]) / self.dt;
             }
-            self.kin.update_robot(q, &mut self.tables[t]);
+            if jacobian.is_some() || self.qdot_column.is_some() {
+                self.kin.update_robot(q, &mut self.tables[t]);
+            } else {
+                self.kin.update_robot_poses(q, &mut self.tables[t]);
+            }
             for o in 0..self.sensed.len() {
                 let (tr, r) = self.sensed[o];
                 let source = match self.attached[o] {
@@ -333,9 +511,9 @@ impl Problem for ShortPathProblem {
                 qdot_column: self.qdot_column,
                 shapes: &self.shapes,
             };
-            self.assembly.eval_context(t, &ctx, values, jacobian);
+            self.assembly.eval_context(t, &ctx, values, jacobian.as_deref_mut());
         }
-        if values.iter().chain(jacobian.iter()).all(|v| v.is_finite()) {
+        if values.iter().chain(jacobian.iter().flat_map(|j| j.iter())).all(|v| v.is_finite()) {
             Ok(())
         } else {
             Err(EvalError("a running constraint is not finite"))
