@@ -270,6 +270,21 @@ impl Checker<'_> {
 
     fn call(&mut self, c: &ast::Call, span: Span) -> TExpr {
         let name = c.func.name.as_str();
+        if crate::scenario::Random::of(name).is_some() {
+            self.diags.push(
+                Diagnostic::error(
+                    "random-not-allowed",
+                    format!("`{name}(..)` cannot be part of an expression"),
+                    c.span,
+                    "a random value",
+                )
+                .with_help(
+                    "a random value is a whole scenario argument (a trigger time, a delay, an action's number or \
+                     vector) or a component of a vector argument: (uniform(0.6, 0.8), 0.1, 0.03)",
+                ),
+            );
+            return TExpr::error(span);
+        }
         if !BUILTINS.contains(&name) {
             let is_macro = self.is_global(name) && matches!(self.lookup(name), Some(Binding::Macro(_)));
             let mut d = Diagnostic::error(

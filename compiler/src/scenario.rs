@@ -9,13 +9,24 @@
 //!   at 1.5 shove(panda, speed: 0.8, joint: 2)           // joint-velocity impulse (all joints without `joint`)
 //!   at 2.0 hold(panda, duration: 0.5)                    // the robot is held still
 //!   at 0.0 wander(green, sigma: 0.01, duration: 5)       // random walk [m/√s]
+//!   at 1.0 drift(green, velocity: (0, 0.05, 0), duration: 4)  // conveyor [m/s]
+//!   at uniform(1, 3) move(green, to: uniform((0.6, 0.1, 0.03), (0.8, 0.3, 0.03)))
+//!   when enter push.slide after normal(0.3, 0.1) shift(red, by: (0, 0, 0), yaw: uniform(-0.5, 0.5))
 //! }
 //! ```
+//!
+//! Every number or vector of a trigger or an action may be random, drawn once per run from
+//! the run's seed: `uniform(LO, HI)` (componentwise for vectors, `LO ≤ HI`) or
+//! `normal(MEAN, STD)` (`STD ≥ 0`). A random value is a whole argument or a component of a
+//! vector argument; it cannot be part of a larger expression, a rotation or a joint number
+//! (`random-not-allowed`). A fixed time, delay,
+//! duration or sigma, and a uniform's lower bound, must be in range; a `normal` draw below
+//! zero acts as 0 in the run.
 
 use secmpc_dsl::Diagnostic;
 use secmpc_dsl::ast::{self, Trigger as AstTrigger};
 use secmpc_dsl::diag::did_you_mean;
-use secmpc_runtime::program::{Action, Pose, Trigger};
+use secmpc_runtime::program::{Action, Components, Placement, Scalar, Trigger, Value, Vector};
 
 use crate::check::{Binding, Checker};
 use crate::index::Target;
@@ -31,7 +42,63 @@ pub const ACTIONS: &[(&str, &[&str], &[&str])] = &[
     ("shove", &["speed"], &["joint"]),
     ("hold", &["duration"], &[]),
     ("wander", &["sigma", "duration"], &[]),
+    ("drift", &["velocity", "duration"], &[]),
 ];
+
+/// The random values a scenario argument may be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Random {
+    /// `uniform(LO, HI)`
+    Uniform,
+    /// `normal(MEAN, STD)`
+    Normal,
+}
+
+impl Random {
+    /// The random value a function name calls, if any.
+    pub fn of(name: &str) -> Option<Random> {
+        match name {
+            "uniform" => Some(Random::Uniform),
+            "normal" => Some(Random::Normal),
+            _ => None,
+        }
+    }
+
+    /// The name as written.
+    pub fn name(self) -> &'static str {
+        match self {
+            Random::Uniform => "uniform",
+            Random::Normal => "normal",
+        }
+    }
+
+    /// The names of the two parameters.
+    fn params(self) -> [&'static str; 2] {
+        match self {
+            Random::Uniform => ["LO", "HI"],
+            Random::Normal => ["MEAN", "STD"],
+        }
+    }
+
+    /// The value with these parameters.
+    fn value<T>(self, a: T, b: T) -> Value<T> {
+        match self {
+            Random::Uniform => Value::Uniform { lo: a, hi: b },
+            Random::Normal => Value::Normal { mean: a, std: b },
+        }
+    }
+}
+
+/// What a scenario number must satisfy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Sign {
+    /// Any value.
+    Any,
+    /// ≥ 0 (times, delays).
+    NonNegative,
+    /// > 0 (durations, sigmas).
+    Positive,
+}
 
 impl Checker<'_> {
     /// Checks every scenario block (after the skeleton, so phases can be named).
@@ -64,12 +131,14 @@ impl Checker<'_> {
             let mut events = Vec::new();
             for ev in &s.events {
                 let trigger = match &ev.trigger {
-                    AstTrigger::At(t) => self.nonnegative(t, "a trigger time").map(|t| Trigger::Time { t }),
+                    AstTrigger::At(t) => {
+                        self.scalar(t, "a trigger time", Sign::NonNegative).map(|t| Trigger::Time { t })
+                    }
                     AstTrigger::Enter { phase, after } => {
                         let dotted = phase.dotted();
                         let delay = match after {
-                            Some(d) => self.nonnegative(d, "a delay"),
-                            None => Some(0.0),
+                            Some(d) => self.scalar(d, "a delay", Sign::NonNegative),
+                            None => Some(Value::Fixed(0.0)),
                         };
                         match self.out.phases.iter().position(|p| p.name == dotted) {
                             Some(p) => {
@@ -102,14 +171,133 @@ impl Checker<'_> {
         }
     }
 
-    fn nonnegative(&mut self, e: &ast::Expr, what: &str) -> Option<f64> {
-        let v = self.number(e, what, false)?;
-        if v < 0.0 {
+    /// A scenario scalar: a constant, or `uniform(LO, HI)` / `normal(MEAN, STD)` of constants.
+    /// A fixed value and a uniform's bounds must satisfy `sign`; a normal's draw below zero
+    /// acts as 0 at run time instead.
+    fn scalar(&mut self, e: &ast::Expr, what: &str, sign: Sign) -> Option<Scalar> {
+        let v = self.random_or_constant(e, Ty::SCALAR, what, |v| v[0])?;
+        let lowest = match v {
+            Value::Fixed(x) | Value::Uniform { lo: x, .. } => x,
+            Value::Normal { .. } => return Some(v),
+        };
+        let problem = match sign {
+            Sign::Any => None,
+            Sign::NonNegative => (lowest < 0.0).then_some("cannot be negative"),
+            Sign::Positive => (!(lowest > 0.0)).then_some("must be positive"),
+        };
+        if let Some(problem) = problem {
+            let lower = if v.is_random() { " (its lower bound)" } else { "" };
             self.diags.push(Diagnostic::error(
                 "invalid-value",
-                format!("{what} cannot be negative"),
+                format!("{what} {problem}, found {lowest}{lower}"),
                 e.span,
-                "negative",
+                "out of range",
+            ));
+            return None;
+        }
+        Some(v)
+    }
+
+    /// A scenario 3-vector: a constant, a random vector drawn componentwise
+    /// (`uniform((..), (..))`), or a tuple with random components (`(uniform(0.6, 0.8), 0.1,
+    /// 0.03)`).
+    fn vector(&mut self, e: &ast::Expr, what: &str) -> Option<Vector> {
+        let is_random = |x: &ast::Expr| matches!(&x.kind, ast::ExprKind::Call(c) if Random::of(&c.func.name).is_some());
+        match &e.kind {
+            ast::ExprKind::Tuple(items) if items.len() == 3 && items.iter().any(is_random) => {
+                self.random_components(e, items, what)
+            }
+            _ => self.random_or_constant(e, Ty::VEC3, what, |v| [v[0], v[1], v[2]]),
+        }
+    }
+
+    /// A vector of three scalars, some random, all of the random ones of one kind: a fixed
+    /// component `x` becomes `uniform(x, x)` or `normal(x, 0)`.
+    fn random_components(&mut self, e: &ast::Expr, items: &[ast::Expr], what: &str) -> Option<Vector> {
+        let mut parts = [Value::Fixed(0.0); 3];
+        let mut ok = true;
+        for (k, item) in items.iter().enumerate() {
+            match self.random_or_constant(item, Ty::SCALAR, &format!("component {} of {what}", k + 1), |v| v[0]) {
+                Some(v) => parts[k] = v,
+                None => ok = false,
+            }
+        }
+        if !ok {
+            return None;
+        }
+        let kind = |v: &Scalar| match v {
+            Value::Uniform { .. } => Some(Random::Uniform),
+            Value::Normal { .. } => Some(Random::Normal),
+            Value::Fixed(_) => None,
+        };
+        let kinds: Vec<Random> = parts.iter().filter_map(kind).collect();
+        let random = *kinds.first()?;
+        if kinds.iter().any(|&k| k != random) {
+            self.diags.push(
+                Diagnostic::error(
+                    "invalid-random",
+                    format!("the random components of {what} mix `uniform` and `normal`"),
+                    e.span,
+                    "mixed kinds",
+                )
+                .with_help("draw every random component of one vector the same way"),
+            );
+            return None;
+        }
+        let (a, b): (Vec<f64>, Vec<f64>) = parts
+            .iter()
+            .map(|p| match (*p, random) {
+                (Value::Uniform { lo, hi }, _) => (lo, hi),
+                (Value::Normal { mean, std }, _) => (mean, std),
+                (Value::Fixed(x), Random::Uniform) => (x, x),
+                (Value::Fixed(x), Random::Normal) => (x, 0.0),
+            })
+            .unzip();
+        Some(random.value([a[0], a[1], a[2]], [b[0], b[1], b[2]]))
+    }
+
+    /// A constant of type `ty`, or a call of a [`Random`] value whose two arguments are
+    /// constants of type `ty`, checked (`LO ≤ HI`, `STD ≥ 0`).
+    fn random_or_constant<T: Components>(
+        &mut self,
+        e: &ast::Expr,
+        ty: Ty,
+        what: &str,
+        of: impl Fn(&[f64]) -> T,
+    ) -> Option<Value<T>> {
+        let random = match &e.kind {
+            ast::ExprKind::Call(c) => Random::of(&c.func.name).map(|r| (c, r)),
+            _ => None,
+        };
+        let Some((c, random)) = random else {
+            return self.constant(e, ty, what).map(|v| Value::Fixed(of(&v)));
+        };
+        let (name, params) = (random.name(), random.params());
+        if c.args.len() != 2 || c.args.iter().any(|a| a.name.is_some()) {
+            self.diags.push(
+                Diagnostic::error(
+                    "invalid-random",
+                    format!("`{name}` takes two positional arguments, {} and {}", params[0], params[1]),
+                    c.span,
+                    format!("{} argument{}", c.args.len(), if c.args.len() == 1 { "" } else { "s" }),
+                )
+                .with_help(format!("e.g. `{name}(0.1, 0.5)`; for a vector argument, two vectors")),
+            );
+            return None;
+        }
+        let a = self.constant(&c.args[0].value, ty, &format!("{} of {what}", params[0]));
+        let b = self.constant(&c.args[1].value, ty, &format!("{} of {what}", params[1]));
+        let (a, b) = (of(&a?), of(&b?));
+        let v = random.value(a, b);
+        if let Some(why) = v.invalid() {
+            self.diags.push(Diagnostic::error(
+                "invalid-random",
+                format!("{what}: {why}"),
+                c.span,
+                match random {
+                    Random::Uniform => "empty range",
+                    Random::Normal => "negative deviation",
+                },
             ));
             return None;
         }
@@ -204,12 +392,12 @@ impl Checker<'_> {
             };
             return match name {
                 "hold" => get("duration")
-                    .and_then(|e| self.number(e, "a duration", true))
+                    .and_then(|e| self.scalar(e, "a duration", Sign::Positive))
                     .map(|duration| Action::Hold { duration }),
                 _ => {
-                    let speed = self.number(get("speed")?, "a speed", false)?;
+                    let speed = self.scalar(get("speed")?, "a speed", Sign::Any)?;
                     let joints = self.out.scene.robots[robot].joints.clone();
-                    let mut velocity = vec![0.0; self.out.scene.joints.len()];
+                    let mut velocity = vec![Value::Fixed(0.0); self.out.scene.joints.len()];
                     match get("joint") {
                         Some(e) => {
                             let k = self.number(e, "a joint number", true)?;
@@ -256,25 +444,30 @@ impl Checker<'_> {
         Some(match name {
             "remove" => Action::Remove { object },
             "shift" => {
-                let by = self.constant(get("by")?, Ty::VEC3, "a displacement")?;
+                let by = self.vector(get("by")?, "a displacement")?;
                 let yaw = match get("yaw") {
-                    Some(e) => self.number(e, "a yaw angle", false)?,
-                    None => 0.0,
+                    Some(e) => self.scalar(e, "a yaw angle", Sign::Any)?,
+                    None => Value::Fixed(0.0),
                 };
-                Action::Shift { object, by: [by[0], by[1], by[2]], yaw }
+                Action::Shift { object, by, yaw }
             }
             "wander" => Action::Wander {
                 object,
-                sigma: self.number(get("sigma")?, "a random-walk sigma", true)?,
-                duration: self.number(get("duration")?, "a duration", true)?,
+                sigma: self.scalar(get("sigma")?, "a random-walk sigma", Sign::Positive)?,
+                duration: self.scalar(get("duration")?, "a duration", Sign::Positive)?,
+            },
+            "drift" => Action::Drift {
+                object,
+                velocity: self.vector(get("velocity")?, "a velocity")?,
+                duration: self.scalar(get("duration")?, "a duration", Sign::Positive)?,
             },
             _ => {
-                let to = self.constant(get("to")?, Ty::VEC3, "a position")?;
+                let translation = self.vector(get("to")?, "a position")?;
                 let rotation = match get("rot") {
                     Some(e) => Checker::rotation_quat(&self.constant(e, Ty::Rot, "a rotation")?),
                     None => self.out.scene.objects[object].pose.rotation,
                 };
-                let pose = Pose { translation: [to[0], to[1], to[2]], rotation };
+                let pose = Placement { translation, rotation };
                 if name == "move" { Action::Move { object, pose } } else { Action::Restore { object, pose } }
             }
         })

@@ -99,6 +99,12 @@ which cannot have bounds.",
     "invalid-init" => "A DOF's initial value uses another DOF. Initial values are fixed before the solve: use \
 constants, `let`s of constants, and positions of frames.",
         "dof a: scalar\ndof b: scalar = a";
+    "invalid-random" => "A random scenario value that cannot be drawn: `uniform(LO, HI)` needs LO <= HI and \
+`normal(MEAN, STD)` needs STD >= 0 (componentwise for vectors), both take exactly two positional arguments, and \
+the arguments must be constants of the argument's type (numbers for a time or a speed, vec3s for a position or a \
+velocity). The random components of one vector, `(uniform(..), 0.1, normal(..))`, must all be uniform or all \
+normal. A time, delay or duration whose lower bound is negative is `invalid-value`.",
+        "scenario s {\n  at uniform(3, 1) shove(panda, speed: 0.5)\n}";
     "invalid-utf8" => "The file is not UTF-8 text. The diagnostic points at the first byte that is not; re-save the \
 file as UTF-8.",
         "let x = 1 <byte 0xff>";
@@ -146,6 +152,12 @@ the world.",
         "frame f on world at pos(bot.body)";
     "number-range" => "A number literal is too large for a 64-bit float (beyond ±1.8e308).",
         "let big = 1e999";
+    "random-not-allowed" => "`uniform(..)` and `normal(..)` draw one scenario argument as a whole: a trigger time \
+(`at uniform(1, 3)`), a delay (`after normal(0.3, 0.1)`), or an action's number or vector \
+(`to: uniform((0.6, 0.1, 0.03), (0.8, 0.3, 0.03))`), or a component of a vector argument \
+(`to: (uniform(0.6, 0.8), 0.1, 0.03)`). They cannot be part of a larger expression, a constraint, a rotation or \
+a joint number; for a random rotation about z, use `shift(.., yaw: uniform(..))`.",
+        "scenario s {\n  at 1 move(box, to: (0.1, 0, 0) + uniform((0.5, 0, 0), (0.7, 0, 0)))\n}";
     "recursive-macro" => "A macro calls itself, directly or through other macros (or calls are nested deeper than \
 32). Macros are expanded at compile time, so recursion would never end; use `repeat N { }`.",
         "macro loop(n = 1) {\n  loop()\n}";
@@ -170,7 +182,7 @@ that does not move with the robot, a tuple of more than three entries. The messa
 robots `at`, `home` and `limits`.",
         "frame f on world at (0, 0, 0) home (1)";
     "unknown-action" => "A scenario names an action that does not exist. The actions are move, shift, remove, \
-restore, shove, hold and wander.",
+restore, shove, hold, wander and drift.",
         "scenario s {\n  at 1 mvoe(red, to: (0, 0, 0))\n}";
     "unknown-argument" => "A call names a parameter that the macro, shape or action does not have. The help lists \
 the parameters.",
