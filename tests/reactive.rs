@@ -2,7 +2,7 @@
 //! that keep moving, an obstacle next to the path, a box turned under the gripper, a phase that
 //! can never be reached. Each case runs several seeds through the built-in plant.
 
-use secmpc::sim::sim::{RunConfig, Simulation, Summary};
+use secmpc::sim::sim::{FailureReason, RunConfig, Simulation, Summary};
 use secmpc_runtime::program::Program;
 
 fn example_with(file: &str, scenarios: &str) -> Program {
@@ -102,6 +102,10 @@ fn a_far_phase_out_of_reach_does_not_freeze_the_near_ones_and_the_controller_giv
     assert_eq!(reached.len(), 4, "phase indices reached at {reached:?}: {s:?}");
     assert!(reached[3] < 12.0, "the near phases took until {:.1} s", reached[3]);
     assert!(gave_up.is_some(), "the controller never gave up: {s:?}");
+    // The run stops early and names the phase and the constraint that kept it.
+    assert!(s.time_s < 20.0, "{s:?}");
+    let Some(FailureReason::Stuck { why }) = &s.reason else { panic!("{s:?}") };
+    assert!(why.contains("reach#4.reach") && why.contains("std/reach.seq:4"), "{why}");
 }
 
 #[test]

@@ -110,8 +110,10 @@ pub enum FailureReason {
     /// An object fell off its support (its centre more than [`FALL_DEPTH`] below where it
     /// started).
     ObjectFell { object: String },
-    /// The controller made no progress.
-    Stuck,
+    /// The controller gave up on a phase and held for [`GIVE_UP_STOP`]: it was stuck (no
+    /// feasible plan, or no progress) and backtracking did not help — a target out of reach.
+    /// `why` names the phase and the cause (with the infeasible constraint where known).
+    Stuck { why: String },
 }
 
 impl FailureReason {
@@ -121,7 +123,7 @@ impl FailureReason {
             FailureReason::TimeLimit => "time_limit",
             FailureReason::Infeasible { .. } => "infeasible",
             FailureReason::ObjectFell { .. } => "object_fell",
-            FailureReason::Stuck => "stuck",
+            FailureReason::Stuck { .. } => "stuck",
         }
     }
 }
@@ -134,7 +136,7 @@ impl std::fmt::Display for FailureReason {
                 write!(f, "infeasible at the time limit: {constraint} at {at}")
             }
             FailureReason::ObjectFell { object } => write!(f, "`{object}` fell off its support"),
-            FailureReason::Stuck => write!(f, "stuck: no progress"),
+            FailureReason::Stuck { why } => write!(f, "stuck: {why}"),
         }
     }
 }
@@ -150,12 +152,17 @@ impl serde::Serialize for FailureReason {
                 m.serialize_entry("at", at)?;
             }
             FailureReason::ObjectFell { object } => m.serialize_entry("object", object)?,
-            FailureReason::TimeLimit | FailureReason::Stuck => {}
+            FailureReason::Stuck { why } => m.serialize_entry("why", why)?,
+            FailureReason::TimeLimit => {}
         }
         m.serialize_entry("message", &self.to_string())?;
         m.end()
     }
 }
+
+/// How long the controller holds a phase it gave up on before the run stops [s] (a plan given
+/// up for being infeasible resumes if the world changes within it).
+pub const GIVE_UP_STOP: f64 = 2.0;
 
 /// How far below its initial height a dynamic object's centre must be to have fallen off its
 /// support [m].
@@ -286,6 +293,8 @@ pub struct Simulation {
     /// The waypoint problem's most violated constraint in the last cycle, if it was
     /// infeasible there (name and text, source location).
     infeasible: Option<(String, String)>,
+    /// Since when the controller has given up on the current phase [s].
+    gave_up_since: Option<f64>,
     summary: Summary,
     /// The controller's cycle times so far [µs].
     cycle_us: Vec<f64>,
@@ -334,6 +343,7 @@ impl Simulation {
             fired: vec![false; perturbations.len()],
             entered: vec![false; program.phases.len()],
             infeasible: None,
+            gave_up_since: None,
             perturbations,
             summary: Summary { perturbation_values, ..Summary::default() },
             cycle_us: Vec::new(),
@@ -426,15 +436,25 @@ impl Simulation {
         summary.success = success;
         summary.phase.clone_from(&self.program.phases[cmd.phase].name);
         let fell = fallen(&self.program, &self.plant);
-        if success || fell.is_some() || self.cycles >= self.max_cycles {
+        self.gave_up_since = cmd.gave_up.and(self.gave_up_since.or(Some(t)));
+        let stuck = cmd.gave_up.filter(|_| self.gave_up_since.is_some_and(|s| t - s >= GIVE_UP_STOP));
+        if success || fell.is_some() || stuck.is_some() || self.cycles >= self.max_cycles {
             self.finished = true;
             if !success && self.program.repeat_from.is_none() {
                 summary.final_violation = final_violation(&self.program, &mut self.checks, &self.plant, &cmd.dofs)?;
             }
-            summary.reason = (!success).then(|| match (fell, self.infeasible.take()) {
-                (Some(o), _) => FailureReason::ObjectFell { object: self.program.objects[o].name.clone() },
-                (None, Some((constraint, at))) => FailureReason::Infeasible { constraint, at },
-                (None, None) => FailureReason::TimeLimit,
+            let phase = &self.program.phases[cmd.phase].name;
+            summary.reason = (!success).then(|| match (fell, stuck, self.infeasible.take()) {
+                (Some(o), ..) => FailureReason::ObjectFell { object: self.program.objects[o].name.clone() },
+                (None, Some(cause), infeasible) => {
+                    let mut why = format!("gave up on {phase}: {}", cause.describe(&self.program, cmd.phase));
+                    if let Some((constraint, at)) = infeasible {
+                        why.push_str(&format!(" ({constraint} at {at})"));
+                    }
+                    FailureReason::Stuck { why }
+                }
+                (None, None, Some((constraint, at))) => FailureReason::Infeasible { constraint, at },
+                (None, None, None) => FailureReason::TimeLimit,
             });
         }
         Ok(Some(CycleRecord { program: &self.program, plant: &self.plant, command: cmd, summary: &self.summary }))
