@@ -11,10 +11,12 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use secmpc::runtime::distance::Shapes;
 use secmpc::runtime::eval::{Evaluator, Kind, State};
-use secmpc::runtime::feature::{EvalContext, Tape};
 use secmpc::runtime::geom::log_so3;
 use secmpc::runtime::kin::{FrameTable, Kinematics, Scope};
-use secmpc::runtime::program::{FeatureGraph, Node, Op, Program};
+use secmpc::runtime::program::{Op, Program};
+
+#[path = "support/leaf.rs"]
+mod leaf;
 
 fn panda_program(extra: &str) -> Program {
     let src = format!("robot panda = urdf(\"std/robots/panda.urdf\")\n{extra}\n");
@@ -142,33 +144,6 @@ fn check_frame_jacobians(p: &Program, seed: u64, samples: usize) {
     }
 }
 
-/// Evaluates a one-leaf graph with local columns [q | q̇].
-fn eval_leaf(p: &Program, op: Op, q: &[f64], qdot: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let kin = Kinematics::new(p);
-    let shapes = Shapes::new(p);
-    let n = p.joints.len();
-    let mut table = FrameTable::new(p.scene.frames.len(), 2 * n);
-    kin.update_robot(q, &mut table);
-    for (o, obj) in p.objects.iter().enumerate() {
-        kin.set_object_pose(o, &obj.initial_pose, &mut table);
-    }
-    let graph = FeatureGraph { nodes: vec![Node { op, args: vec![] }], output: 0 };
-    let tape = Tape::new(&graph, &p.dofs, kin.scope()).expect("tape");
-    let ctx = EvalContext {
-        kin: &kin,
-        frames: &table,
-        dofs: &[],
-        dof_offsets: &[],
-        dof_columns: &[],
-        qdot,
-        qdot_column: Some(n),
-        shapes: &shapes,
-    };
-    let mut w = tape.work(2 * n, n);
-    tape.eval(&ctx, &mut w);
-    (tape.value(&w).to_vec(), tape.jacobian(&w).to_vec())
-}
-
 #[test]
 fn velocity_jacobians_match_finite_differences() {
     let p = panda_program("");
@@ -177,6 +152,7 @@ fn velocity_jacobians_match_finite_differences() {
 
 /// A frame velocity and its Jacobian in [q | q̇] against central differences.
 fn check_velocity_jacobians(p: &Program, frames: &[&str], seed: u64, samples: usize) {
+    let shapes = Shapes::new(p);
     let n = p.joints.len();
     let h = 1e-6;
     let mut rng = StdRng::seed_from_u64(seed);
@@ -185,13 +161,13 @@ fn check_velocity_jacobians(p: &Program, frames: &[&str], seed: u64, samples: us
         for _ in 0..samples {
             let q = random_q(p, &mut rng);
             let qdot: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..2.0)).collect();
-            let (v, jac) = eval_leaf(p, Op::FrameVel { frame: f }, &q, &qdot);
+            let (v, jac) = leaf::eval_leaf(p, &shapes, Op::FrameVel { frame: f }, &q, &qdot);
             // The velocity itself is the position's directional derivative.
             let step: Vec<f64> = q.iter().zip(&qdot).map(|(a, b)| a + h * b).collect();
             let back: Vec<f64> = q.iter().zip(&qdot).map(|(a, b)| a - h * b).collect();
             let (pp, pm) = (
-                eval_leaf(p, Op::FramePos { frame: f }, &step, &qdot).0,
-                eval_leaf(p, Op::FramePos { frame: f }, &back, &qdot).0,
+                leaf::eval_leaf(p, &shapes, Op::FramePos { frame: f }, &step, &qdot).0,
+                leaf::eval_leaf(p, &shapes, Op::FramePos { frame: f }, &back, &qdot).0,
             );
             for k in 0..3 {
                 let fd = (pp[k] - pm[k]) / (2.0 * h);
@@ -207,8 +183,8 @@ fn check_velocity_jacobians(p: &Program, frames: &[&str], seed: u64, samples: us
                     dm[c - n] -= h;
                 }
                 let (vp, vm) = (
-                    eval_leaf(p, Op::FrameVel { frame: f }, &qp, &dp).0,
-                    eval_leaf(p, Op::FrameVel { frame: f }, &qm, &dm).0,
+                    leaf::eval_leaf(p, &shapes, Op::FrameVel { frame: f }, &qp, &dp).0,
+                    leaf::eval_leaf(p, &shapes, Op::FrameVel { frame: f }, &qm, &dm).0,
                 );
                 for k in 0..3 {
                     let (j, fd) = (jac[k * 2 * n + c], (vp[k] - vm[k]) / (2.0 * h));
@@ -237,6 +213,7 @@ fn distance_jacobians_match_finite_differences() {
             shapes[a], shapes[b]
         );
         let p = panda_program(&extra);
+        let geometry = Shapes::new(&p);
         let (tool, obst) = (frame(&p, "tool"), frame(&p, "obst"));
         let n = p.joints.len();
         let op = Op::Distance { a: tool, b: obst };
@@ -246,7 +223,7 @@ fn distance_jacobians_match_finite_differences() {
             // Configurations around one that brings the tool near the obstacle.
             let base = [0.0, 0.2, 0.0, -1.9, 0.0, 2.0, 0.785];
             let q: Vec<f64> = base.iter().map(|v| v + rng.random_range(-0.5..0.5)).collect();
-            let (d, jac) = eval_leaf(&p, op.clone(), &q, &[0.0; 7]);
+            let (d, jac) = leaf::eval_leaf(&p, &geometry, op.clone(), &q, &[0.0; 7]);
             if d[0] > 0.3 {
                 continue;
             }
@@ -259,8 +236,10 @@ fn distance_jacobians_match_finite_differences() {
                 let (mut qp, mut qm) = (q.clone(), q.clone());
                 qp[c] += h;
                 qm[c] -= h;
-                let (dp, dm) =
-                    (eval_leaf(&p, op.clone(), &qp, &[0.0; 7]).0[0], eval_leaf(&p, op.clone(), &qm, &[0.0; 7]).0[0]);
+                let (dp, dm) = (
+                    leaf::eval_leaf(&p, &geometry, op.clone(), &qp, &[0.0; 7]).0[0],
+                    leaf::eval_leaf(&p, &geometry, op.clone(), &qm, &[0.0; 7]).0[0],
+                );
                 let (fwd, bwd) = ((dp - d[0]) / h, (d[0] - dm) / h);
                 if (fwd - bwd).abs() > 1e-3 {
                     kink = true;

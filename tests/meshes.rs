@@ -18,12 +18,14 @@ use nalgebra::Vector3;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use secmpc::runtime::distance::Shapes;
-use secmpc::runtime::feature::{EvalContext, Tape};
 use secmpc::runtime::geom::pose_parts;
-use secmpc::runtime::kin::{FrameTable, Kinematics};
-use secmpc::runtime::program::{FeatureGraph, Geometry, Node, Op, Program};
+use secmpc::runtime::kin::FrameTable;
+use secmpc::runtime::program::{Geometry, Op, Program};
 use secmpc::sim::sim::{RunConfig, run};
 use serde_json::{Value, json};
+
+#[path = "support/leaf.rs"]
+mod leaf;
 
 const INSTALL: &str = "pip install pin example-robot-data";
 
@@ -249,39 +251,13 @@ fn frame(p: &Program, name: &str) -> usize {
     p.scene.frames.iter().position(|f| f.name == name).unwrap_or_else(|| panic!("no frame {name}"))
 }
 
-/// Frame poses at `q` (objects at their declared poses).
-fn table_at(p: &Program, q: &[f64]) -> (Kinematics, FrameTable) {
-    let kin = Kinematics::new(p);
-    let mut table = FrameTable::new(p.scene.frames.len(), p.joints.len());
-    kin.update_robot(q, &mut table);
-    for (o, obj) in p.objects.iter().enumerate() {
-        kin.set_object_pose(o, &obj.initial_pose, &mut table);
-    }
-    (kin, table)
-}
-
-/// The value and Jacobian of one leaf at `q`.
-fn eval_leaf(p: &Program, shapes: &Shapes, op: Op, q: &[f64]) -> (f64, Vec<f64>) {
-    let (kin, table) = table_at(p, q);
-    let n = p.joints.len();
-    let graph = FeatureGraph { nodes: vec![Node { op, args: vec![] }], output: 0 };
-    let tape = Tape::new(&graph, &p.dofs, kin.scope()).expect("tape");
-    let ctx = EvalContext {
-        kin: &kin,
-        frames: &table,
-        dofs: &[],
-        dof_offsets: &[],
-        dof_columns: &[],
-        qdot: &[],
-        qdot_column: None,
-        shapes,
-    };
-    let mut w = tape.work(n, n);
-    tape.eval(&ctx, &mut w);
-    (tape.value(&w)[0], tape.jacobian(&w).to_vec())
-}
-
 /// Frame `f`'s hull vertices in world coordinates.
+/// A scalar leaf's value and Jacobian at `q` (columns `[q]`).
+fn scalar_leaf(p: &Program, shapes: &Shapes, op: Op, q: &[f64]) -> (f64, Vec<f64>) {
+    let (value, jacobian) = leaf::eval_leaf(p, shapes, op, q, &[]);
+    (value[0], jacobian)
+}
+
 fn world_hull(p: &Program, table: &FrameTable, f: usize) -> Vec<[f64; 3]> {
     let s = &p.scene.frames[f].shapes[0];
     let Geometry::Convex { vertices } = &s.geometry else { panic!("{} is no mesh link", p.scene.frames[f].name) };
@@ -312,7 +288,7 @@ fn mesh_distances_agree_with_coal_on_the_ur5() {
     let (mut pairs, mut ours) = (Vec::new(), Vec::new());
     for _ in 0..40 {
         let q = random_q(&p, &mut rng);
-        let (_, table) = table_at(&p, &q);
+        let (_, table) = leaf::table_at(&p, &q, p.joints.len());
         for (i, &a) in frames.iter().enumerate() {
             for &b in frames.get(i + 2..).unwrap_or_default() {
                 pairs.push(json!({ "a": world_hull(&p, &table, a), "b": world_hull(&p, &table, b) }));
@@ -371,7 +347,7 @@ fn mesh_distance_jacobians_match_finite_differences() {
     for op in ops {
         for _ in 0..150 {
             let q = random_q(&p, &mut rng);
-            let (d, jac) = eval_leaf(&p, &shapes, op.clone(), &q);
+            let (d, jac) = scalar_leaf(&p, &shapes, op.clone(), &q);
             if !(d > 1e-3) {
                 continue;
             }
@@ -381,7 +357,8 @@ fn mesh_distance_jacobians_match_finite_differences() {
                 let (mut qp, mut qm) = (q.clone(), q.clone());
                 qp[c] += h;
                 qm[c] -= h;
-                let (dp, dm) = (eval_leaf(&p, &shapes, op.clone(), &qp).0, eval_leaf(&p, &shapes, op.clone(), &qm).0);
+                let (dp, dm) =
+                    (scalar_leaf(&p, &shapes, op.clone(), &qp).0, scalar_leaf(&p, &shapes, op.clone(), &qm).0);
                 let (fwd, bwd) = ((dp - d) / h, (d - dm) / h);
                 if (fwd - bwd).abs() > 1e-3 * fwd.abs().max(1.0) {
                     kink = true;
@@ -401,10 +378,10 @@ fn mesh_distance_jacobians_match_finite_differences() {
     assert!(total > 300 && skipped * 10 < total, "{skipped} of {total} skipped");
     // Beyond reach: exactly reach, no gradient; and the broad phase agrees with the distance.
     let q = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
-    let (d, _) = eval_leaf(&p, &shapes, Op::Distance { a: wrist, b: table }, &q);
-    let (c, jac) = eval_leaf(&p, &shapes, Op::Clearance { a: wrist, b: table, reach: 0.5 * d }, &q);
+    let (d, _) = scalar_leaf(&p, &shapes, Op::Distance { a: wrist, b: table }, &q);
+    let (c, jac) = scalar_leaf(&p, &shapes, Op::Clearance { a: wrist, b: table, reach: 0.5 * d }, &q);
     assert!(c == 0.5 * d && jac.iter().all(|v| *v == 0.0), "{c} {jac:?}");
-    let (c, _) = eval_leaf(&p, &shapes, Op::Clearance { a: wrist, b: table, reach: 2.0 * d }, &q);
+    let (c, _) = scalar_leaf(&p, &shapes, Op::Clearance { a: wrist, b: table, reach: 2.0 * d }, &q);
     assert!((c - d).abs() < 1e-12, "{c} vs {d}");
 }
 

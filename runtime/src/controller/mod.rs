@@ -254,8 +254,6 @@ pub struct Controller {
     attempts: usize,
     /// The current phase's first waypoint when the attempt was first timed.
     entry_waypoint: Vec<f64>,
-    /// Whether this cycle's waypoint solve gave a plan (see [`Controller::solve_waypoints`]).
-    accepted: bool,
     /// Waypoints per program phase from the last accepted solve (warm starts).
     phase_q: Vec<Vec<f64>>,
     /// Where the motion cost of the waypoint problem starts (see the module docs).
@@ -392,7 +390,6 @@ impl Controller {
             stuck_at: None,
             attempts: 0,
             entry_waypoint: Vec::with_capacity(n),
-            accepted: false,
             phase_q: vec![Vec::new(); program.phases.len()],
             anchor: vec![0.0; n],
             x_ref: vec![0.0; n],
@@ -466,9 +463,9 @@ impl Controller {
         if self.done {
             self.hold_final(t);
         } else {
-            self.accepted = self.solve_waypoints(obs, until(0.5));
+            let accepted = self.solve_waypoints(obs, until(0.5));
             let state = &mut self.phase_state;
-            if self.accepted {
+            if accepted {
                 state.infeasible_since = None;
             } else if state.infeasible_since.is_none() {
                 state.infeasible_since = Some(t);
@@ -478,7 +475,7 @@ impl Controller {
             let hold_after = self.settings.phase_rules.hold_after;
             if state.given_up.is_some() || state.infeasible_since.is_some_and(|s| t - s >= hold_after) {
                 self.hold_here(t);
-            } else if self.accepted {
+            } else if accepted {
                 self.solve_timing(t, delta, until(0.65));
             }
         }
@@ -620,8 +617,7 @@ impl Controller {
     /// measured, [`phases::decide`] picks a transition and [`Controller::apply`] carries it out,
     /// until the phase stays (a cycle can progress and then backtrack, or backtrack twice).
     fn manage_phases(&mut self, obs: &Observation<'_>, delta: f64) {
-        let remaining = if !self.done && delta > 0.0 { self.timing.shift_time(delta) } else { None };
-        let mut remaining = remaining;
+        let mut remaining = if !self.done && delta > 0.0 { self.timing.shift_time(delta) } else { None };
         // Each pass either stays, or moves κ; a bounded number of passes (a backtrack chain
         // ends at the first phase, a progress happens at most once per cycle).
         for pass in 0..=self.seq.len().max(1) + 2 {
