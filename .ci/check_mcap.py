@@ -29,9 +29,15 @@ def main(path: str) -> None:
         names = [a.name for a in reader.iter_attachments()]
         assert "program.json" in names, names
         phases = set()
+        outcomes = []
         for _, channel, message in reader.iter_messages(topics=["/secmpc/cycle"]):
-            phases.add(json.loads(message.data)["phase_name"])
+            cycle = json.loads(message.data)
+            phases.add(cycle["phase_name"])
+            if cycle["outcome"] is not None:
+                outcomes.append(cycle["outcome"])
         assert len(phases) >= 2, phases
+        # The last cycle, and only it, carries the run's outcome.
+        assert outcomes == [{"success": True, "reason": None}], outcomes
     print(f"{path}: {sum(counts.values())} messages on {len(channels)} channels, phases {sorted(phases)}")
 
 

@@ -1,7 +1,9 @@
 //! The SECMPC controller against a perfect-tracking plant: completion, temporal consistency,
 //! backtracking, re-targeting, re-planning, DOFs, bad observations and time budgets.
 
-use secmpc::runtime::controller::{Command, Controller, CycleError, Observation, Settings, Warning};
+use secmpc::runtime::controller::{
+    Command, Controller, CycleError, Observation, PredictionSettings, Settings, Warning,
+};
 use secmpc::runtime::kin::{FrameTable, Kinematics};
 use secmpc::runtime::program::{EventKind, Pose, Program};
 use secmpc::sim::tracking::PerfectTracking;
@@ -405,13 +407,39 @@ fn the_done_state_holds_the_final_waypoint() {
     assert!((end.x).abs() < 0.01 && (end.y - 1.0).abs() < 0.01, "drifted to {end}");
 }
 
+/// A point robot reaching a goal on its axis.
+const RECEDING: &str = "robot bot = point(1) home (0)\nobject goal shape sphere(0.02) at (1, 0, 0)\nskeleton {\n  phase reach {\n    waypoint pos(bot.body).x == pos(goal).x\n  }\n}\n";
+
+#[test]
+fn a_receding_target_is_predicted_and_caught_without_a_stall() {
+    // The same goal receding at 15 cm/s, its motion predicted from the sensed history: the
+    // timing aims where it will be, the time to it shrinks, and the robot meets it.
+    let mut sim = Sim::new(compile_text("run.seq", RECEDING), 0.03);
+    let goal = sim.object("goal");
+    let mut stalled = false;
+    while sim.time < 20.0 {
+        sim.pose(goal).translation[0] += 0.15 * 0.03;
+        let c = sim.step();
+        stalled |= c.warnings.iter().any(|w| matches!(w, Warning::Stalled { .. }));
+        if c.done {
+            break;
+        }
+    }
+    assert!(sim.time < 6.0 && !stalled, "done at {:.2} s, stalled: {stalled}", sim.time);
+    let end = frame_position(&sim.program, &sim.q, "bot.body").x;
+    assert!((end - sim.pose(goal).translation[0]).abs() < 0.03, "at {end}");
+}
+
 #[test]
 fn a_receding_waypoint_is_detected_as_a_stall_and_the_timing_commits() {
     // The target recedes at 15 cm/s, faster than the timing-optimal approach closes in: the
     // time to the waypoint grows cycle after cycle. Once the stall is detected the timing is
-    // frozen: τ₁ then shrinks by exactly the elapsed time until the waypoint is due.
-    let text = "robot bot = point(1) home (0)\nobject goal shape sphere(0.02) at (1, 0, 0)\nskeleton {\n  phase reach {\n    waypoint pos(bot.body).x == pos(goal).x\n  }\n}\n";
-    let mut sim = Sim::new(compile_text("run.seq", text), 0.03);
+    // frozen: τ₁ then shrinks by exactly the elapsed time until the waypoint is due. (With the
+    // target's motion not predicted: the stall detector is the fallback for a waypoint that
+    // runs away in a way its sensed history does not tell.)
+    let settings =
+        Settings { prediction: PredictionSettings { window: 0.0, ..Default::default() }, ..Settings::default() };
+    let mut sim = Sim::with_settings(compile_text("run.seq", RECEDING), 0.03, settings);
     let goal = sim.object("goal");
     let mut after_stall: Vec<Command> = Vec::new();
     while sim.time < 20.0 && after_stall.len() < 6 {

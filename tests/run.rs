@@ -159,12 +159,16 @@ fn the_log_is_valid_mcap_with_the_expected_channels() {
     assert_eq!(topics.get("/secmpc/joints").map(String::as_str), Some("secmpc.Joints"));
     let mut cycles = 0;
     let mut events = Vec::new();
+    let mut outcomes = Vec::new();
     for m in mcap::MessageStream::new(&bytes).expect("stream") {
         let m = m.expect("message");
         let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON message");
         if m.channel.topic == "/secmpc/cycle" {
             cycles += 1;
             events.extend(v["events"].as_array().into_iter().flatten().filter_map(|e| e.as_str().map(str::to_string)));
+            if !v["outcome"].is_null() {
+                outcomes.push((cycles, v["outcome"].clone()));
+            }
         }
         if m.channel.topic == "/tf" {
             assert!(v["transforms"].as_array().is_some_and(|t| t.iter().any(|x| x["child_frame_id"] == "red")));
@@ -172,6 +176,8 @@ fn the_log_is_valid_mcap_with_the_expected_channels() {
     }
     assert!(cycles > 100, "{cycles} cycle messages");
     assert_eq!(events, ["close", "open"]);
+    // The last cycle, and only it, carries the run's outcome.
+    assert_eq!(outcomes, [(cycles, serde_json::json!({ "success": true, "reason": null }))]);
     // The sources and the program are attached.
     let attachments: Vec<String> = summary.attachment_indexes.iter().map(|a| a.name.clone()).collect();
     assert!(
@@ -179,6 +185,33 @@ fn the_log_is_valid_mcap_with_the_expected_channels() {
         "{attachments:?}"
     );
     assert!(Path::new(&path).metadata().is_ok_and(|m| m.len() > 10_000));
+}
+
+#[test]
+fn an_object_that_falls_off_the_table_is_the_outcome_in_the_log() {
+    let dir = std::env::temp_dir().join(format!("secmpc-fell-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let (file, log) = (dir.join("fall.seq"), dir.join("fall.mcap"));
+    let text = std::fs::read_to_string("examples/pick_place.seq").expect("example");
+    std::fs::write(&file, format!("{text}\nscenario off {{ at 0.3 move(red, to: (1.3, 0, 0.03)) }}\n")).expect("write");
+    let o = Command::new(env!("CARGO_BIN_EXE_secmpc"))
+        .args(["run", "--quiet", "--scenario", "off", "--log"])
+        .arg(&log)
+        .arg(&file)
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&log).expect("log written");
+    let last = mcap::MessageStream::new(&bytes)
+        .expect("stream")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.topic == "/secmpc/cycle")
+        .last()
+        .expect("cycles");
+    let v: serde_json::Value = serde_json::from_slice(&last.data).expect("JSON message");
+    assert_eq!(v["outcome"]["success"], false, "{v}");
+    assert_eq!(v["outcome"]["reason"]["kind"], "object_fell", "{v}");
+    assert_eq!(v["outcome"]["reason"]["object"], "red", "{v}");
 }
 
 /// An example with one piece of its text replaced (the edit must apply).

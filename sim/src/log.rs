@@ -8,7 +8,7 @@
 //! | `/tf` | `foxglove.FrameTransforms` | every frame's pose in `world` (true state) |
 //! | `/scene` | `foxglove.SceneUpdate` | the collision shapes, attached to their frames |
 //! | `/plan` | `foxglove.SceneUpdate` | the tool frame at the waypoints, along the timing spline and along the short path |
-//! | `/secmpc/cycle` | `secmpc.Cycle` | phase, durations, DOFs, events, warnings, solver statistics |
+//! | `/secmpc/cycle` | `secmpc.Cycle` | phase, durations, DOFs, events, warnings, solver statistics; in the last cycle the run's outcome (success, or the reason: an object that fell, the phase given up on, the time limit) |
 //! | `/secmpc/joints` | `secmpc.Joints` | measured and commanded joints |
 //!
 //! The file's metadata record `secmpc` holds the root file, the source hash and the format
@@ -219,6 +219,7 @@ impl McapLogger {
                 "waypoints": solve(cmd.stats.waypoints),
                 "timing": solve(cmd.stats.timing),
                 "short_path": solve(cmd.stats.short_path),
+                "outcome": r.finished.then(|| json!({ "success": r.summary.success, "reason": r.summary.reason })),
             }),
         )?;
         let names: Vec<&str> = program.joints.iter().map(|j| j.name.as_str()).collect();

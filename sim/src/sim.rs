@@ -256,6 +256,9 @@ pub struct CycleRecord<'a> {
     pub command: &'a Command,
     /// Totals so far.
     pub summary: &'a Summary,
+    /// Whether the run ended with this cycle (the summary then has its outcome and, for a
+    /// failed run, its reason).
+    pub finished: bool,
 }
 
 /// A run of a program against the plant, one control cycle per [`Simulation::step`].
@@ -457,7 +460,13 @@ impl Simulation {
                 (None, None, None) => FailureReason::TimeLimit,
             });
         }
-        Ok(Some(CycleRecord { program: &self.program, plant: &self.plant, command: cmd, summary: &self.summary }))
+        Ok(Some(CycleRecord {
+            program: &self.program,
+            plant: &self.plant,
+            command: cmd,
+            summary: &self.summary,
+            finished: self.finished,
+        }))
     }
 
     /// Whether the run has ended.

@@ -44,13 +44,16 @@
 
 mod command;
 mod phases;
+mod prediction;
 
 use std::time::{Duration, Instant};
 
 pub use command::{Command, CycleStats, EmittedEvent, Reference, ShortPath, SubProblem, Warning};
 pub use phases::{PhaseRules, StuckCause};
+pub use prediction::PredictionSettings;
 
 use phases::{PhaseState, Transition};
+use prediction::ObjectMotion;
 
 use crate::eval::{ConstraintRef, Evaluator, Kind, State, Violation, initial_dofs};
 use crate::nlp::{self, NlpError, Solver, Status};
@@ -97,6 +100,9 @@ pub struct Settings {
     pub first_cycle_iterations: usize,
     /// When a phase is stuck, and how often it is retried before the controller holds.
     pub phase_rules: PhaseRules,
+    /// How free objects that move (a target on a conveyor) are predicted to where they will
+    /// be when the current waypoint is reached.
+    pub prediction: PredictionSettings,
 }
 
 impl Default for Settings {
@@ -137,6 +143,7 @@ impl Default for Settings {
             max_warnings: 32,
             first_cycle_iterations: 500,
             phase_rules: PhaseRules::default(),
+            prediction: PredictionSettings::default(),
         }
     }
 }
@@ -243,6 +250,12 @@ pub struct Controller {
     dofs: Vec<f64>,
     objects: Vec<Pose>,
     seen: Vec<bool>,
+    /// Velocity estimates of the objects, and the poses the waypoint problem plans with: the
+    /// free objects where they will be at the current waypoint's planned arrival.
+    motion: ObjectMotion,
+    predicted: Vec<Pose>,
+    /// The last waypoint solve aimed ahead of a moving target (see [`PhaseState::timed`]).
+    intercept: bool,
     /// The reference spline and the absolute time of its t = 0.
     reference_start: f64,
     hold: CubicSpline,
@@ -291,6 +304,9 @@ impl Controller {
         }
         if !(settings.feasibility_tol > 0.0) || !(settings.stall_factor >= 0.0) || settings.max_warnings == 0 {
             return Err(SetupError::Setting("feasibility_tol > 0, stall_factor ≥ 0, max_warnings ≥ 1"));
+        }
+        if !settings.prediction.is_valid() {
+            return Err(SetupError::Setting("prediction: window, significance and max_horizon ≥ 0 and finite"));
         }
         if !settings.phase_rules.is_valid() {
             return Err(SetupError::Setting(
@@ -383,6 +399,9 @@ impl Controller {
             dofs: vec![0.0; dof_len],
             objects: program.objects.iter().map(|o| o.initial_pose).collect(),
             seen: vec![false; program.objects.len()],
+            motion: ObjectMotion::new(program.objects.len(), settings.prediction),
+            predicted: program.objects.iter().map(|o| o.initial_pose).collect(),
+            intercept: false,
             reference_start: 0.0,
             hold: CubicSpline::with_capacity(n, 1),
             use_hold: false,
@@ -449,7 +468,7 @@ impl Controller {
         self.cmd.retargets = 0;
         self.cmd.holding = false;
         self.cmd.stats = CycleStats::default();
-        self.update_objects(obs);
+        self.update_objects(obs, delta);
         if !self.started {
             self.first_cycle(obs);
         }
@@ -542,13 +561,18 @@ impl Controller {
         }
     }
 
-    fn update_objects(&mut self, obs: &Observation<'_>) {
+    /// Takes in the sensed objects (an object not seen keeps its last pose) and their motion
+    /// over the `delta` seconds since the last cycle.
+    fn update_objects(&mut self, obs: &Observation<'_>, delta: f64) {
         self.last_objects.copy_from_slice(&self.objects);
         for (o, pose) in obs.objects.iter().enumerate() {
             match pose {
                 Some(p) => {
                     let n = p.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
                     self.objects[o] = Pose { translation: p.translation, rotation: p.rotation.map(|v| v / n) };
+                    if self.seen[o] {
+                        self.motion.observe(o, &self.last_objects[o], &self.objects[o], delta);
+                    }
                     self.seen[o] = true;
                 }
                 None => self.warn(Warning::ObjectNotSeen { object: o }),
@@ -567,6 +591,7 @@ impl Controller {
             q.extend_from_slice(obs.q);
         }
         self.anchor.copy_from_slice(obs.q);
+        self.motion.reset();
         self.kappa = 0;
         self.done = false;
         self.phase_state = PhaseState::new(obs.time);
@@ -811,6 +836,7 @@ impl Controller {
     /// waypoints are (a *feasible prefix*: the near phases can be executed while a far one has
     /// no solution yet, which is then reported by name). Only a plan's waypoints are kept.
     fn solve_waypoints(&mut self, obs: &Observation<'_>, budget: Option<Duration>) -> bool {
+        self.predict_objects();
         let t = self.seq.template(self.kappa);
         let offset = self.kappa - self.templates[t].start;
         if self.active_template != Some(t) {
@@ -820,7 +846,7 @@ impl Controller {
         let n = self.n;
         self.solved_kappa = self.kappa;
         let tpl = &mut self.templates[t];
-        tpl.wp.set_inputs(&self.anchor, obs.q, &self.objects);
+        tpl.wp.set_inputs(&self.anchor, obs.q, &self.predicted);
         let iterations =
             if self.started { self.settings.waypoint_nlp.max_iterations } else { self.settings.first_cycle_iterations };
         if budget != tpl.wp_solver.settings().time_budget || iterations != tpl.wp_solver.settings().max_iterations {
@@ -859,6 +885,24 @@ impl Controller {
         true
     }
 
+    /// The poses the waypoint problem plans with: an object that no mode has moved yet (not
+    /// held, pushed or put down by the robot: a conveyor's box before its grasp, a moving
+    /// target) where its estimated velocity takes it by the current waypoint's planned arrival
+    /// `τ_κ`; every other object where it is sensed. (A box the robot has put down and that
+    /// still moves was most likely dragged or knocked by the robot, and friction stops it.) The plan is an
+    /// *intercept* when it aims more than [`INTERCEPT_LEAD`] ahead of a target.
+    fn predict_objects(&mut self) {
+        let horizon = self.timing.tau().first().copied().unwrap_or(0.0);
+        let mut lead: f64 = 0.0;
+        for (o, (predicted, sensed)) in self.predicted.iter_mut().zip(&self.objects).enumerate() {
+            let free = self.seq.mode(self.kappa, o).mode.is_none();
+            *predicted = if free { self.motion.predict(o, sensed, horizon) } else { *sensed };
+            let d2: f64 = predicted.translation.iter().zip(&sensed.translation).map(|(a, b)| (a - b) * (a - b)).sum();
+            lead = lead.max(d2.sqrt());
+        }
+        self.intercept = lead > INTERCEPT_LEAD;
+    }
+
     /// The most violated program constraint (or tie) at the last waypoint solution, and how
     /// many leading waypoints have all their rows within the feasibility tolerance.
     fn infeasibility(&mut self, t: usize) -> (Option<RowOrigin>, usize) {
@@ -888,7 +932,7 @@ impl Controller {
         let prev = self.active_template.filter(|&p| p != t);
         // The previous template was last solved at virtual index `solved_kappa`.
         let prev_offset = prev.map_or(0, |p| self.solved_kappa.saturating_sub(self.templates[p].start));
-        let Self { templates, seq, phase_q, dofs, dof_layout, anchor, objects, dual_scratch, .. } = self;
+        let Self { templates, seq, phase_q, dofs, dof_layout, anchor, predicted, dual_scratch, .. } = self;
         let (cur, old) = match prev {
             Some(p) if p < t => {
                 let (a, b) = templates.split_at_mut(t);
@@ -900,7 +944,7 @@ impl Controller {
             }
             None => (&mut templates[t], None),
         };
-        cur.wp.set_inputs(anchor, obs.q, objects);
+        cur.wp.set_inputs(anchor, obs.q, predicted);
         cur.wp.init_mode_vars(&mut cur.wp_x);
         for (k, id) in cur.wp.var_ids().iter().enumerate() {
             match *id {
@@ -998,7 +1042,7 @@ impl Controller {
                     moved: self.program.options.filter_radius,
                 };
                 let tau = self.timing.tau().first().copied().unwrap_or(0.0);
-                if self.phase_state.timed(tau, growth, drift, &rules) {
+                if self.phase_state.timed(tau, growth, drift, self.intercept, &rules) {
                     let p = self.seq.phase(self.kappa);
                     self.warn(Warning::Stalled { phase: p });
                 }
@@ -1213,6 +1257,10 @@ impl Controller {
         self.cmd.time_to_go = if self.done { 0.0 } else { self.timing.tau().iter().sum() };
     }
 }
+
+/// How far ahead of a moving target [m] a waypoint must aim for its plan to count as an
+/// intercept (committed to, see [`PhaseState::timed`]); below it the target is as good as still.
+const INTERCEPT_LEAD: f64 = 0.005;
 
 /// The most violated constraint of a kind of phase `phase` at a state (all zero when the state
 /// cannot be evaluated).

@@ -152,15 +152,16 @@ pub struct TimingRules {
 impl PhaseState {
     /// Notes a timing solve: `tau` is the new τ_κ [s], `growth` its change against the
     /// time-shifted value per second of elapsed time (`None` for a fresh timing), `drift` how
-    /// far the first waypoint is from where the attempt first timed it. The first solve of an
-    /// attempt sets its planned duration; a waypoint that drifted makes the phase chasing; τ_κ
-    /// growing for `stall_cycles` cycles in a row commits (freezes) the timing. Returns whether
-    /// it just committed.
-    pub fn timed(&mut self, tau: f64, growth: Option<f64>, drift: f64, rules: &TimingRules) -> bool {
+    /// far the first waypoint is from where the attempt first timed it, `intercept` whether
+    /// the waypoint aims at where a moving target is predicted to be. The first solve of an
+    /// attempt sets its planned duration; a waypoint that drifted, or an intercept, makes the
+    /// phase chasing; τ_κ growing for `stall_cycles` cycles in a row commits (freezes) the
+    /// timing. Returns whether it just committed.
+    pub fn timed(&mut self, tau: f64, growth: Option<f64>, drift: f64, intercept: bool, rules: &TimingRules) -> bool {
         if self.planned.is_none() {
             self.planned = Some(tau);
         }
-        if drift > rules.moved {
+        if drift > rules.moved || intercept {
             self.chasing = true;
         }
         match growth {
@@ -388,16 +389,27 @@ mod tests {
     fn timing_sets_the_plan_then_notices_a_moving_waypoint_and_a_stall() {
         let rules = TimingRules { stall_cycles: 3, stall_factor: 0.8, moved: 0.02 };
         let mut state = PhaseState::new(0.0);
-        assert!(!state.timed(1.5, None, 0.0, &rules));
+        assert!(!state.timed(1.5, None, 0.0, false, &rules));
         assert_eq!(state.planned, Some(1.5));
-        assert!(!state.timed(1.4, Some(-1.0), 0.01, &rules));
+        assert!(!state.timed(1.4, Some(-1.0), 0.01, false, &rules));
         assert_eq!((state.planned, state.chasing, state.stall_count), (Some(1.5), false, 0));
-        assert!(!state.timed(1.4, Some(1.0), 0.03, &rules));
+        assert!(!state.timed(1.4, Some(1.0), 0.03, false, &rules));
         assert!(state.chasing);
-        assert!(!state.timed(1.4, Some(1.0), 0.03, &rules));
-        assert!(state.timed(1.4, Some(1.0), 0.03, &rules));
+        assert!(!state.timed(1.4, Some(1.0), 0.03, false, &rules));
+        assert!(state.timed(1.4, Some(1.0), 0.03, false, &rules));
         assert!(state.committed);
-        assert!(!state.timed(1.4, Some(1.0), 0.03, &rules), "commits once");
+        assert!(!state.timed(1.4, Some(1.0), 0.03, false, &rules), "commits once");
+    }
+
+    #[test]
+    fn an_intercept_is_checked_every_cycle_and_its_shrinking_timing_is_not_frozen() {
+        let rules = TimingRules { stall_cycles: 3, stall_factor: 0.8, moved: 0.02 };
+        let mut state = PhaseState::new(0.0);
+        for k in 0..10 {
+            assert!(!state.timed(1.5 - 0.03 * k as f64, (k > 0).then_some(0.0), 0.0, true, &rules));
+        }
+        assert!(state.chasing && !state.committed);
+        assert!(checks(&state, Some(1.0), 0.3, 0.03).waypoint, "checked long before it is due");
     }
 
     #[test]
