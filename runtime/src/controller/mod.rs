@@ -399,7 +399,7 @@ impl Controller {
             dofs: vec![0.0; dof_len],
             objects: program.objects.iter().map(|o| o.initial_pose).collect(),
             seen: vec![false; program.objects.len()],
-            motion: ObjectMotion::new(program.objects.len(), settings.prediction),
+            motion: ObjectMotion::new(program, settings.prediction),
             predicted: program.objects.iter().map(|o| o.initial_pose).collect(),
             intercept: false,
             reference_start: 0.0,
@@ -888,14 +888,15 @@ impl Controller {
     /// The poses the waypoint problem plans with: an object that no mode has moved yet (not
     /// held, pushed or put down by the robot: a conveyor's box before its grasp, a moving
     /// target) where its estimated velocity takes it by the current waypoint's planned arrival
-    /// `τ_κ`; every other object where it is sensed. (A box the robot has put down and that
-    /// still moves was most likely dragged or knocked by the robot, and friction stops it.) The plan is an
+    /// `τ_κ`, unless it touches another object; every other object where it is sensed. (A box
+    /// the robot has put down, or one that touches another, moves because it is dragged or
+    /// pushed, and friction stops it: a pushed box's target would run ahead of the push.) The plan is an
     /// *intercept* when it aims more than [`INTERCEPT_LEAD`] ahead of a target.
     fn predict_objects(&mut self) {
         let horizon = self.timing.tau().first().copied().unwrap_or(0.0);
         let mut lead: f64 = 0.0;
         for (o, (predicted, sensed)) in self.predicted.iter_mut().zip(&self.objects).enumerate() {
-            let free = self.seq.mode(self.kappa, o).mode.is_none();
+            let free = self.seq.mode(self.kappa, o).mode.is_none() && !self.motion.touching(o, &self.objects);
             *predicted = if free { self.motion.predict(o, sensed, horizon) } else { *sensed };
             let d2: f64 = predicted.translation.iter().zip(&sensed.translation).map(|(a, b)| (a - b) * (a - b)).sum();
             lead = lead.max(d2.sqrt());

@@ -20,7 +20,10 @@
 //! predicted — the best guess of where a random walk will be is where it is. The estimate is of
 //! the translation only.
 
-use crate::program::Pose;
+use crate::program::{Pose, Program};
+
+/// Two objects closer than their bounding spheres plus this [m] may touch.
+const CONTACT_MARGIN: f64 = 0.01;
 
 /// How moving objects are predicted.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,11 +84,35 @@ impl Track {
 pub(super) struct ObjectMotion {
     settings: PredictionSettings,
     tracks: Vec<Track>,
+    /// Each object's bounding-sphere radius about its frame's origin [m] (0 without shapes).
+    radii: Vec<f64>,
 }
 
 impl ObjectMotion {
-    pub(super) fn new(objects: usize, settings: PredictionSettings) -> Self {
-        Self { settings, tracks: vec![Track::default(); objects] }
+    pub(super) fn new(program: &Program, settings: PredictionSettings) -> Self {
+        let radii = program
+            .objects
+            .iter()
+            .map(|o| {
+                let shapes = program.scene.frames.get(o.frame).map_or(&[][..], |f| &f.shapes[..]);
+                shapes.iter().fold(0.0, |r: f64, s| {
+                    let centre = s.origin.translation.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    let half_diagonal = 0.5 * s.geometry.size().iter().map(|v| v * v).sum::<f64>().sqrt();
+                    r.max(centre + half_diagonal)
+                })
+            })
+            .collect();
+        Self { settings, tracks: vec![Track::default(); program.objects.len()], radii }
+    }
+
+    /// Whether object `o` may touch another object at the poses `objects` (their bounding
+    /// spheres, grown by [`CONTACT_MARGIN`], overlap).
+    pub(super) fn touching(&self, o: usize, objects: &[Pose]) -> bool {
+        let (Some(me), Some(r)) = (objects.get(o), self.radii.get(o)) else { return false };
+        objects.iter().zip(&self.radii).enumerate().any(|(p, (other, rp))| {
+            let d2: f64 = me.translation.iter().zip(&other.translation).map(|(a, b)| (a - b) * (a - b)).sum();
+            p != o && d2.sqrt() < r + rp + CONTACT_MARGIN
+        })
     }
 
     /// Forgets every estimate (a new run).
@@ -164,7 +191,8 @@ mod tests {
 
     /// Feeds `steps` cycles of `dt` of positions from `path(t)`.
     fn track(path: impl Fn(usize) -> [f64; 3], steps: usize, dt: f64) -> ObjectMotion {
-        let mut m = ObjectMotion::new(1, PredictionSettings::default());
+        let mut m =
+            ObjectMotion { settings: PredictionSettings::default(), tracks: vec![Track::default()], radii: vec![0.0] };
         for k in 1..=steps {
             m.observe(0, &at(path(k - 1)), &at(path(k)), dt);
         }
