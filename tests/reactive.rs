@@ -175,3 +175,40 @@ fn a_target_at_constant_velocity_is_caught_within_one_and_a_half_times_the_stati
     let worst = others.iter().copied().fold(0.0, f64::max);
     assert!(worst <= 1.5 * static_time, "{times:?} against {static_time:.2} s static");
 }
+
+#[test]
+fn a_push_into_a_turned_target_stops_where_the_boxes_meet() {
+    // Issue 10, case 2: green moved and turned to yaw 1.1 as the tool comes down to red, and
+    // a larger red box pushed into green with no perturbation. Red stops at green (the touch
+    // waypoint holds), and neither box is driven along, let alone off the table (x > 1.1).
+    let turned = example_with(
+        "examples/push.seq",
+        "scenario turned { when enter push.contact after 0 move(green, to: (0.71, 0.27, 0.03), rot: rpy(0, 0, 1.1)) }",
+    );
+    let large = secmpc::compile_text(
+        "large.seq",
+        &std::fs::read_to_string("examples/push.seq")
+            .expect("push.seq")
+            .replace(
+                "object red shape box(0.06, 0.06, 0.06) at (0.5, 0.05, 0.03) rpy(0, 0, 0.927)",
+                "object red shape box(0.1, 0.1, 0.06) at (0.45, -0.15, 0.03)",
+            )
+            .replace(
+                "object green shape box(0.06, 0.06, 0.06) at (0.65, 0.25, 0.03) rpy(0, 0, 0.927)",
+                "object green shape box(0.06, 0.06, 0.06) at (0.55, 0.25, 0.03)",
+            ),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    for (program, scenario, placed) in [(&turned, Some("turned"), [0.71, 0.27]), (&large, None, [0.55, 0.25])] {
+        let green = program.object_index("green").expect("green");
+        for seed in 0..3 {
+            let config = RunConfig { scenario: scenario.map(str::to_string), seed, duration: 30.0, ..RunConfig::default() };
+            let mut last = [0.0; 3];
+            let (s, _) = run_recording(program, config, |sim| last = sim.plant().object_poses()[green].translation);
+            assert!(s.success, "{scenario:?}, seed {seed}: {s:?}");
+            assert!(s.time_s < 10.0, "{scenario:?}, seed {seed}: {s:?}");
+            let farthest = ((last[0] - placed[0]).powi(2) + (last[1] - placed[1]).powi(2)).sqrt();
+            assert!(farthest < 0.2, "{scenario:?}, seed {seed}: green moved {farthest:.3} m");
+        }
+    }
+}
