@@ -54,6 +54,9 @@ fn four_boxes_are_rearranged_onto_thin_pads_that_stay_on_the_table() {
         })
         .unwrap_or_else(|e| panic!("{e}"));
         assert!(s.success, "seed {seed}: {s:?}");
+        // A box let go of while it touches a finger drops free of it: the retreat is not held
+        // up (seed 0 took 70 s while the fixed finger stayed wedged against the released box).
+        assert!(s.time_s < 45.0, "seed {seed}: {s:?}");
         assert!(lowest > 0.005, "seed {seed}: an object went down to z = {lowest:.3}");
         let poses = last.expect("cycles ran");
         for (name, pad) in [("a", "pad_a"), ("b", "pad_b"), ("c", "pad_c"), ("d", "pad_d")] {

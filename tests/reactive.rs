@@ -202,7 +202,8 @@ fn a_push_into_a_turned_target_stops_where_the_boxes_meet() {
     for (program, scenario, placed) in [(&turned, Some("turned"), [0.71, 0.27]), (&large, None, [0.55, 0.25])] {
         let green = program.object_index("green").expect("green");
         for seed in 0..3 {
-            let config = RunConfig { scenario: scenario.map(str::to_string), seed, duration: 30.0, ..RunConfig::default() };
+            let config =
+                RunConfig { scenario: scenario.map(str::to_string), seed, duration: 30.0, ..RunConfig::default() };
             let mut last = [0.0; 3];
             let (s, _) = run_recording(program, config, |sim| last = sim.plant().object_poses()[green].translation);
             assert!(s.success, "{scenario:?}, seed {seed}: {s:?}");

@@ -26,8 +26,8 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use rapier3d_f64::prelude::{
-    ColliderBuilder, Group, InteractionGroups, InteractionTestMode, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
-    RigidBodyType,
+    ColliderBuilder, ColliderHandle, Group, InteractionGroups, InteractionTestMode, PhysicsWorld, RigidBodyBuilder,
+    RigidBodyHandle, RigidBodyType,
 };
 use secmpc_runtime::controller::ShortPath;
 use secmpc_runtime::geom::{pose_parts, rot_z};
@@ -221,6 +221,9 @@ pub struct Plant {
     stalled_steps: u64,
     /// The objects the robot touched in the last step (a reused buffer).
     touched: Vec<usize>,
+    /// Objects let go of that the robot's links pass through until they are clear of them
+    /// (see [`Plant::event`]).
+    releasing: Vec<usize>,
 }
 
 /// A plant that cannot be built.
@@ -243,6 +246,9 @@ impl std::fmt::Debug for Plant {
             .finish_non_exhaustive()
     }
 }
+
+/// How far every robot link must be from an object let go of before they collide again [m].
+const RELEASE_CLEARANCE: f64 = 0.001;
 
 const ROBOT_GROUP: Group = Group::GROUP_1;
 const WORLD_GROUP: Group = Group::GROUP_2;
@@ -463,6 +469,7 @@ impl Plant {
             peak_contact_force: 0.0,
             stalled_steps: 0,
             touched: Vec::new(),
+            releasing: Vec::new(),
             q,
             robot_bodies,
             poses: program.objects.iter().map(|o| o.initial_pose).collect(),
@@ -569,10 +576,16 @@ impl Plant {
                 }
             }
             EventKind::Open => {
+                // The fingers open: what they held drops free of them. The fingers of the
+                // built-in robots are fixed, so an object held overlapping one (anywhere within
+                // the grasp radius) would be wedged on it; it ignores the robot's links until
+                // they are clear of it, as if they had opened away from it.
                 let released: Vec<usize> = self.grasped.iter().filter(|g| g.1 == f).map(|g| g.0).collect();
                 self.grasped.retain(|g| g.1 != f);
                 for o in released {
                     self.set_dynamic(o, true);
+                    self.set_groups(o, groups(WORLD_GROUP, WORLD_GROUP | HELD_GROUP));
+                    self.releasing.push(o);
                 }
             }
             EventKind::Host { .. } => {}
@@ -588,13 +601,55 @@ impl Plant {
         };
         if let Some(body) = self.world.bodies.get_mut(h) {
             body.set_body_type(ty, true);
-            let colliders: Vec<_> = body.colliders().to_vec();
-            for c in colliders {
-                if let Some(col) = self.world.colliders.get_mut(c) {
-                    col.set_collision_groups(g);
-                }
+        }
+        self.set_groups(o, g);
+    }
+
+    /// The collision groups of every collider of object `o`.
+    fn set_groups(&mut self, o: usize, g: InteractionGroups) {
+        let Body::Dynamic(h) = self.objects[o] else { return };
+        let colliders: Vec<_> = self.world.bodies.get(h).map(|b| b.colliders().to_vec()).unwrap_or_default();
+        for c in colliders {
+            if let Some(col) = self.world.colliders.get_mut(c) {
+                col.set_collision_groups(g);
             }
         }
+    }
+
+    /// Objects being let go of collide with the robot again once every robot link is more
+    /// than [`RELEASE_CLEARANCE`] from them.
+    fn finish_releases(&mut self) {
+        let mut releasing = std::mem::take(&mut self.releasing);
+        releasing.retain(|&o| {
+            let clear = self.object_colliders(o).all(|c| self.robot_colliders().all(|r| self.apart(c, r)));
+            if clear && !self.is_grasped(o) {
+                self.set_groups(o, groups(WORLD_GROUP, ROBOT_GROUP | WORLD_GROUP | HELD_GROUP));
+            }
+            !clear && !self.is_grasped(o)
+        });
+        self.releasing = releasing;
+    }
+
+    fn object_colliders(&self, o: usize) -> impl Iterator<Item = ColliderHandle> + '_ {
+        let body = match self.objects[o] {
+            Body::Dynamic(h) => self.world.bodies.get(h),
+            _ => None,
+        };
+        body.into_iter().flat_map(|b| b.colliders().iter().copied())
+    }
+
+    fn robot_colliders(&self) -> impl Iterator<Item = ColliderHandle> + '_ {
+        self.robot_bodies
+            .iter()
+            .filter_map(|&(_, h)| self.world.bodies.get(h))
+            .flat_map(|b| b.colliders().iter().copied())
+    }
+
+    /// Whether two colliders are more than [`RELEASE_CLEARANCE`] apart.
+    fn apart(&self, a: ColliderHandle, b: ColliderHandle) -> bool {
+        let (Some(a), Some(b)) = (self.world.colliders.get(a), self.world.colliders.get(b)) else { return true };
+        rapier3d_f64::parry::query::distance(a.position(), a.shape(), b.position(), b.shape())
+            .is_ok_and(|d| d.distance > RELEASE_CLEARANCE)
     }
 
     /// Teleports an object (with zero velocity).
@@ -758,6 +813,9 @@ impl Plant {
         }
         self.step_drifts();
         self.world.step();
+        if !self.releasing.is_empty() {
+            self.finish_releases();
+        }
         // The force limit: a step in which the robot pushed harder than it can is undone (the
         // objects moved by one step of it at most) and reversed; the robot stalls at the
         // contact.
