@@ -221,8 +221,8 @@ pub struct Plant {
     stalled_steps: u64,
     /// The objects the robot touched in the last step (a reused buffer).
     touched: Vec<usize>,
-    /// Objects let go of that the robot's links pass through until they are clear of them
-    /// (see [`Plant::event`]).
+    /// Objects let go of that stay where they are, kinematic and passed through by the robot,
+    /// until its links are clear of them (see [`Plant::event`]).
     releasing: Vec<usize>,
 }
 
@@ -576,17 +576,13 @@ impl Plant {
                 }
             }
             EventKind::Open => {
-                // The fingers open: what they held drops free of them. The fingers of the
+                // The fingers open: what they held stays where it is, untouched by the robot,
+                // until every link is clear of it, and then drops free. The fingers of the
                 // built-in robots are fixed, so an object held overlapping one (anywhere within
-                // the grasp radius) would be wedged on it; it ignores the robot's links until
-                // they are clear of it, as if they had opened away from it.
+                // the grasp radius) would otherwise be wedged on it, or thrown off it.
                 let released: Vec<usize> = self.grasped.iter().filter(|g| g.1 == f).map(|g| g.0).collect();
                 self.grasped.retain(|g| g.1 != f);
-                for o in released {
-                    self.set_dynamic(o, true);
-                    self.set_groups(o, groups(WORLD_GROUP, WORLD_GROUP | HELD_GROUP));
-                    self.releasing.push(o);
-                }
+                self.releasing.extend(released);
             }
             EventKind::Host { .. } => {}
         }
@@ -601,31 +597,28 @@ impl Plant {
         };
         if let Some(body) = self.world.bodies.get_mut(h) {
             body.set_body_type(ty, true);
-        }
-        self.set_groups(o, g);
-    }
-
-    /// The collision groups of every collider of object `o`.
-    fn set_groups(&mut self, o: usize, g: InteractionGroups) {
-        let Body::Dynamic(h) = self.objects[o] else { return };
-        let colliders: Vec<_> = self.world.bodies.get(h).map(|b| b.colliders().to_vec()).unwrap_or_default();
-        for c in colliders {
-            if let Some(col) = self.world.colliders.get_mut(c) {
-                col.set_collision_groups(g);
+            let colliders: Vec<_> = body.colliders().to_vec();
+            for c in colliders {
+                if let Some(col) = self.world.colliders.get_mut(c) {
+                    col.set_collision_groups(g);
+                }
             }
         }
     }
 
-    /// Objects being let go of collide with the robot again once every robot link is more
-    /// than [`RELEASE_CLEARANCE`] from them.
+    /// Objects being let go of become dynamic once every robot link is more than
+    /// [`RELEASE_CLEARANCE`] from them (one grasped again meanwhile stays held).
     fn finish_releases(&mut self) {
         let mut releasing = std::mem::take(&mut self.releasing);
         releasing.retain(|&o| {
-            let clear = self.object_colliders(o).all(|c| self.robot_colliders().all(|r| self.apart(c, r)));
-            if clear && !self.is_grasped(o) {
-                self.set_groups(o, groups(WORLD_GROUP, ROBOT_GROUP | WORLD_GROUP | HELD_GROUP));
+            if self.is_grasped(o) {
+                return false;
             }
-            !clear && !self.is_grasped(o)
+            let clear = self.object_colliders(o).all(|c| self.robot_colliders().all(|r| self.apart(c, r)));
+            if clear {
+                self.set_dynamic(o, true);
+            }
+            !clear
         });
         self.releasing = releasing;
     }
