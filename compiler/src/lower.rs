@@ -6,14 +6,13 @@
 
 use std::collections::HashMap;
 
-use secmpc_dsl::ast::CmpOp;
 use secmpc_dsl::{SourceMap, Span};
 use secmpc_runtime::program::{
-    Constraint, ConstraintKind, Cost, Dof, Event, FORMAT_VERSION, FeatureGraph, Frame, ModeChange, Node, Object, Op,
-    Phase, Program, Robot, Scenario, ScenarioEvent, Scene, SourceInfo, SourceLoc,
+    Constraint, Cost, Dof, Event, FORMAT_VERSION, FeatureGraph, Frame, ModeChange, Node, Object, Op, Phase, Program,
+    Robot, Scenario, ScenarioEvent, Scene, SourceInfo, SourceLoc,
 };
 
-use crate::typed::{Checked, ConstraintIr, TExpr, TKind, Ty};
+use crate::typed::{Checked, ConstraintIr, Residual, TExpr, TKind};
 
 /// Lowers a checked program. `root` is the root file's display name.
 pub fn lower(c: &Checked, sources: &SourceMap, root: &str) -> Program {
@@ -139,21 +138,15 @@ fn constraint(k: &ConstraintIr, sources: &SourceMap) -> Constraint {
         .map(|f| f.slice(k.span).split_whitespace().collect::<Vec<_>>().join(" "))
         .unwrap_or_default();
     let mut g = GraphBuilder::default();
-    let (l, r) = (&k.lhs, &k.rhs);
-    let is_zero = |e: &TExpr| e.constant().is_some_and(|v| v.iter().all(|x| *x == 0.0));
-    let out = match (k.op, l.ty) {
-        (CmpOp::Eq, Ty::Rot) => g.op(Op::RotDiff, &[l, r]),
-        (CmpOp::Eq, Ty::Pose) => g.op(Op::PoseDiff, &[l, r]),
-        (CmpOp::Ge, _) if is_zero(r) => g.op(Op::Neg, &[l]),
-        (CmpOp::Ge, _) => g.op(Op::Sub, &[r, l]),
-        (_, _) if is_zero(r) => g.add(l),
-        _ => g.op(Op::Sub, &[l, r]),
+    let out = match k.residual() {
+        Residual::Side(e) => g.add(e),
+        Residual::Op(op, args) => g.op(op, &args),
     };
     Constraint {
         name: k.name.clone(),
         at: source_loc(sources, k.span),
         text,
-        kind: if k.op == CmpOp::Eq { ConstraintKind::Eq } else { ConstraintKind::Ineq },
+        kind: k.kind(),
         graph: FeatureGraph { nodes: g.nodes, output: out },
         scale: k.scale,
         tolerance: k.tol,

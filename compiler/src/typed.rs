@@ -6,7 +6,8 @@ use std::fmt::{self, Write as _};
 use secmpc_dsl::Span;
 use secmpc_dsl::ast::CmpOp;
 use secmpc_runtime::program::{
-    DofKind, EventKind, Joint, MimicJoint, Mode, Op, Options, Pose, RobotModel, Shape, Trigger, ValueType,
+    ConstraintKind, DofKind, EventKind, Joint, MimicJoint, Mode, Op, Options, Pose, RobotModel, Shape, Trigger,
+    ValueType,
 };
 
 /// The type of an expression.
@@ -217,6 +218,38 @@ pub struct ConstraintIr {
     pub rhs: TExpr,
     pub scale: f64,
     pub tol: Option<f64>,
+}
+
+impl ConstraintIr {
+    /// Equality or inequality, as the runtime judges it.
+    pub fn kind(&self) -> ConstraintKind {
+        if self.op == CmpOp::Eq { ConstraintKind::Eq } else { ConstraintKind::Ineq }
+    }
+
+    /// How the residual (`r = 0` or `r ≤ 0`) is computed from the sides: `lhs − rhs` for `==`
+    /// and `<=`, `rhs − lhs` for `>=`, the chordal difference for rotations and poses, and
+    /// no operation where the other side is zero.
+    pub fn residual(&self) -> Residual<'_> {
+        let (l, r) = (&self.lhs, &self.rhs);
+        let is_zero = |e: &TExpr| e.constant().is_some_and(|v| v.iter().all(|x| *x == 0.0));
+        match (self.op, l.ty) {
+            (CmpOp::Eq, Ty::Rot) => Residual::Op(Op::RotDiff, vec![l, r]),
+            (CmpOp::Eq, Ty::Pose) => Residual::Op(Op::PoseDiff, vec![l, r]),
+            (CmpOp::Ge, _) if is_zero(r) => Residual::Op(Op::Neg, vec![l]),
+            (CmpOp::Ge, _) => Residual::Op(Op::Sub, vec![r, l]),
+            (_, _) if is_zero(r) => Residual::Side(l),
+            _ => Residual::Op(Op::Sub, vec![l, r]),
+        }
+    }
+}
+
+/// A constraint's residual in terms of its sides ([`ConstraintIr::residual`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Residual<'a> {
+    /// One side itself.
+    Side(&'a TExpr),
+    /// An operation on the sides.
+    Op(Op, Vec<&'a TExpr>),
 }
 
 /// A soft cost `weight · |expr|²`.

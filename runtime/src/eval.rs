@@ -14,7 +14,7 @@ use crate::distance::Shapes;
 use crate::feature::{EvalContext, Tape, TapeError, TapeWork};
 use crate::geom::{pose_parts, pose_vector, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
-use crate::program::{Constraint, ConstraintKind, DofLayout, Mode, ModeTimeline, Pose, Program, mode_timeline};
+use crate::program::{Constraint, DofLayout, Mode, ModeTimeline, Pose, Program, mode_timeline};
 
 /// A constraint prepared for evaluation.
 #[derive(Debug, Clone)]
@@ -346,9 +346,8 @@ impl Evaluator {
         };
         let mut worst = Violation::default();
         for (index, c) in constraints.iter().enumerate().take(self.count(phase, kind)) {
-            let eq = c.kind == ConstraintKind::Eq;
             let Some((value, _)) = self.constraint(phase, kind, index) else { continue };
-            let raw = value.iter().map(|r| if eq { r.abs() } else { r.max(0.0) }).fold(0.0, f64::max);
+            let raw = c.kind.violation(value);
             let relative = raw / c.tolerance.unwrap_or(default_tol);
             if relative > worst.relative {
                 worst = Violation { relative, raw, index };

@@ -364,6 +364,15 @@ pub enum ConstraintKind {
     Ineq,
 }
 
+impl ConstraintKind {
+    /// How far a residual is from satisfying the constraint, in its units: `max |h|` for an
+    /// equality, `max(0, g)` for an inequality (0 when it holds exactly).
+    pub fn violation(self, residual: &[f64]) -> f64 {
+        let eq = self == ConstraintKind::Eq;
+        residual.iter().map(|r| if eq { r.abs() } else { r.max(0.0) }).fold(0.0, f64::max)
+    }
+}
+
 /// A soft cost `weight · |graph|²` on a waypoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Cost {
