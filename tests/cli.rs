@@ -40,6 +40,37 @@ fn check_accepts_every_example() {
 }
 
 #[test]
+fn check_reports_structural_infeasibility_before_the_run() {
+    // A constant waypoint that is false can never hold: an error, so `check` fails.
+    let o = secmpc(&["check", "tests/diagnostics/never-holds.seq"]);
+    assert_eq!(code(&o), 1);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("error[never-holds]") && err.contains("never-holds.seq:7:14"), "{err}");
+    // examples/reach.seq with t4 out of the Panda's reach: a warning, so `check` passes.
+    let dir = temp_dir("reach");
+    let far = dir.join("far.seq");
+    let text = std::fs::read_to_string("examples/reach.seq")
+        .expect("reach.seq")
+        .replace("object t4 shape sphere(0.02) at (0.3, 0.3, 0.5)", "object t4 shape sphere(0.02) at (2.3, 0.3, 0.5)");
+    std::fs::write(&far, text).expect("write");
+    let o = secmpc(&["check", &far.display().to_string()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(code(&o), 0, "{err}");
+    assert!(
+        err.contains("warning[out-of-reach]: `t4` at (2.3, 0.3, 0.5) is 2.33 m from panda's base; the chain to panda.tcp reaches at most 1.09 m"),
+        "{err}"
+    );
+    assert_eq!(err.matches("warning[out-of-reach]").count(), 1, "only t4 is out of reach: {err}");
+    // `run` compiles through the same checks and prints the warning before it runs.
+    let o = secmpc(&["run", &far.display().to_string(), "--duration", "0.1", "--quiet"]);
+    assert!(String::from_utf8_lossy(&o.stderr).starts_with("warning[out-of-reach]"), "{o:?}");
+    let o = secmpc(&["run", "tests/diagnostics/never-holds.seq", "--duration", "0.1", "--quiet"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("error[never-holds]"), "{o:?}");
+    assert!(o.stdout.is_empty(), "no run: {o:?}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
 fn check_exit_status_distinguishes_errors_warnings_and_usage() {
     let o = secmpc(&["check", "tests/diagnostics/unknown-shape.seq"]);
     assert_eq!(code(&o), 1);

@@ -102,3 +102,49 @@ fn every_diagnostic_code_is_explained() {
     let stale: Vec<&String> = explained.difference(&emitted).collect();
     assert!(stale.is_empty(), "explanations of codes nothing emits: {stale:?}");
 }
+
+/// `out-of-reach` never fires on a point the robot does reach: the tool frames of the Panda and
+/// of a point robot carrying an offset frame, at seeded random configurations within the joint
+/// limits, become waypoint targets, and none is reported; a point just beyond each chain's
+/// reach is (the negative control).
+#[test]
+fn out_of_reach_never_fires_on_a_point_the_robot_reaches() {
+    use rand::{RngExt, SeedableRng};
+    use secmpc::runtime::eval::{Evaluator, State};
+    let robots = [
+        ("robot panda = urdf(\"std/robots/panda.urdf\")", "panda.tcp", "(0, 1.2, 0.333)"),
+        (
+            "robot bot = point(3) at (1, 2, 0.3) limits [-0.5, 0.8]\nframe tip on bot.body at (0.1, 0.2, 0.3)",
+            "tip",
+            "(1, 2, 3.2)",
+        ),
+    ];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+    for (robot, tool, beyond) in robots {
+        let compile = |phases: &str| {
+            let text = format!("{robot}\nskeleton {{\n{phases}}}\n");
+            secmpc::compiler::compile(
+                Path::new("reach.seq"),
+                &secmpc::loader().with_file("reach.seq", text.into_bytes()),
+            )
+        };
+        let phase = |k: usize, p: &str| format!("  phase p{k} {{ waypoint pos({tool}) == {p} }}\n");
+        let base = compile(&phase(0, "(0.3, 0, 0.5)"));
+        let program = base.program.as_ref().unwrap_or_else(|| panic!("{:?}", base.diagnostics));
+        let frame = program.scene.frames.iter().position(|f| f.name == tool).expect("the tool frame");
+        let mut eval = Evaluator::new(program).expect("evaluator");
+        let mut phases = String::new();
+        for k in 0..300 {
+            let q: Vec<f64> = program.joints.iter().map(|j| rng.random_range(j.lower..=j.upper)).collect();
+            eval.set_state(&State { q: &q, qdot: &[], dofs: &[], objects: &[] }, None).expect("state");
+            let p = eval.frame(frame).0;
+            phases += &phase(k, &format!("({:?}, {:?}, {:?})", p.x, p.y, p.z));
+        }
+        let reached = compile(&phases);
+        let codes: Vec<&str> = reached.diagnostics.iter().map(|d| d.code).collect();
+        assert!(codes.is_empty(), "{tool}: {codes:?}");
+        phases += &phase(300, beyond);
+        let codes: Vec<&str> = compile(&phases).diagnostics.iter().map(|d| d.code).collect();
+        assert_eq!(codes, ["out-of-reach"], "{tool} at {beyond}");
+    }
+}

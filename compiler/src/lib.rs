@@ -5,7 +5,7 @@
 //! | load | [`load::load`] | root path → parsed files (imports resolved, cycles reported) |
 //! | resolve | [`resolve::resolve`] ([`robot`], [`urdf`]) | files → [`resolve::Resolved`]: scene (robots, frames, objects), globals, macros, event kinds, options |
 //! | expand | [`expand::expand`] | resolved → typed phases ([`typed::Checked`]), scenarios checked, the [`index::NameIndex`] |
-//! | check sequence | [`sequence::check_sequence`] | typed phases → diagnostics needing the whole sequence |
+//! | check sequence | [`sequence::check_sequence`] ([`feasibility`]) | typed phases → diagnostics needing the whole sequence, structural infeasibility among them |
 //! | lower | [`lower::lower`] | typed program → [`Program`] |
 //!
 //! [`check::Checker`] is the context the resolve and expand passes share (diagnostics, scopes,
@@ -18,6 +18,7 @@ pub mod check;
 pub mod clearance;
 pub mod expand;
 pub mod expr;
+pub mod feasibility;
 pub mod index;
 pub mod load;
 pub mod lower;

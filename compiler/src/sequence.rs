@@ -1,26 +1,32 @@
 //! Checks that need the whole expanded sequence: constraints no decision variable can
-//! influence given the objects' modes at their phase, objects that start sliding while
-//! attached, and DOFs no constraint uses. A function from the expanded program
+//! influence given the objects' modes at their phase (and, among them, constant ones that can
+//! never hold), waypoints out of a robot's reach ([`crate::feasibility`]), objects that start
+//! sliding while attached, and DOFs no constraint uses. A function from the expanded program
 //! ([`Checked`]) to diagnostics.
 
 use secmpc_dsl::Span;
 use secmpc_dsl::diag::Diagnostic;
-use secmpc_runtime::program::{Mode, Op, mode_timeline};
+use secmpc_runtime::eval::Kind;
+use secmpc_runtime::program::{Mode, ModeTimeline, Op, mode_timeline};
 
+use crate::feasibility;
 use crate::typed::{Checked, TExpr, TKind};
 
 /// Every check of the whole sequence; returns the diagnostics found.
 pub fn check_sequence(c: &Checked) -> Vec<Diagnostic> {
     let mut diags = Vec::new();
-    check_influence(c, &mut diags);
+    let timeline =
+        mode_timeline(c.scene.objects.len(), c.phases.iter().map(|p| p.modes.iter().map(|&(o, m, _)| (o, m))));
+    check_influence(c, &timeline, &mut diags);
+    feasibility::check_reach(c, &timeline, &mut diags);
     check_unused_dofs(c, &mut diags);
     diags
 }
 
-/// Constraints that no decision variable can change, given the modes in force.
-fn check_influence(checked: &Checked, diags: &mut Vec<Diagnostic>) {
+/// Constraints that no decision variable can change, given the modes in force; a constant
+/// one that is violated is reported as never holding.
+fn check_influence(checked: &Checked, timeline: &ModeTimeline, diags: &mut Vec<Diagnostic>) {
     let objects = checked.scene.objects.len();
-    let timeline = mode_timeline(objects, checked.phases.iter().map(|p| p.modes.iter().map(|&(o, m, _)| (o, m))));
     let mut reported: Vec<Span> = Vec::new();
     for k in 0..checked.phases.len() {
         let before = |o: usize| k.checked_sub(1).and_then(|j| timeline.get(j, o).mode);
@@ -47,24 +53,32 @@ fn check_influence(checked: &Checked, diags: &mut Vec<Diagnostic>) {
             })
             .collect();
         let phase = &checked.phases[k];
-        let mut bad: Vec<(Span, String, &'static str)> = Vec::new();
-        for (c, kind) in
-            phase.waypoint.iter().map(|c| (c, "waypoint")).chain(phase.running.iter().map(|c| (c, "running")))
+        let mut bad: Vec<(Span, String, &'static str, Option<Diagnostic>)> = Vec::new();
+        for (c, kind, list) in phase
+            .waypoint
+            .iter()
+            .map(|c| (c, Kind::Waypoint, "waypoint"))
+            .chain(phase.running.iter().map(|c| (c, Kind::Running, "running")))
         {
             if !moves(checked, &c.lhs, &modes) && !moves(checked, &c.rhs, &modes) {
-                bad.push((c.span, c.name.clone(), kind));
+                let never = feasibility::never_holds(checked, c, kind, &phase.name);
+                bad.push((c.span, c.name.clone(), list, never));
             }
         }
         for c in &phase.costs {
             if !moves(checked, &c.expr, &modes) {
-                bad.push((c.span, c.name.clone(), "cost"));
+                bad.push((c.span, c.name.clone(), "cost", None));
             }
         }
-        for (span, name, kind) in bad {
+        for (span, name, kind, never) in bad {
             if reported.contains(&span) {
                 continue;
             }
             reported.push(span);
+            if let Some(never) = never {
+                diags.push(never);
+                continue;
+            }
             let phase_name = checked.phases[k].name.clone();
             diags.push(
                 Diagnostic::error(

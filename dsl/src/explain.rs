@@ -130,9 +130,16 @@ the first plan need a starting pose.",
     "moving-surface" => "An object slides on a surface that moves with the robot. Sliding is on surfaces fixed in \
 the world (a table); to carry an object, attach it.",
         "phase a { mode red slides on bot.body ... }";
+    "never-holds" => "A waypoint or running constraint reads only constants and frames fixed in the world (no \
+robot frame, no object, no DOF), so the compiler evaluates it, and it is false beyond its tolerance (its `tol`, \
+else the phase tolerance): it can never hold. A waypoint that never holds means its phase can never complete; a \
+running constraint, that its phases always fail their running check. Correct the numbers or the fixed frame's placement, or name \
+what the constraint is about: a robot frame, a DOF, or an object.",
+        "frame goal on world at (1, 0, 0.5)\nphase a { waypoint pos(goal).z == 0 ... }   // goal is at z = 0.5";
     "no-decision-variable" => "No decision variable can influence this constraint: it reads only objects, fixed \
-frames and constants, given the objects' modes at that phase. It is either always true or never; check which \
-frames it names, or add a DOF or a mode that lets the robot move them.",
+frames and constants, given the objects' modes at that phase. It is either always true or never (one of constants \
+and world-fixed frames only that is false is reported as `never-holds`); check which frames it names, or add a DOF \
+or a mode that lets the robot move them.",
         "waypoint distance(red, green) == 0   // neither box is attached or sliding";
     "no-shape" => "`distance(a, b)` measures between shapes, and one of the frames has none. Give the frame or \
 object a `shape`, or use `norm(pos(a) - pos(b))` for the distance of the origins.",
@@ -152,6 +159,13 @@ the world.",
         "frame f on world at pos(bot.body)";
     "number-range" => "A number literal is too large for a 64-bit float (beyond ±1.8e308).",
         "let big = 1e999";
+    "out-of-reach" => "A waypoint puts a robot frame at a position, `pos(F) == P`, that is farther from the \
+robot's first moving joint than the chain to F can reach: the sum of the offsets between its frames plus the \
+travel of its prismatic joints, an upper bound (joint limits of rotations are ignored), so the waypoint cannot be \
+reached as the scene is declared. P is a constant, a world-fixed frame, or an object where it was declared. It is \
+a warning because objects are sensed: if the target object will have been moved within reach by the time the \
+phase runs, the program is fine. Otherwise bring the target nearer, or move the robot (`at (x, y, z)`).",
+        "object t4 shape sphere(0.02) at (2.3, 0.3, 0.5)\nskeleton { reach(tool: panda.tcp, target: t4) }   // a Panda reaches about 1.2 m";
     "random-not-allowed" => "`uniform(..)` and `normal(..)` draw one scenario argument as a whole: a trigger time \
 (`at uniform(1, 3)`), a delay (`after normal(0.3, 0.1)`), or an action's number or vector \
 (`to: uniform((0.6, 0.1, 0.03), (0.8, 0.3, 0.03))`), or a component of a vector argument \

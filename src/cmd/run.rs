@@ -290,7 +290,8 @@ fn print_summary(file: &str, s: &Summary) {
     super::emit(&t);
 }
 
-/// The program and its sources (name, text) from a `.seq` or compiled `.json` file.
+/// The program and its sources (name, text) from a `.seq` or compiled `.json` file; a `.seq`
+/// file's warnings (a target out of reach, …) are printed to stderr before the run.
 fn load(path: &std::path::Path) -> Result<(Program, Vec<(String, String)>), String> {
     if path.extension().is_some_and(|e| e == "json") {
         let text =
@@ -299,11 +300,13 @@ fn load(path: &std::path::Path) -> Result<(Program, Vec<(String, String)>), Stri
         return Ok((program, vec![(path.display().to_string(), text)]));
     }
     let c = secmpc::compile(path);
+    let renderer = secmpc::dsl::Renderer::new(std::io::stderr().is_terminal());
     match c.program {
         Some(p) if !c.has_errors() => {
+            eprint!("{}", renderer.render_all(&c.sources, &c.diagnostics));
             let sources = c.sources.files().map(|(_, f)| (f.name.clone(), f.text.to_string())).collect();
             Ok((p, sources))
         }
-        _ => Err(secmpc::dsl::Renderer::new(std::io::stderr().is_terminal()).render_all(&c.sources, &c.diagnostics)),
+        _ => Err(renderer.render_all(&c.sources, &c.diagnostics)),
     }
 }
