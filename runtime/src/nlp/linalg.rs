@@ -181,14 +181,24 @@ impl DenseCholesky {
             }
             let (left, right) = self.a.split_at_mut((j + 1) * n);
             let col_j = &left[j * n..];
+            // A column whose rows are one range `k..end` (every column of a band) updates
+            // contiguous slices, which the compiler vectorises; others go row by row.
+            let end = rows.last().map_or(0, |&last| last + 1);
+            let contiguous = rows.first().is_some_and(|&first| end - first == rows.len());
             for (p, &k) in rows.iter().enumerate() {
                 let f = col_j[k];
                 if f == 0.0 {
                     continue;
                 }
                 let col_k = &mut right[(k - j - 1) * n..(k - j) * n];
-                for &i in &rows[p..] {
-                    col_k[i] -= f * col_j[i];
+                if contiguous {
+                    for (target, &l) in col_k[k..end].iter_mut().zip(&col_j[k..end]) {
+                        *target -= f * l;
+                    }
+                } else {
+                    for &i in &rows[p..] {
+                        col_k[i] -= f * col_j[i];
+                    }
                 }
             }
         }
