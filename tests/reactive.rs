@@ -28,6 +28,13 @@ fn run_recording(program: &Program, config: RunConfig, mut each: impl FnMut(&Sim
     (sim.summary(), reached)
 }
 
+/// When the first phase completes in a run without perturbations (which must succeed).
+fn first_phase_time_unperturbed(program: &Program) -> f64 {
+    let (s, reached) = run_recording(program, RunConfig::default(), |_| {});
+    assert!(s.success, "{s:?}");
+    reached[1]
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -37,9 +44,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn a_target_on_a_random_walk_is_caught_within_one_and_a_half_times_the_static_time() {
     // t1 walks at σ = 0.05 m/√s for the whole run; the first phase completes while it moves.
     let program = example_with("examples/reach.seq", "scenario walk { at 0 wander(t1, sigma: 0.05, duration: 60) }");
-    let (still, still_reached) = run_recording(&program, RunConfig::default(), |_| {});
-    assert!(still.success, "{still:?}");
-    let static_time = still_reached[1];
+    let static_time = first_phase_time_unperturbed(&program);
     let mut times = Vec::new();
     for seed in 0..9 {
         let (s, reached) = run_recording(&program, config("walk", seed, 30.0), |_| {});
@@ -140,13 +145,8 @@ fn a_force_limited_robot_does_not_shove_a_heavy_box() {
 fn a_target_at_constant_velocity_is_caught_within_one_and_a_half_times_the_static_time() {
     // t1 drifts at 0.1 m/s, as on a conveyor, along each of the six axis directions for the
     // whole approach: the controller plans with t1 where it will be at the planned arrival.
-    let (still, still_reached) = run_recording(
-        &secmpc::compile_file("examples/reach.seq").unwrap_or_else(|e| panic!("{e}")),
-        RunConfig::default(),
-        |_| {},
-    );
-    assert!(still.success, "{still:?}");
-    let static_time = still_reached[1];
+    let static_time =
+        first_phase_time_unperturbed(&secmpc::compile_file("examples/reach.seq").unwrap_or_else(|e| panic!("{e}")));
     let (mut times, mut others) = (Vec::new(), Vec::new());
     for (axis, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)] {
         let mut v = [0.0; 3];

@@ -896,8 +896,11 @@ impl Controller {
         let horizon = self.timing.tau().first().copied().unwrap_or(0.0);
         let mut lead: f64 = 0.0;
         for (o, (predicted, sensed)) in self.predicted.iter_mut().zip(&self.objects).enumerate() {
-            let free = self.seq.mode(self.kappa, o).mode.is_none() && !self.motion.touching(o, &self.objects);
-            *predicted = if free { self.motion.predict(o, sensed, horizon) } else { *sensed };
+            // The contact test is quadratic in the objects: only for one that moves.
+            let moving = self.seq.mode(self.kappa, o).mode.is_none()
+                && self.motion.velocity(o) != [0.0; 3]
+                && !self.motion.touching(o, &self.objects);
+            *predicted = if moving { self.motion.predict(o, sensed, horizon) } else { *sensed };
             let d2: f64 = predicted.translation.iter().zip(&sensed.translation).map(|(a, b)| (a - b) * (a - b)).sum();
             lead = lead.max(d2.sqrt());
         }

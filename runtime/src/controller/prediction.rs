@@ -168,6 +168,7 @@ impl ObjectMotion {
         let scale = ((ratio - z2) / (3.0 * z2)).clamp(0.0, 1.0);
         b.map(|v| v * scale)
     }
+
     /// `pose` moved on by object `o`'s predicted velocity for `horizon` seconds (at most the
     /// longest look-ahead).
     pub(super) fn predict(&self, o: usize, pose: &Pose, horizon: f64) -> Pose {
