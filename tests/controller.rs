@@ -529,3 +529,61 @@ fn a_budget_too_small_for_one_iteration_warns_but_does_not_stall() {
     assert!(cmds.last().is_some_and(|c| c.done), "not done after {} s", sim.time);
     assert!(cmds.iter().any(|c| c.warnings.iter().any(|w| matches!(w, Warning::BudgetTooSmall { .. }))));
 }
+
+/// A corner: the timing-optimal spline passes (1, 0) moving in +x and swings out beyond
+/// x = 1 on its way to (1, 1); the second phase forbids that.
+const CORNER: &str = r#"
+robot bot = point(2) home (0, 0)
+skeleton {
+  phase first {
+    waypoint xy(pos(bot.body)) == (1, 0)
+  }
+  phase second {
+    running wall: pos(bot.body).x <= 1 tol 0.01
+    waypoint xy(pos(bot.body)) == (1, 1)
+  }
+}
+"#;
+
+#[test]
+fn each_short_path_starts_with_the_velocity_the_last_one_commands() {
+    // At the corner the short path leaves the reference to keep x ≤ 1 (the reference swings
+    // out on its way to (1, 1)). Each new path must start with the velocity the robot is
+    // commanded at that moment, the last path's — not the reference's, which would undo the
+    // last path's turn every cycle before the robot executed it.
+    let mut sim = Sim::new(compile_text("corner.seq", CORNER), 0.03);
+    let mut last: Option<Command> = None;
+    let (mut compared, mut differs_from_reference) = (0, 0);
+    let (mut q, mut v) = ([0.0; 2], [0.0; 2]);
+    while sim.time < 20.0 {
+        let c = sim.step();
+        if let Some(prev) = &last {
+            prev.path.sample(c.time, &mut q, &mut v);
+            let start = &c.path.velocities[..2];
+            assert!(
+                start.iter().zip(&v).all(|(a, b)| (a - b).abs() < 1e-9),
+                "{:.2} s: the path starts at {start:?}, the last one commands {v:?}",
+                c.time
+            );
+            compared += 1;
+            let (mut rq, mut rv, mut ra) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+            if c.reference.eval(c.time, &mut rq, &mut rv, &mut ra).unwrap_or(false)
+                && rv.iter().zip(&v).any(|(a, b)| (a - b).abs() > 1e-3)
+            {
+                differs_from_reference += 1;
+            }
+        }
+        let done = c.done;
+        last = Some(c);
+        if done {
+            break;
+        }
+    }
+    assert!(sim.time < 20.0, "not done after {} s", sim.time);
+    // The corner makes the two differ, so the check above is not the reference's velocity
+    // compared with itself.
+    assert!(
+        compared > 50 && differs_from_reference > 0,
+        "{compared} cycles, {differs_from_reference} off the reference"
+    );
+}

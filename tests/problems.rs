@@ -5,7 +5,7 @@
 
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use secmpc::runtime::nlp::Problem;
+use secmpc::runtime::nlp::{Problem, Solver};
 use secmpc::runtime::problems::short_path::{ShortPathInputs, ShortPathProblem};
 use secmpc::runtime::problems::waypoints::{WaypointProblem, WaypointWeights};
 use secmpc::runtime::program::{Pose, Program};
@@ -107,6 +107,67 @@ fn short_path_jacobians_match_finite_differences() {
                 let x: Vec<f64> = (0..steps * n).map(|i| home[i % n] + rng.random_range(-0.2..0.2)).collect();
                 check_jacobian(&mut p, &x, &format!("{} short path {t}", program.source.root));
             }
+        }
+    }
+}
+
+/// A point robot grasps a box from 10 cm above, puts it down, grasps it again from 20 cm above
+/// and puts it elsewhere: attached → released → attached → released in one waypoint problem.
+const MODE_CHAIN: &str = r#"
+options { lookahead = 6 }
+robot bot = point(3) home (0, 0, 0.5)
+object box shape box(0.1, 0.1, 0.1) at (1, 0, 0)
+skeleton {
+  phase pick1 { waypoint pos(bot.body) == pos(box) + (0, 0, 0.1) }
+  phase place1 {
+    mode box attached to bot.body
+    waypoint pos(box) == (2, 0, 0)
+  }
+  phase away1 {
+    mode box released
+    waypoint pos(bot.body) == (0, 1, 0.5)
+  }
+  phase pick2 { waypoint pos(bot.body) == pos(box) + (0, 0, 0.2) }
+  phase place2 {
+    mode box attached to bot.body
+    waypoint pos(box) == (3, 1, 0)
+  }
+  phase away2 {
+    mode box released
+    waypoint pos(bot.body) == pos(box) + (0, 0, 0.5)
+  }
+}
+"#;
+
+#[test]
+fn a_mode_chain_in_one_waypoint_problem_has_the_hand_derived_solution() {
+    // By hand: the first hold carries the box 10 cm below the body, so placing it at (2, 0, 0)
+    // puts the body at (2, 0, 0.1); the released box rests there, so the second grasp is 20 cm
+    // above (2, 0, 0); the second hold (a new relative pose, 20 cm) puts the body at
+    // (3, 1, 0.2) for the place at (3, 1, 0); the box then rests at (3, 1, 0) and the last
+    // waypoint is 50 cm above it.
+    let program = secmpc::compile_text("chain.seq", MODE_CHAIN).unwrap_or_else(|e| panic!("{e}"));
+    let seq = Sequence::new(&program);
+    let weights = WaypointWeights { motion: 1.0, home: 0.01, slide: 0.01 };
+    let mut p = WaypointProblem::new(&program, &seq, 0, weights).expect("problem");
+    assert_eq!(p.waypoints(), 6);
+    let objects: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
+    let home: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
+    p.set_inputs(&home, &home, &objects);
+    let mut x = vec![0.0; p.var_ids().len()];
+    for (k, v) in x[..p.dofs_offset()].iter_mut().enumerate() {
+        *v = home[k % home.len()];
+    }
+    p.init_mode_vars(&mut x);
+    let mut solver = Solver::new(&p, secmpc::runtime::controller::Settings::default().waypoint_nlp).expect("solver");
+    let stats = solver.solve(&mut p, &mut x).expect("solve");
+    assert!(stats.max_violation < 1e-6, "{stats:?}");
+    let expected =
+        [[1.0, 0.0, 0.1], [2.0, 0.0, 0.1], [0.0, 1.0, 0.5], [2.0, 0.0, 0.2], [3.0, 1.0, 0.2], [3.0, 1.0, 0.5]];
+    for (i, e) in expected.iter().enumerate() {
+        let q = &x[3 * i..3 * i + 3];
+        for (a, b) in q.iter().zip(e) {
+            assert!((a - b).abs() < 1e-5, "waypoint {i}: {q:?}, expected {e:?}");
         }
     }
 }

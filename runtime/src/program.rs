@@ -448,6 +448,11 @@ impl ModeTimeline {
         self.phases == 0
     }
 
+    /// Number of objects.
+    pub fn objects(&self) -> usize {
+        self.changes.len()
+    }
+
     /// The mode in force for `object` at phase `phase` (the last change at or before it);
     /// the default (none) for an object or phase out of range.
     pub fn get(&self, phase: usize, object: usize) -> ModeState {
@@ -556,7 +561,11 @@ pub struct Options {
     pub running_tol: f64,
     /// r: the start-state filter radius [joint-space norm].
     pub filter_radius: f64,
-    /// Weight of the pull towards the home pose in the waypoint problem.
+    /// Weight of the pull towards the home pose in the waypoint problem (default 0.05). It
+    /// resolves a redundant arm's self-motion: at 0.01, over a plan of several grasps and
+    /// places each waypoint's posture drifted along the self-motion from the last one until
+    /// a wrist sat at its limit and a nudged object could no longer be reached (`stack`
+    /// under `rand_nudged`: 24 of 30; at 0.05: 30 of 30).
     pub home_weight: f64,
     /// Weight of the squared motion between consecutive waypoints.
     pub motion_weight: f64,
@@ -587,7 +596,7 @@ impl Default for Options {
             waypoint_tol: 0.02,
             running_tol: 0.05,
             filter_radius: 0.02,
-            home_weight: 0.01,
+            home_weight: 0.05,
             motion_weight: 1.0,
             slide_weight: 0.01,
             path_smoothness: 0.001,

@@ -11,7 +11,7 @@
 //! the same modes share one prebuilt problem, its *template*.
 
 pub use crate::program::ModeState;
-use crate::program::{ModeTimeline, Program, mode_timeline};
+use crate::program::{Mode, ModeTimeline, Program, mode_timeline};
 
 /// The phase sequence of a program.
 #[derive(Debug, Clone)]
@@ -106,16 +106,19 @@ impl Sequence {
     }
 
     /// The mode of object `o` at virtual index v (repeating passes are assumed to see the
-    /// modes of the first pass).
+    /// modes of the first pass; `since` is a virtual index of v's own pass).
     pub fn mode(&self, v: usize, o: usize) -> ModeState {
         let last = self.modes.len().saturating_sub(1);
-        let mut i = v;
-        if i > last {
-            // Shift back by whole loop passes into the precomputed range.
-            let p = self.period();
-            i -= (i - last).div_ceil(p) * p;
+        if v <= last {
+            return self.modes.get(v, o);
         }
-        self.modes.get(i.min(last), o)
+        // Shift back by whole loop passes into the precomputed range, and the mode's start
+        // forward again (a mode begun before the loop stays where it began).
+        let p = self.period();
+        let shift = (v - last).div_ceil(p) * p;
+        let state = self.modes.get(v - shift, o);
+        let loop_start = self.repeat_from.unwrap_or(0);
+        ModeState { since: state.since.map(|s| if s >= loop_start { s + shift } else { s }), ..state }
     }
 
     fn period(&self) -> usize {
@@ -127,13 +130,35 @@ impl Sequence {
 
     /// Where backtracking out of virtual index v goes: the latest earlier index of the
     /// declared restart phase, or v − 1. `None` at the first phase.
+    ///
+    /// A backtrack never re-enters a hold that v has let go of: where an object is attached at
+    /// that index (since s) but not in the same hold at v — it was put down in between, so it
+    /// is no longer in the hand — the skeleton goes back to acquire it again, to where
+    /// backtracking out of the phase that began the hold (s − 1, the grasp) goes. A place
+    /// that failed after the release thus re-grasps the object.
     pub fn backtrack_target(&self, v: usize) -> Option<usize> {
         if v == 0 {
             return None;
         }
-        match self.restart.get(self.phase(v)).copied().flatten() {
-            Some(r) => (0..=v).rev().find(|&u| self.phase(u) == r).filter(|&u| u < v).or(Some(v - 1)),
-            None => Some(v - 1),
+        let target = match self.restart.get(self.phase(v)).copied().flatten() {
+            Some(r) => (0..=v).rev().find(|&u| self.phase(u) == r).filter(|&u| u < v).unwrap_or(v - 1),
+            None => v - 1,
+        };
+        match self.hold_let_go(target, v) {
+            Some(since) if since > 0 => self.backtrack_target(since - 1),
+            _ => Some(target),
         }
+    }
+
+    /// The earliest start of a hold at virtual index `u` that index `v` is no longer in: an
+    /// object attached at u whose mode at v is another one (or the same kind, begun anew).
+    fn hold_let_go(&self, u: usize, v: usize) -> Option<usize> {
+        (0..self.modes.objects())
+            .filter_map(|o| {
+                let held = self.mode(u, o);
+                let now = self.mode(v, o);
+                (matches!(held.mode, Some(Mode::Attached { .. })) && held != now).then_some(held.since).flatten()
+            })
+            .min()
     }
 }

@@ -267,13 +267,17 @@ pub struct Controller {
     attempts: usize,
     /// The current phase's first waypoint when the attempt was first timed.
     entry_waypoint: Vec<f64>,
-    /// Waypoints per program phase from the last accepted solve (warm starts).
+    /// Waypoints per program phase from the last accepted solve (warm starts); empty for a
+    /// phase not planned yet in this run.
     phase_q: Vec<Vec<f64>>,
     /// Where the motion cost of the waypoint problem starts (see the module docs).
     anchor: Vec<f64>,
     // Buffers.
     x_ref: Vec<f64>,
     v_ref: Vec<f64>,
+    /// The velocity commanded now: the last short path's at this time (`v_ref` without one).
+    /// The new short path starts with it.
+    v_cmd: Vec<f64>,
     /// The new reference's acceleration at the short path's start.
     a_ref: Vec<f64>,
     scratch_a: Vec<f64>,
@@ -409,10 +413,11 @@ impl Controller {
             stuck_at: None,
             attempts: 0,
             entry_waypoint: Vec::with_capacity(n),
-            phase_q: vec![Vec::new(); program.phases.len()],
+            phase_q: vec![Vec::with_capacity(n); program.phases.len()],
             anchor: vec![0.0; n],
             x_ref: vec![0.0; n],
             v_ref: vec![0.0; n],
+            v_cmd: vec![0.0; n],
             a_ref: vec![0.0; n],
             scratch_a: vec![0.0; n],
             scratch_b: vec![0.0; n],
@@ -583,12 +588,12 @@ impl Controller {
     fn first_cycle(&mut self, obs: &Observation<'_>) {
         self.x_ref.copy_from_slice(obs.q);
         self.v_ref.copy_from_slice(obs.qdot);
+        self.v_cmd.copy_from_slice(obs.qdot);
         if let Ok(d) = initial_dofs(&self.program, &self.objects) {
             self.dofs.copy_from_slice(&d);
         }
         for q in &mut self.phase_q {
             q.clear();
-            q.extend_from_slice(obs.q);
         }
         self.anchor.copy_from_slice(obs.q);
         self.motion.reset();
@@ -725,7 +730,9 @@ impl Controller {
                         self.cmd.events.push(EmittedEvent { phase: p, event: e });
                     }
                 }
-                self.anchor.copy_from_slice(&self.phase_q[p]);
+                if self.phase_q[p].len() == self.n {
+                    self.anchor.copy_from_slice(&self.phase_q[p]);
+                }
                 self.kappa += 1;
                 self.cmd.progressed += 1;
                 self.phase_state = PhaseState::new(t);
@@ -811,7 +818,16 @@ impl Controller {
     }
 
     /// Step 4: the reference start, between the old reference and the measured state, at most
-    /// `r` from the measured state; the velocity is the old reference's.
+    /// `r` from the measured state, with the old reference's velocity; and the velocity the
+    /// new short path starts with, the one commanded now (the last short path's).
+    ///
+    /// A short path that leaves the reference to keep a running constraint (a descent kept in
+    /// its cone while the reference swings out) changes the velocity over its first piece; a
+    /// new path started from the reference's velocity would undo that change every cycle
+    /// before the robot executed it, and the constraint would hold only on paper. (The
+    /// reference itself keeps its own velocity: restarted from the path's, it would take in
+    /// the path's catch-up towards it and overshoot — a quadrotor that lags its command
+    /// circled its gates.)
     fn filter(&mut self, obs: &Observation<'_>, t: f64) {
         if !self.started {
             return;
@@ -822,6 +838,7 @@ impl Controller {
         {
             self.x_ref.copy_from_slice(obs.q);
             self.v_ref.copy_from_slice(obs.qdot);
+            self.v_cmd.copy_from_slice(obs.qdot);
             return;
         }
         let r = self.program.options.filter_radius;
@@ -829,6 +846,12 @@ impl Controller {
         let k = if dist > r && dist > 0.0 { r / dist } else { 1.0 };
         for j in 0..self.n {
             self.x_ref[j] = obs.q[j] + k * (self.scratch_a[j] - obs.q[j]);
+        }
+        let path = &self.cmd.path;
+        if path.len() > 1 && path.times[0] <= t && t < path.times[path.len() - 1] {
+            path.sample(t, &mut self.scratch_b, &mut self.v_cmd);
+        } else {
+            self.v_cmd.copy_from_slice(&self.v_ref);
         }
     }
 
@@ -880,7 +903,8 @@ impl Controller {
         let len = self.dofs.len();
         self.dofs.copy_from_slice(&tpl.wp_x[dofs_at..dofs_at + len]);
         for (i, &p) in tpl.wp.phases().iter().enumerate().take(planned) {
-            self.phase_q[p].copy_from_slice(&tpl.wp_x[i * n..(i + 1) * n]);
+            self.phase_q[p].clear();
+            self.phase_q[p].extend_from_slice(&tpl.wp_x[i * n..(i + 1) * n]);
         }
         true
     }
@@ -936,6 +960,7 @@ impl Controller {
         let prev = self.active_template.filter(|&p| p != t);
         // The previous template was last solved at virtual index `solved_kappa`.
         let prev_offset = prev.map_or(0, |p| self.solved_kappa.saturating_sub(self.templates[p].start));
+        let n = self.n;
         let Self { templates, seq, phase_q, dofs, dof_layout, anchor, predicted, dual_scratch, .. } = self;
         let (cur, old) = match prev {
             Some(p) if p < t => {
@@ -952,9 +977,16 @@ impl Controller {
         cur.wp.init_mode_vars(&mut cur.wp_x);
         for (k, id) in cur.wp.var_ids().iter().enumerate() {
             match *id {
+                // A phase not planned yet starts where the waypoint before it is (the joint
+                // variables come waypoint by waypoint): near the plan it extends, in the same
+                // branch of the inverse kinematics, rather than at the run's start pose.
                 VarId::Joint { v, j } => {
                     let p = seq.phase(v + offset);
-                    cur.wp_x[k] = phase_q[p].get(j).copied().unwrap_or(obs.q[j]);
+                    cur.wp_x[k] = match phase_q[p].get(j) {
+                        Some(&q) => q,
+                        None if k >= n => cur.wp_x[k - n],
+                        None => obs.q[j],
+                    };
                 }
                 VarId::Dof { d, k: c } => cur.wp_x[k] = dofs[dof_layout.offset(d) + c],
                 VarId::Mode { o, kind, v, k: c } => {
@@ -1141,7 +1173,7 @@ impl Controller {
         }
         tpl.sp.set_inputs(&ShortPathInputs {
             q0: &self.x_ref,
-            v0: &self.v_ref,
+            v0: &self.v_cmd,
             a0: &self.a_ref,
             reference: &self.reference,
             dofs: &self.dofs,
@@ -1204,7 +1236,7 @@ impl Controller {
         path.positions.extend_from_slice(&self.x_ref);
         path.times.extend((1..=steps).map(|s| t + s as f64 * dt));
         path.positions.extend_from_slice(&x[..steps * n]);
-        path.velocities.extend_from_slice(&self.v_ref);
+        path.velocities.extend_from_slice(&self.v_cmd);
         for s in 1..=steps {
             for j in 0..n {
                 let next = if s < steps { path.positions[(s + 1) * n + j] } else { path.positions[s * n + j] };
