@@ -1,5 +1,9 @@
-//! Multi-step manipulation: objects placed and then built upon, several objects rearranged.
+//! Multi-step manipulation: objects placed and then built upon, several objects rearranged,
+//! an object put down and grasped again, a place that fails after the release redone.
 
+use secmpc::runtime::controller::Warning;
+use secmpc::runtime::program::Pose;
+use secmpc::runtime::sequence::Sequence;
 use secmpc::sim::sim::{RunConfig, run};
 
 const STACK: &str = r#"
@@ -17,6 +21,16 @@ skeleton {
   place(gripper: panda.tcp, object: red, onto: blue)
 }
 "#;
+
+/// Asserts that each `(object, pad)` pair has the object resting on its 2 cm pad on the plant's
+/// true state: its centre within 3 cm of the pad's, at a 5 cm box's height on the pad.
+fn assert_on_pads(program: &secmpc::runtime::program::Program, poses: &[Pose], pairs: &[(&str, &str)], run: &str) {
+    for &(name, pad) in pairs {
+        let [o, p] = [name, pad].map(|n| poses[program.object_index(n).expect(n)].translation);
+        let off = ((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2)).sqrt();
+        assert!(off < 0.03 && (o[2] - 0.045).abs() < 0.01, "{run}: {name} at {o:?} over {pad} at {p:?}");
+    }
+}
 
 #[test]
 fn a_placed_box_is_built_upon_a_three_box_stack() {
@@ -40,6 +54,9 @@ fn a_placed_box_is_built_upon_a_three_box_stack() {
     }
 }
 
+/// Where `examples/rearrange.seq` puts its boxes.
+const REARRANGED: [(&str, &str); 4] = [("a", "pad_a"), ("b", "pad_b"), ("c", "pad_c"), ("d", "pad_d")];
+
 #[test]
 fn four_boxes_are_rearranged_onto_thin_pads_that_stay_on_the_table() {
     // Issue 17, case 3: each box onto its own 2 cm pad. The robot pushes with a bounded force,
@@ -59,10 +76,109 @@ fn four_boxes_are_rearranged_onto_thin_pads_that_stay_on_the_table() {
         assert!(s.time_s < 45.0, "seed {seed}: {s:?}");
         assert!(lowest > 0.005, "seed {seed}: an object went down to z = {lowest:.3}");
         let poses = last.expect("cycles ran");
-        for (name, pad) in [("a", "pad_a"), ("b", "pad_b"), ("c", "pad_c"), ("d", "pad_d")] {
-            let [o, p] = [name, pad].map(|n| poses[program.object_index(n).expect(n)].translation);
-            let off = ((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2)).sqrt();
-            assert!(off < 0.03 && (o[2] - 0.045).abs() < 0.01, "seed {seed}: {name} at {o:?} over {pad} at {p:?}");
-        }
+        assert_on_pads(&program, &poses, &REARRANGED, &format!("seed {seed}"));
     }
+}
+
+/// Issue 17, case 2: blue is put down on green, then grasped again from there and put onto red.
+const REGRASP: &str = r#"
+import std.grasp
+import std.place
+robot panda = urdf("std/robots/panda.urdf") home (0, -0.785, 0, -2.356, 0, 1.571, 0.785)
+frame table on world at (0.5, 0, -0.025) shape box(1.2, 1.2, 0.05)
+object red shape box(0.05, 0.05, 0.05) at (0.45, -0.15, 0.025)
+object blue shape box(0.05, 0.05, 0.05) at (0.35, -0.25, 0.025)
+object green shape box(0.08, 0.08, 0.08) at (0.45, 0.25, 0.04)
+skeleton {
+  grasp(gripper: panda.tcp, object: blue)
+  place(gripper: panda.tcp, object: blue, onto: green)
+  grasp(gripper: panda.tcp, object: blue)
+  place(gripper: panda.tcp, object: blue, onto: red)
+}
+"#;
+
+/// The virtual index of the phase named `name` (a plan without repetition).
+fn phase(program: &secmpc::runtime::program::Program, name: &str) -> usize {
+    program.phases.iter().position(|p| p.name == name).unwrap_or_else(|| panic!("no phase {name}"))
+}
+
+#[test]
+fn a_backtrack_never_re_enters_a_hold_that_was_let_go_of() {
+    for text in [STACK, REGRASP] {
+        let program = secmpc::compile_text("plan.seq", text).unwrap_or_else(|e| panic!("{e}"));
+        let seq = Sequence::new(&program);
+        let at = |name: &str| phase(&program, name);
+        // While the object is held, a place goes back within the hold: the object is still in
+        // the hand.
+        assert_eq!(seq.backtrack_target(at("place.place")), Some(at("place.preplace")));
+        assert_eq!(seq.backtrack_target(at("place.preplace")), Some(at("place.lift")));
+        // The first phase of the hold goes back to the grasp, which begins it anew.
+        assert_eq!(seq.backtrack_target(at("place.lift")), Some(at("grasp.grasp")));
+        // After the release, the phases of the hold assume an object the hand no longer has:
+        // the retreat goes back to where backtracking out of the grasp goes, its approach.
+        assert_eq!(seq.backtrack_target(at("place.retreat")), Some(at("grasp.pregrasp")));
+        assert_eq!(seq.backtrack_target(at("place#2.retreat")), Some(at("grasp#2.pregrasp")));
+        // Outside any hold nothing changes.
+        assert_eq!(seq.backtrack_target(at("grasp#2.pregrasp")), Some(at("place.retreat")));
+    }
+}
+
+#[test]
+fn an_object_put_down_is_grasped_again_and_placed_elsewhere() {
+    let program = secmpc::compile_text("regrasp.seq", REGRASP).unwrap_or_else(|e| panic!("{e}"));
+    for seed in [0, 1] {
+        let mut last = None;
+        let s = run(&program, &RunConfig { seed, ..RunConfig::default() }, |r| {
+            last = Some(r.plant.object_poses().to_vec());
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(s.success, "seed {seed}: {s:?}");
+        assert_eq!(s.events, ["close", "open", "close", "open"], "seed {seed}");
+        let poses = last.expect("cycles ran");
+        let [red, blue] = [0, 1].map(|o| poses[o].translation);
+        let off = ((blue[0] - red[0]).powi(2) + (blue[1] - red[1]).powi(2)).sqrt();
+        assert!(off < 0.02 && (blue[2] - 0.075).abs() < 0.01, "seed {seed}: blue at {blue:?}, red at {red:?}");
+    }
+}
+
+#[test]
+fn a_box_knocked_off_its_pad_after_the_release_is_grasped_and_placed_again() {
+    // Issue 17, item 3: `b` is pushed 8 cm off pad_b while the gripper retreats from it. The
+    // retreat's `on_support` check breaks, the skeleton goes back to grasp b again (not to
+    // `place`, whose hold the gripper has let go of), and the run ends with every box on its
+    // pad on the plant's true state.
+    let program = secmpc::compile_file("examples/rearrange.seq").unwrap_or_else(|e| panic!("{e}"));
+    let (retreat, pregrasp) = (phase(&program, "place#2.retreat"), phase(&program, "grasp#2.pregrasp"));
+    let config = RunConfig { scenario: Some("placed_box_knocked".into()), ..RunConfig::default() };
+    let mut backtracks = Vec::new();
+    let mut last = None;
+    let s = run(&program, &config, |r| {
+        for w in &r.command.warnings {
+            if let Warning::Backtrack { from, to, .. } = w {
+                backtracks.push((*from, *to));
+            }
+        }
+        last = Some(r.plant.object_poses().to_vec());
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.success, "{s:?}");
+    assert_eq!(s.perturbations, 1);
+    assert_eq!(backtracks, [(retreat, pregrasp)], "{s:?}");
+    assert_eq!(s.events.iter().filter(|e| *e == "close").count(), 5, "{:?}", s.events);
+    assert_on_pads(&program, &last.expect("cycles ran"), &REARRANGED, "placed_box_knocked");
+}
+
+#[test]
+fn sixteen_pick_and_place_steps_carry_four_boxes_around_a_ring_of_pads() {
+    // 96 phases; every box is grasped again four times from where an earlier place put it.
+    let program = secmpc::compile_file("examples/carousel.seq").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(program.phases.len(), 96);
+    let config = RunConfig { duration: RunConfig::default_duration(&program), ..RunConfig::default() };
+    let mut last = None;
+    let s = run(&program, &config, |r| last = Some(r.plant.object_poses().to_vec())).unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.success, "{s:?}");
+    assert_eq!(s.events.len(), 32);
+    // Four pads on: a (from p0) on p4, b on p5, c on p0, d on p1.
+    let pairs = [("a", "p4"), ("b", "p5"), ("c", "p0"), ("d", "p1")];
+    assert_on_pads(&program, &last.expect("cycles ran"), &pairs, "carousel");
 }

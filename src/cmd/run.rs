@@ -31,9 +31,9 @@ pub struct RunArgs {
     /// Worker threads for `--trials` (default: one per core).
     #[arg(long, value_name = "J", requires = "trials")]
     pub jobs: Option<usize>,
-    /// Simulated time limit [s].
-    #[arg(long, default_value_t = 60.0)]
-    pub duration: f64,
+    /// Simulated time limit [s] (default: 60, or 2.5 per phase of a longer plan).
+    #[arg(long)]
+    pub duration: Option<f64>,
     /// Control cycle [s].
     #[arg(long, default_value_t = 0.03)]
     pub cycle: f64,
@@ -80,7 +80,7 @@ pub fn run_cmd(args: &RunArgs) -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    let config = match run_config(args) {
+    let config = match run_config(args, &program) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("error: {e}");
@@ -94,7 +94,7 @@ pub fn run_cmd(args: &RunArgs) -> ExitCode {
 }
 
 /// The run's settings from the arguments.
-fn run_config(args: &RunArgs) -> Result<RunConfig, String> {
+fn run_config(args: &RunArgs, program: &Program) -> Result<RunConfig, String> {
     let plant = plant_config(&args.plant)?;
     let budget = match args.budget {
         Some(ms) if !(ms > 0.0 && ms <= 10_000.0) => {
@@ -108,7 +108,7 @@ fn run_config(args: &RunArgs) -> Result<RunConfig, String> {
         controller,
         plant,
         cycle: args.cycle,
-        duration: args.duration,
+        duration: args.duration.unwrap_or_else(|| RunConfig::default_duration(program)),
         seed: args.seed,
         scenario: args.scenario.clone(),
         laps: args.laps,
