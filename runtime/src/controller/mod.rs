@@ -275,9 +275,6 @@ pub struct Controller {
     // Buffers.
     x_ref: Vec<f64>,
     v_ref: Vec<f64>,
-    /// The velocity commanded now: the last short path's at this time (`v_ref` without one).
-    /// The new short path starts with it.
-    v_cmd: Vec<f64>,
     /// The new reference's acceleration at the short path's start.
     a_ref: Vec<f64>,
     scratch_a: Vec<f64>,
@@ -417,7 +414,6 @@ impl Controller {
             anchor: vec![0.0; n],
             x_ref: vec![0.0; n],
             v_ref: vec![0.0; n],
-            v_cmd: vec![0.0; n],
             a_ref: vec![0.0; n],
             scratch_a: vec![0.0; n],
             scratch_b: vec![0.0; n],
@@ -588,7 +584,6 @@ impl Controller {
     fn first_cycle(&mut self, obs: &Observation<'_>) {
         self.x_ref.copy_from_slice(obs.q);
         self.v_ref.copy_from_slice(obs.qdot);
-        self.v_cmd.copy_from_slice(obs.qdot);
         if let Ok(d) = initial_dofs(&self.program, &self.objects) {
             self.dofs.copy_from_slice(&d);
         }
@@ -818,16 +813,7 @@ impl Controller {
     }
 
     /// Step 4: the reference start, between the old reference and the measured state, at most
-    /// `r` from the measured state, with the old reference's velocity; and the velocity the
-    /// new short path starts with, the one commanded now (the last short path's).
-    ///
-    /// A short path that leaves the reference to keep a running constraint (a descent kept in
-    /// its cone while the reference swings out) changes the velocity over its first piece; a
-    /// new path started from the reference's velocity would undo that change every cycle
-    /// before the robot executed it, and the constraint would hold only on paper. (The
-    /// reference itself keeps its own velocity: restarted from the path's, it would take in
-    /// the path's catch-up towards it and overshoot — a quadrotor that lags its command
-    /// circled its gates.)
+    /// `r` from the measured state; the velocity is the old reference's.
     fn filter(&mut self, obs: &Observation<'_>, t: f64) {
         if !self.started {
             return;
@@ -838,7 +824,6 @@ impl Controller {
         {
             self.x_ref.copy_from_slice(obs.q);
             self.v_ref.copy_from_slice(obs.qdot);
-            self.v_cmd.copy_from_slice(obs.qdot);
             return;
         }
         let r = self.program.options.filter_radius;
@@ -846,12 +831,6 @@ impl Controller {
         let k = if dist > r && dist > 0.0 { r / dist } else { 1.0 };
         for j in 0..self.n {
             self.x_ref[j] = obs.q[j] + k * (self.scratch_a[j] - obs.q[j]);
-        }
-        let path = &self.cmd.path;
-        if path.len() > 1 && path.times[0] <= t && t < path.times[path.len() - 1] {
-            path.sample(t, &mut self.scratch_b, &mut self.v_cmd);
-        } else {
-            self.v_cmd.copy_from_slice(&self.v_ref);
         }
     }
 
@@ -1173,7 +1152,7 @@ impl Controller {
         }
         tpl.sp.set_inputs(&ShortPathInputs {
             q0: &self.x_ref,
-            v0: &self.v_cmd,
+            v0: &self.v_ref,
             a0: &self.a_ref,
             reference: &self.reference,
             dofs: &self.dofs,
@@ -1236,7 +1215,7 @@ impl Controller {
         path.positions.extend_from_slice(&self.x_ref);
         path.times.extend((1..=steps).map(|s| t + s as f64 * dt));
         path.positions.extend_from_slice(&x[..steps * n]);
-        path.velocities.extend_from_slice(&self.v_cmd);
+        path.velocities.extend_from_slice(&self.v_ref);
         for s in 1..=steps {
             for j in 0..n {
                 let next = if s < steps { path.positions[(s + 1) * n + j] } else { path.positions[s * n + j] };
