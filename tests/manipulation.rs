@@ -186,8 +186,9 @@ fn sixteen_pick_and_place_steps_carry_four_boxes_around_a_ring_of_pads() {
     // the whole chain end to end where it completes.
     let program = secmpc::compile_file("examples/carousel.seq").unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(program.phases.len(), 96);
+    // `secmpc run`'s (and Python's) time limit: 2.5 s per phase beyond 24 phases.
+    assert_eq!(RunConfig::default_duration(&program), 240.0);
     let config = RunConfig { duration: RunConfig::default_duration(&program), ..RunConfig::default() };
-    let mut completed = 0;
     for seed in 4..6 {
         let mut last = None;
         let s = run(&program, &RunConfig { seed, ..config.clone() }, |r| last = Some(r.plant.object_poses().to_vec()))
@@ -197,7 +198,5 @@ fn sixteen_pick_and_place_steps_carry_four_boxes_around_a_ring_of_pads() {
         // Four pads on: a (from p0) on p4, b on p5, c on p0, d on p1.
         let pairs = [("a", "p4"), ("b", "p5"), ("c", "p0"), ("d", "p1")];
         assert_on_pads(&program, &last.expect("cycles ran"), &pairs, &format!("carousel seed {seed}"));
-        completed += 1;
     }
-    assert_eq!(completed, 2);
 }

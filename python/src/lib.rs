@@ -132,7 +132,8 @@ fn load(py: Python<'_>, path: &Path) -> PyResult<RtProgram> {
 /// the same summary as a dict (`success`, `time_s` [s], `phases`, `events`, `cycle_us`, …).
 ///
 /// `scenario` names one of the program's scenarios (default: none), `seed` seeds the plant's
-/// noise, `duration` is the simulated time limit [s], `cycle` the control cycle [s] and
+/// noise, `duration` is the simulated time limit [s] (default: as `secmpc run`'s, 60 s or
+/// 2.5 s per phase of a longer plan), `cycle` the control cycle [s] and
 /// `laps` the laps of a repeating skeleton that make a success. Every other keyword is a
 /// plant setting by name (`delay=0.02`, `sensing_noise=0.005`, …; see
 /// `secmpc::sim::plant::PlantConfig`). With `trials = N > 1` it runs seeds `seed … seed+N−1`
@@ -141,14 +142,14 @@ fn load(py: Python<'_>, path: &Path) -> PyResult<RtProgram> {
 /// The GIL is released while the plant and controller run; Ctrl-C is honoured between
 /// cycles.
 #[pyfunction]
-#[pyo3(signature = (path, scenario=None, seed=0, duration=60.0, trials=1, *, cycle=0.03, laps=2, **plant))]
+#[pyo3(signature = (path, scenario=None, seed=0, duration=None, trials=1, *, cycle=0.03, laps=2, **plant))]
 #[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
     path: PathBuf,
     scenario: Option<String>,
     seed: u64,
-    duration: f64,
+    duration: Option<f64>,
     trials: usize,
     cycle: f64,
     laps: usize,
@@ -158,6 +159,7 @@ fn run(
         return Err(PyValueError::new_err("trials must be at least 1"));
     }
     let program = load(py, &path)?;
+    let duration = duration.unwrap_or_else(|| RunConfig::default_duration(&program));
     let mut config = RunConfig { cycle, duration, seed, scenario, laps, ..RunConfig::default() };
     config.plant = plant_config(plant)?;
     let json = py.import("json")?;

@@ -37,13 +37,20 @@ pub struct RunConfig {
     pub controller: Settings,
 }
 
+/// The simulated time limit of a run unless told otherwise [s].
+const DEFAULT_DURATION: f64 = 60.0;
+
 impl RunConfig {
     /// The time limit a run of `program` gets unless told otherwise [s]: 60 s, or 2.5 s per
     /// phase for a longer plan (a 96-phase plan completes in about 125 s); 60 s for a
     /// repeating skeleton, whose success is counted in laps.
     pub fn default_duration(program: &Program) -> f64 {
         const PER_PHASE: f64 = 2.5;
-        if program.repeat_from.is_some() { 60.0 } else { (PER_PHASE * program.phases.len() as f64).max(60.0) }
+        if program.repeat_from.is_some() {
+            DEFAULT_DURATION
+        } else {
+            (PER_PHASE * program.phases.len() as f64).max(DEFAULT_DURATION)
+        }
     }
 }
 
@@ -51,7 +58,7 @@ impl Default for RunConfig {
     fn default() -> Self {
         Self {
             cycle: 0.03,
-            duration: 60.0,
+            duration: DEFAULT_DURATION,
             seed: 0,
             scenario: None,
             laps: 2,

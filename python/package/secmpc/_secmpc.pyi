@@ -165,7 +165,7 @@ def run(
     path: _PathLike,
     scenario: Optional[str] = None,
     seed: int = 0,
-    duration: float = 60.0,
+    duration: Optional[float] = None,
     trials: int = 1,
     *,
     cycle: float = 0.03,
