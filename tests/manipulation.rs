@@ -128,27 +128,20 @@ fn a_backtrack_never_re_enters_a_hold_that_was_let_go_of() {
 
 #[test]
 fn an_object_put_down_is_grasped_again_and_placed_elsewhere() {
-    // Measured 9 of seeds 0–9 (the failure, seed 0: the descent onto blue comes in on a
-    // diagonal and the fingers catch it; see the README's robustness notes).
     let program = compile_plan(REGRASP);
-    let mut done = Vec::new();
     for seed in 0..10 {
         let mut last = None;
         let s = run(&program, &RunConfig { seed, ..RunConfig::default() }, |r| {
             last = Some(r.plant.object_poses().to_vec());
         })
         .unwrap_or_else(|e| panic!("{e}"));
-        if !s.success {
-            continue;
-        }
-        done.push(seed);
+        assert!(s.success, "seed {seed}: {s:?}");
         assert_eq!(s.events, ["close", "open", "close", "open"], "seed {seed}");
         let poses = last.expect("cycles ran");
         let [red, blue] = [0, 1].map(|o| poses[o].translation);
         let off = ((blue[0] - red[0]).powi(2) + (blue[1] - red[1]).powi(2)).sqrt();
         assert!(off < 0.02 && (blue[2] - 0.075).abs() < 0.01, "seed {seed}: blue at {blue:?}, red at {red:?}");
     }
-    assert!(done.len() >= 8, "completed only for seeds {done:?}");
 }
 
 #[test]
@@ -181,15 +174,14 @@ fn a_box_knocked_off_its_pad_after_the_release_is_grasped_and_placed_again() {
 #[test]
 fn sixteen_pick_and_place_steps_carry_four_boxes_around_a_ring_of_pads() {
     // 96 phases; every box is grasped again four times from where an earlier place put it.
-    // Not yet robust: 5 of seeds 0–19 complete; the others stop at `place#5.place`, with d
-    // tipped by a diagonal descent at its grasp (the README's robustness notes). This checks
-    // the whole chain end to end where it completes.
+    // The whole chain, end to end, on the plant's true state (the rates over 100 seeds per
+    // randomised family are the README's robustness table).
     let program = secmpc::compile_file("examples/carousel.seq").unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(program.phases.len(), 96);
     // `secmpc run`'s (and Python's) time limit: 2.5 s per phase beyond 24 phases.
     assert_eq!(RunConfig::default_duration(&program), 240.0);
     let config = RunConfig { duration: RunConfig::default_duration(&program), ..RunConfig::default() };
-    for seed in 4..6 {
+    for seed in 0..2 {
         let mut last = None;
         let s = run(&program, &RunConfig { seed, ..config.clone() }, |r| last = Some(r.plant.object_poses().to_vec()))
             .unwrap_or_else(|e| panic!("{e}"));

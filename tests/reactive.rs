@@ -83,11 +83,9 @@ fn a_box_turned_under_the_gripper_is_grasped_and_placed_and_never_carried_throug
         let (s, _) = run_recording(&program, config("turned", seed, 60.0), |sim| {
             lowest = lowest.min(sim.plant().object_poses()[red].translation[2]);
         });
-        // Seed 53 does not complete since `place` keeps the gripper (not the box) vertical:
-        // the fingers tilt the turned box by 19° on the way down, its corner stalls on green,
-        // the second place leaves it over green's edge, the retreat's support check sends the
-        // gripper back to grasp it beside green, and there the hand presses on green.
-        assert!(s.success || seed == 53, "seed {seed}: {s:?}");
+        // Seed 53 once tilted the turned box by 19° in the fingers: the hand passed the
+        // pre-grasp at speed and came down on a diagonal (now the grasp is reached at rest).
+        assert!(s.success, "seed {seed}: {s:?}");
         // The box's centre never goes below the table top (z = 0; it rests at 0.025).
         assert!(lowest > 0.0, "seed {seed}: red went down to z = {lowest:.3}");
     }

@@ -241,6 +241,49 @@ fn dropping_a_reached_segment_keeps_the_plan() {
     assert!(t.shift_time(0.1).is_none());
 }
 
+/// A stop at an interior waypoint fixes its velocity at 0, so the problem falls apart into
+/// the plan up to that waypoint (ending at rest) and the plan from it at rest: both solved on
+/// their own must give the same durations and velocities, and the spline is still there.
+#[test]
+fn a_stop_splits_the_plan_into_two_independent_ones() {
+    for seed in 0..5 {
+        let mut r = rng(40 + seed);
+        let inst = random_instance(&mut r, 5, 3, 0.5);
+        let (d, stop) = (3, 1 + (seed as usize % 3));
+        let mut stops = vec![false; 5];
+        stops[stop] = true;
+        let mut whole = solver(d, inst.alpha);
+        whole.set_stops(&stops);
+        let stats = whole.solve(&inst.x0, &inst.v0, &inst.waypoints).expect("solve");
+        assert_eq!(stats.status, Status::Converged);
+        let mut before = solver(d, inst.alpha);
+        before.solve(&inst.x0, &inst.v0, &inst.waypoints[..(stop + 1) * d]).expect("solve");
+        let mut after = solver(d, inst.alpha);
+        let at = &inst.waypoints[stop * d..(stop + 1) * d];
+        after.solve(at, &[0.0; 3], &inst.waypoints[(stop + 1) * d..]).expect("solve");
+        let tau = [before.tau(), after.tau()].concat();
+        for (k, (a, b)) in whole.tau().iter().zip(&tau).enumerate() {
+            assert_close(*b, *a, 1e-7, 0.0, &format!("seed {seed}: τ_{k}"));
+        }
+        let vel = [before.velocities(), &[0.0; 3], after.velocities()].concat();
+        for (a, b) in whole.velocities().iter().zip(&vel) {
+            assert_close(*b, *a, 1e-7, 1e-9, &format!("seed {seed}: velocities"));
+        }
+        let t_stop: f64 = whole.tau()[..=stop].iter().sum();
+        let (mut x, mut xd, mut xdd) = ([0.0; 3], [0.0; 3], [0.0; 3]);
+        whole.spline().eval(t_stop, &mut x, &mut xd, &mut xdd).expect("eval");
+        for j in 0..d {
+            assert_close(at[j], x[j], 1e-12, 1e-12, "at the stop");
+            assert!(xd[j].abs() < 1e-12, "seed {seed}: moving at the stop: {xd:?}");
+        }
+        // Without the stop the optimum passes the waypoint moving, and is faster.
+        whole.set_stops(&[]);
+        whole.solve(&inst.x0, &inst.v0, &inst.waypoints).expect("solve");
+        assert!(whole.velocities()[stop * d..(stop + 1) * d].iter().any(|v| v.abs() > 1e-3));
+        assert!(whole.total_time() < tau.iter().sum::<f64>());
+    }
+}
+
 /// Samples `|ẋ_j|` and `|ẍ_j|` densely along the spline (including just inside every knot).
 fn sampled_maxima(t: &TimingSolver, dim: usize) -> (Vec<f64>, Vec<f64>) {
     let s = t.spline();

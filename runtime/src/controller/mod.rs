@@ -282,6 +282,8 @@ pub struct Controller {
     reference: Vec<f64>,
     active: Vec<Option<usize>>,
     waypoints_flat: Vec<f64>,
+    /// Per window waypoint: passed at rest (see [`Controller::window_stops`]).
+    stops: Vec<bool>,
     tau_scratch: Vec<f64>,
     vel_scratch: Vec<f64>,
     dual_scratch: Vec<f64>,
@@ -420,6 +422,7 @@ impl Controller {
             reference: vec![0.0; steps * n],
             active: vec![None; steps],
             waypoints_flat: Vec::with_capacity(max_window * n),
+            stops: Vec::with_capacity(max_window),
             tau_scratch: Vec::with_capacity(max_window + 1),
             vel_scratch: Vec::with_capacity((max_window + 1) * n),
             dual_scratch: Vec::with_capacity(max_rows),
@@ -1024,6 +1027,8 @@ impl Controller {
             return;
         }
         self.timing.set_time_budget(budget);
+        self.window_stops(w);
+        self.timing.set_stops(&self.stops);
         match self.timing.solve(&self.x_ref, &self.v_ref, &self.waypoints_flat) {
             Ok(stats) => {
                 self.cmd.stats.timing = Some(stats);
@@ -1063,6 +1068,18 @@ impl Controller {
                 }
             }
             Err(_) => self.warn(Warning::SolverFailure { problem: SubProblem::Timing }),
+        }
+    }
+
+    /// Which of the `w` window waypoints the reference passes at rest: those that emit an
+    /// event. The host acts on a still robot (a gripper closes on a hand that has stopped over
+    /// the object), and the approach to the waypoint is planned to end there, instead of
+    /// passing at speed and being stopped by the hold (which swung the hand past the object).
+    fn window_stops(&mut self, w: usize) {
+        self.stops.clear();
+        for k in 0..w {
+            let p = self.seq.phase(self.kappa + k);
+            self.stops.push(!self.program.phases[p].events.is_empty());
         }
     }
 

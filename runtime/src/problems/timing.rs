@@ -286,6 +286,9 @@ pub struct TimingProblem {
     v0: Vec<f64>,
     waypoints: Vec<f64>,
     zeros: Vec<f64>,
+    /// `stops[k]`: waypoint `k` (0-based) is passed at rest, `v_{k+1} = 0` (its bounds are
+    /// `[0, 0]`); the last waypoint always is.
+    stops: Vec<bool>,
     /// First Hessian-structure entry of each segment.
     hess_base: Vec<usize>,
 }
@@ -362,6 +365,7 @@ impl TimingProblem {
             v0: vec![0.0; dim],
             waypoints: vec![0.0; segments * dim],
             zeros: vec![0.0; dim],
+            stops: vec![false; segments],
             hess_base,
         })
     }
@@ -378,6 +382,17 @@ impl TimingProblem {
         self.v0.copy_from_slice(v0);
         self.waypoints.copy_from_slice(waypoints);
         Ok(())
+    }
+
+    /// Marks the waypoints passed at rest: waypoint `k` (0-based) stops if `stops[k]`; missing
+    /// entries do not stop (the last waypoint always ends at rest).
+    ///
+    /// # Memory
+    /// Allocation-free.
+    pub fn set_stops(&mut self, stops: &[bool]) {
+        self.stops.fill(false);
+        let n = stops.len().min(self.segments);
+        self.stops[..n].copy_from_slice(&stops[..n]);
     }
 
     /// Number of segments `K`.
@@ -559,7 +574,11 @@ impl Problem for TimingProblem {
         lower[..n_seg].fill(self.tau_min);
         upper[..n_seg].fill(self.tau_max);
         for (i, (lo, hi)) in lower[n_seg..].iter_mut().zip(&mut upper[n_seg..]).enumerate() {
-            let v = self.vmax.get(i % self.dim).copied().unwrap_or(f64::INFINITY);
+            let v = if self.stops[i / self.dim] {
+                0.0
+            } else {
+                self.vmax.get(i % self.dim).copied().unwrap_or(f64::INFINITY)
+            };
             (*lo, *hi) = (-v, v);
         }
     }
@@ -751,6 +770,8 @@ pub struct TimingSolver {
     last_stage: usize,
     stats: Option<SolveStats>,
     spline: CubicSpline,
+    /// The waypoints passed at rest in later solves (see [`TimingSolver::set_stops`]).
+    stops: Vec<bool>,
 }
 
 impl TimingSolver {
@@ -771,6 +792,7 @@ impl TimingSolver {
             last_stage: 0,
             stats: None,
             spline: CubicSpline::new(dim),
+            stops: Vec::new(),
         })
     }
 
@@ -793,6 +815,7 @@ impl TimingSolver {
             self.tau.reserve(k.saturating_sub(self.tau.len()));
             self.velocities.reserve((k * self.dim).saturating_sub(self.velocities.len()));
             self.spline.reserve(k);
+            self.stops.reserve(k.saturating_sub(self.stops.len()));
         }
         if self.stages[k].is_none() {
             let problem = TimingProblem::new(k, self.dim, &self.settings)?;
@@ -833,6 +856,7 @@ impl TimingSolver {
         self.ensure_stage(k)?;
         let stage = stage_mut(&mut self.stages, k)?;
         stage.problem.set_data(x0, v0, waypoints)?;
+        stage.problem.set_stops(&self.stops);
         if warm {
             stage.x[..k].copy_from_slice(&self.tau);
             stage.x[k..].copy_from_slice(&self.velocities);
@@ -852,6 +876,20 @@ impl TimingSolver {
         self.last_stage = k;
         self.stats = Some(stats);
         Ok(stats)
+    }
+
+    /// Sets the waypoints that later solves pass at rest: waypoint `k` (0-based, in the order
+    /// given to [`TimingSolver::solve`]) has velocity 0 if `stops[k]`; missing entries do not
+    /// stop, and the last waypoint always ends at rest. A stop makes the pieces on either side
+    /// of the waypoint rest-to-rest where it meets them, so the spline reaches the waypoint
+    /// along the chord from the one before it (a straight approach in configuration space when
+    /// that one stops too).
+    ///
+    /// # Memory
+    /// Allocation-free once [`TimingSolver::prepare`] has run for the largest `K`.
+    pub fn set_stops(&mut self, stops: &[bool]) {
+        self.stops.clear();
+        self.stops.extend_from_slice(stops);
     }
 
     /// Sets the wall-time budget of every later solve (`None`: iteration limits only); a solve
