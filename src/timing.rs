@@ -3,8 +3,9 @@
 //!
 //! A problem is `{"x0": […], "v0": […], "waypoints": [[…], …], "alpha": α}` and optionally
 //! `"vmax"` and `"amax"`, each a positive number (every dimension) or an array with one
-//! positive number per dimension, and `"tau_max"`, the longest duration of one segment [s]
-//! (default 100). The solution gives the durations `tau`, the interior
+//! positive number per dimension, `"tau_max"`, the longest duration of one segment [s]
+//! (default 100), and `"stops"`, the (0-based) indices of waypoints passed at rest (the last
+//! one always is). The solution gives the durations `tau`, the interior
 //! velocities `v` (`v_1..v_{K−1}`; `v_K = 0`), the total time, the iteration count, the
 //! solver status, `capped` (the first segment timed on `tau_max`, whose optimum is longer, or
 //! null), and `solve_us`: the wall time to build the problem and solve it from a cold
@@ -33,6 +34,8 @@ pub struct TimingInput {
     pub amax: Option<Limit>,
     /// The longest duration of one segment [s] (the solver's default without one).
     pub tau_max: Option<f64>,
+    /// Indices (0-based) of the waypoints passed at rest.
+    pub stops: Vec<usize>,
 }
 
 /// The timing-optimal spline, as `secmpc timing --json` prints it.
@@ -132,7 +135,25 @@ impl TimingInput {
                 TimingSettings::default().tau_min
             ));
         }
-        Ok(Self { x0, v0, waypoints: waypoints.concat(), alpha, vmax, amax, tau_max })
+        Ok(Self { x0, v0, waypoints: waypoints.concat(), alpha, vmax, amax, tau_max, stops: Vec::new() })
+    }
+
+    /// The same problem with the waypoints `stops` (0-based indices) passed at rest.
+    ///
+    /// # Errors
+    /// An index that is negative or names no waypoint.
+    pub fn with_stops(self, stops: &[i64]) -> Result<Self, String> {
+        let count = self.waypoints.len() / self.x0.len();
+        let stops = stops
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| match usize::try_from(k) {
+                Ok(index) if index < count => Ok(index),
+                Ok(_) => Err(format!("`stops[{i}]` is {k}: there is no such waypoint (indices 0–{})", count - 1)),
+                Err(_) => Err(format!("`stops[{i}]` must be a waypoint index (an integer ≥ 0), got {k}")),
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Self { stops, ..self })
     }
 
     /// Parses and validates a problem file.
@@ -144,7 +165,7 @@ impl TimingInput {
         let Value::Object(map) = value else {
             return Err("the top level must be a JSON object".into());
         };
-        const KEYS: [&str; 7] = ["x0", "v0", "waypoints", "alpha", "vmax", "amax", "tau_max"];
+        const KEYS: [&str; 8] = ["x0", "v0", "waypoints", "alpha", "vmax", "amax", "tau_max", "stops"];
         if let Some(key) = map.keys().find(|k| !KEYS.contains(&k.as_str())) {
             return Err(format!("unknown key `{key}` (expected {})", KEYS.join(", ")));
         }
@@ -164,7 +185,18 @@ impl TimingInput {
             })
         };
         let tau_max = map.get("tau_max").map(|v| number(v, "tau_max")).transpose()?;
-        Self::new(x0, v0, &waypoints, alpha, limit("vmax")?, limit("amax")?, tau_max)
+        let stops: Vec<i64> = match map.get("stops") {
+            None => Vec::new(),
+            Some(Value::Array(items)) => items
+                .iter()
+                .enumerate()
+                .map(|(i, v)| {
+                    v.as_i64().ok_or_else(|| format!("`stops[{i}]` must be a waypoint index (an integer ≥ 0), got {v}"))
+                })
+                .collect::<Result<_, _>>()?,
+            Some(_) => return Err("`stops` must be an array of waypoint indices".into()),
+        };
+        Self::new(x0, v0, &waypoints, alpha, limit("vmax")?, limit("amax")?, tau_max)?.with_stops(&stops)
     }
 
     /// Builds the problem and solves it from a cold start; with `samples: Some(n)`, adds `n`
@@ -183,6 +215,8 @@ impl TimingInput {
         };
         let start = Instant::now();
         let mut solver = TimingSolver::new(dim, settings).map_err(|e| e.to_string())?;
+        let count = self.waypoints.len() / dim;
+        solver.set_stops(&(0..count).map(|k| self.stops.contains(&k)).collect::<Vec<_>>());
         let stats = solver.solve(&self.x0, &self.v0, &self.waypoints).map_err(|e| e.to_string())?;
         let solve_us = start.elapsed().as_secs_f64() * 1e6;
         Ok(TimingSolution {
@@ -280,6 +314,13 @@ mod tests {
             (&format!("{{{base}, \"alpha\": 1, \"vmax\": [1, 2]}}"), "`vmax` has 2 entries"),
             (&format!("{{{base}, \"alpha\": 1, \"vmx\": 1}}"), "unknown key `vmx`"),
             (r#"{"x0": [], "v0": [], "waypoints": [[]], "alpha": 1}"#, "at least one entry"),
+            (
+                &format!("{{{base}, \"alpha\": 1, \"stops\": [1]}}"),
+                "`stops[0]` is 1: there is no such waypoint (indices 0–0)",
+            ),
+            (&format!("{{{base}, \"alpha\": 1, \"stops\": [-1]}}"), "`stops[0]` must be a waypoint index"),
+            (&format!("{{{base}, \"alpha\": 1, \"stops\": [0.5]}}"), "`stops[0]` must be a waypoint index"),
+            (&format!("{{{base}, \"alpha\": 1, \"stops\": 0}}"), "`stops` must be an array"),
         ] {
             let err = TimingInput::from_json(text).expect_err(text);
             assert!(err.contains(expected), "{text}: {err}");
@@ -299,5 +340,18 @@ mod tests {
         let solution = ok.solve(Some(3)).expect("solves");
         assert_eq!(solution.status, "converged");
         assert_eq!(solution.samples.map(|s| s.len()), Some(3));
+    }
+
+    #[test]
+    fn a_stop_is_passed_at_rest_and_costs_time() {
+        let text = |stops: &str| {
+            format!(r#"{{"x0": [0], "v0": [0], "waypoints": [[1], [2], [3]], "alpha": 1, "stops": [{stops}]}}"#)
+        };
+        let free = TimingInput::from_json(&text("")).expect("valid").solve(None).expect("solves");
+        let stopped = TimingInput::from_json(&text("1")).expect("valid").solve(None).expect("solves");
+        assert!(free.v[1][0] > 0.1, "{free:?}");
+        assert_eq!(stopped.v[1], [0.0]);
+        assert!(stopped.v[0][0] > 0.1);
+        assert!(stopped.total > free.total + 0.1, "{} vs {}", stopped.total, free.total);
     }
 }

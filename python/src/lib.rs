@@ -200,10 +200,11 @@ fn plant_config(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<PlantConfig> 
 /// `x0`, `v0`: start position and velocity (`d` entries); `waypoints`: `K × d`; `alpha` > 0
 /// weighs time against effort; `vmax`, `amax`: a positive number or one per dimension;
 /// `tau_max`: the longest duration of one segment [s] (default 100). `capped` in the result
-/// is the first segment timed on `tau_max` (its optimum is longer), or `None`.
+/// is the first segment timed on `tau_max` (its optimum is longer), or `None`. `stops`: the
+/// 0-based indices of waypoints passed at rest (velocity 0 there).
 /// Bad input raises `ValueError` with the CLI's message.
 #[pyfunction]
-#[pyo3(signature = (x0, v0, waypoints, alpha, vmax=None, amax=None, tau_max=None))]
+#[pyo3(signature = (x0, v0, waypoints, alpha, vmax=None, amax=None, tau_max=None, stops=None))]
 #[allow(clippy::too_many_arguments)] // The Python signature: one argument per problem field.
 fn timing(
     py: Python<'_>,
@@ -214,6 +215,7 @@ fn timing(
     vmax: Option<&Bound<'_, PyAny>>,
     amax: Option<&Bound<'_, PyAny>>,
     tau_max: Option<f64>,
+    stops: Option<Vec<i64>>,
 ) -> PyResult<Py<PyAny>> {
     let limit = |v: Option<&Bound<'_, PyAny>>| -> PyResult<Option<Limit>> {
         Ok(match v {
@@ -225,6 +227,7 @@ fn timing(
         })
     };
     let input = TimingInput::new(x0, v0, &waypoints, alpha, limit(vmax)?, limit(amax)?, tau_max)
+        .and_then(|input| input.with_stops(&stops.unwrap_or_default()))
         .map_err(PyValueError::new_err)?;
     let solution = py.detach(|| input.solve(None)).map_err(PyValueError::new_err)?;
     let text = solution.to_json().to_string();

@@ -119,4 +119,8 @@ def test_bad_run_and_timing_arguments(tmp_path):
         secmpc.timing([0], [0], [[1]], 1.0, vmax=[1, 2])
     with pytest.raises(ValueError, match="`amax` must be > 0"):
         secmpc.timing([0], [0], [[1]], 1.0, amax=0)
+    with pytest.raises(ValueError, match="`stops\\[0\\]` is 2: there is no such waypoint"):
+        secmpc.timing([0], [0], [[1], [2]], 1.0, stops=[2])
+    with pytest.raises(ValueError, match="`stops\\[0\\]` must be a waypoint index"):
+        secmpc.timing([0], [0], [[1]], 1.0, stops=[-1])
 

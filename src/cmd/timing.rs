@@ -14,7 +14,8 @@ use secmpc::timing::TimingInput;
 pub struct TimingArgs {
     /// The problem file: {"x0": [..], "v0": [..], "waypoints": [[..], ..], "alpha": 1.0},
     /// optionally with "vmax" and "amax" (a number, or one number per dimension) and
-    /// "tau_max" (the longest duration of one segment [s], default 100).
+    /// "tau_max" (the longest duration of one segment [s], default 100) and "stops" (the
+    /// 0-based indices of waypoints passed at rest).
     pub file: PathBuf,
     /// Print one JSON object (keys tau, v, total, iterations, status, solve_us, and samples
     /// with --samples) instead of text.

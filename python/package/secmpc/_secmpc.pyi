@@ -185,8 +185,10 @@ def timing(
     vmax: Optional[Union[float, Sequence[float]]] = None,
     amax: Optional[Union[float, Sequence[float]]] = None,
     tau_max: Optional[float] = None,
+    stops: Optional[Sequence[int]] = None,
 ) -> Dict[str, Any]:
     """Solves one timing problem from a cold start, as ``secmpc timing --json``: ``tau`` [s],
     ``v``, ``total`` [s], ``iterations``, ``status``, ``capped`` (the first segment timed on
-    ``tau_max`` [s], default 100, whose optimum is longer; or ``None``), ``solve_us`` [µs]. ``ValueError`` with
-    the CLI's message for bad input."""
+    ``tau_max`` [s], default 100, whose optimum is longer; or ``None``), ``solve_us`` [µs].
+    ``stops``: the 0-based indices of waypoints passed at rest. ``ValueError`` with the CLI's
+    message for bad input."""
