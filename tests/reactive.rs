@@ -179,6 +179,27 @@ fn a_target_at_constant_velocity_is_caught_within_one_and_a_half_times_the_stati
 }
 
 #[test]
+fn a_pushed_box_that_slides_on_after_the_touch_and_bounces_back_is_pushed_again() {
+    // push/rand_target_moved seed 5: green moved to (0.686, 0.274) during the slide. The touch
+    // holds on the sensed state while red still slides; red then hits green, bounces back and
+    // rests 1.2 θ̂ short of it, inside θ̄, so the done task was never re-opened and the run ran
+    // into its time limit. Now a final waypoint off beyond θ̂ for `reopen_after` re-opens the
+    // slide, and red is pushed back to green.
+    let program = secmpc::compile_file("examples/push.seq").unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::new(&program, config("rand_target_moved", 5, 60.0)).unwrap_or_else(|e| panic!("{e}"));
+    let mut reopened = 0;
+    let mut was_done = false;
+    while let Some(record) = sim.step().unwrap_or_else(|e| panic!("{e}")) {
+        reopened += usize::from(was_done && !record.command.done);
+        was_done = record.command.done;
+    }
+    let s = sim.summary();
+    assert!(s.success, "{s:?}");
+    assert_eq!(reopened, 1, "{s:?}");
+    assert!(s.time_s < 10.0, "{s:?}");
+}
+
+#[test]
 fn a_push_into_a_turned_target_stops_where_the_boxes_meet() {
     // Issue 10, case 2: green moved and turned to yaw 1.1 as the tool comes down to red, and
     // a larger red box pushed into green with no perturbation. Red stops at green (the touch

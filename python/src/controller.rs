@@ -35,7 +35,7 @@ use crate::program::{ArrayPair, Program};
 /// `Settings` by name: `feasibility_tol`, `stall_cycles`, `stall_factor`, `passage_samples`,
 /// `max_warnings`, `first_cycle_iterations`, `waypoint_max_iterations`,
 /// `short_path_max_iterations`, and the phase rules `stuck_factor`, `stuck_min` [s],
-/// `infeasible_patience` [s], `hold_after` [s], `max_attempts`. Raises `ValueError` for an invalid setting or program,
+/// `infeasible_patience` [s], `hold_after` [s], `max_attempts`, `reopen_after` [s]. Raises `ValueError` for an invalid setting or program,
 /// `TypeError` for an unknown keyword.
 #[pyclass(module = "secmpc")]
 #[derive(Debug)]
@@ -53,7 +53,7 @@ pub struct Controller {
 }
 
 /// The settings a `Controller` accepts as keyword arguments, besides `cycle_budget`.
-const SETTINGS: [&str; 13] = [
+const SETTINGS: [&str; 14] = [
     "feasibility_tol",
     "stall_cycles",
     "stall_factor",
@@ -67,6 +67,7 @@ const SETTINGS: [&str; 13] = [
     "infeasible_patience",
     "hold_after",
     "max_attempts",
+    "reopen_after",
 ];
 
 /// The runtime settings with `cycle_budget` [s] and the keyword overrides applied.
@@ -96,6 +97,7 @@ fn settings(cycle_budget: Option<f64>, overrides: Option<&Bound<'_, PyDict>>) ->
             "infeasible_patience" => s.phase_rules.infeasible_patience = value.extract()?,
             "hold_after" => s.phase_rules.hold_after = value.extract()?,
             "max_attempts" => s.phase_rules.max_attempts = value.extract()?,
+            "reopen_after" => s.phase_rules.reopen_after = value.extract()?,
             _ => {
                 return Err(PyTypeError::new_err(format!(
                     "Controller() got an unexpected keyword argument `{name}` (settings: cycle_budget, {})",

@@ -86,7 +86,7 @@ class Controller:
     ``feasibility_tol``, ``stall_cycles``, ``stall_factor``, ``passage_samples``,
     ``max_warnings``, ``first_cycle_iterations``, ``waypoint_max_iterations``,
     ``short_path_max_iterations``, and the phase rules ``stuck_factor``, ``stuck_min``,
-    ``infeasible_patience``, ``hold_after``, ``max_attempts``. ``ValueError`` for an invalid setting or program,
+    ``infeasible_patience``, ``hold_after``, ``max_attempts``, ``reopen_after``. ``ValueError`` for an invalid setting or program,
     ``TypeError`` for an unknown keyword."""
 
     def __new__(cls, program: Program, cycle_budget: Optional[float] = None, **settings: float) -> Controller: ...

@@ -313,7 +313,7 @@ impl Controller {
         }
         if !settings.phase_rules.is_valid() {
             return Err(SetupError::Setting(
-                "phase rules: stuck_factor ≥ 1, stuck_min, infeasible_patience and hold_after ≥ 0 and finite",
+                "phase rules: stuck_factor ≥ 1, stuck_min, infeasible_patience, hold_after and reopen_after ≥ 0 and finite",
             ));
         }
         let seq = Sequence::new(program);
@@ -676,10 +676,11 @@ impl Controller {
         checks: phases::Checks,
     ) -> phases::Facts {
         let p = self.seq.phase(self.kappa);
-        let final_broken = self.done && {
-            let last = self.program.phases.len() - 1;
-            self.violation(obs, last, Kind::Waypoint).raw > self.program.options.running_tol
-        };
+        let final_violation = self.done.then(|| self.violation(obs, self.program.phases.len() - 1, Kind::Waypoint));
+        let final_broken = final_violation.is_some_and(|v| v.raw > self.program.options.running_tol);
+        let slipped = final_violation.is_some_and(|v| v.relative > 1.0);
+        let since = self.phase_state.slipped_since;
+        self.phase_state.slipped_since = slipped.then(|| since.unwrap_or(obs.time));
         let waypoint = (checks.waypoint && !self.done).then(|| {
             let v = self.violation(obs, p, Kind::Waypoint).relative;
             if v > 1.0 && checks.passage { v.min(self.passage_violation(obs, p, delta)) } else { v }

@@ -8,7 +8,9 @@
 //! (costly) waypoint facts the decision will need.
 //!
 //! The rules, in order of precedence:
-//! 1. *done*: the final waypoint that no longer holds (beyond θ̄) re-opens the last phase;
+//! 1. *done*: the final waypoint that no longer holds — beyond θ̄ at once, or beyond θ̂ for
+//!    [`PhaseRules::reopen_after`] (a pushed box that slides on after the touch and bounces
+//!    back) — re-opens the last phase;
 //! 2. *given up*: a phase held for an infeasible plan resumes once the plan is feasible;
 //! 3. *progress*: the waypoint holds within θ̂ (and the next phase's running constraints hold:
 //!    entering a phase that breaks at once is no progress) — checked from the cycle nearest its planned
@@ -49,11 +51,22 @@ pub struct PhaseRules {
     /// Backtracks out of a stuck phase before the controller gives up on it and holds.
     /// Default 3.
     pub max_attempts: usize,
+    /// A done task whose final waypoint has been violated beyond θ̂ on the measured state for
+    /// this long [s] is re-opened (beyond θ̄ it is at once). Default 0.5: longer than sensing
+    /// noise around θ̂ stays on one side, shorter than a box takes to come to rest.
+    pub reopen_after: f64,
 }
 
 impl Default for PhaseRules {
     fn default() -> Self {
-        Self { stuck_factor: 4.0, stuck_min: 4.0, infeasible_patience: 1.0, hold_after: 0.1, max_attempts: 3 }
+        Self {
+            stuck_factor: 4.0,
+            stuck_min: 4.0,
+            infeasible_patience: 1.0,
+            hold_after: 0.1,
+            max_attempts: 3,
+            reopen_after: 0.5,
+        }
     }
 }
 
@@ -68,6 +81,8 @@ impl PhaseRules {
             && self.infeasible_patience.is_finite()
             && self.hold_after >= 0.0
             && self.hold_after.is_finite()
+            && self.reopen_after >= 0.0
+            && self.reopen_after.is_finite()
     }
 }
 
@@ -115,6 +130,8 @@ pub struct PhaseState {
     pub infeasible_since: Option<f64>,
     /// The controller gave up on the phase and holds.
     pub given_up: Option<StuckCause>,
+    /// Done, since when the final waypoint has been violated beyond θ̂ [s].
+    pub slipped_since: Option<f64>,
 }
 
 impl PhaseState {
@@ -128,6 +145,7 @@ impl PhaseState {
             chasing: false,
             infeasible_since: None,
             given_up: None,
+            slipped_since: None,
         }
     }
 
@@ -212,7 +230,7 @@ pub struct Facts {
     pub next_running_ok: bool,
     /// Backtracks already made out of this phase (for any cause), without getting past it.
     pub attempts: usize,
-    /// All phases are done; `final_broken`: the final waypoint no longer holds.
+    /// All phases are done; `final_broken`: the final waypoint is violated beyond θ̄.
     pub done: bool,
     pub final_broken: bool,
 }
@@ -254,7 +272,8 @@ pub fn checks(state: &PhaseState, remaining: Option<f64>, time: f64, delta: f64)
 /// The transition for the current phase (see the module docs for the rules).
 pub fn decide(state: &PhaseState, facts: &Facts, rules: &PhaseRules) -> Transition {
     if facts.done {
-        return if facts.final_broken { Transition::Reopen } else { Transition::Stay };
+        let slipped = state.slipped_since.is_some_and(|s| facts.time - s >= rules.reopen_after);
+        return if facts.final_broken || slipped { Transition::Reopen } else { Transition::Stay };
     }
     if let Some(cause) = state.given_up {
         return match cause {
@@ -326,6 +345,7 @@ mod tests {
             chasing: rng.random_bool(0.3),
             infeasible_since: rng.random_bool(0.3).then(|| rng.random_range(0.0..10.0)),
             given_up: None,
+            slipped_since: None,
         }
     }
 
@@ -374,6 +394,21 @@ mod tests {
         // A reached waypoint whose next phase would break at once is not progress.
         let f = Facts { waypoint: Some(0.5), next_running_ok: false, ..facts(0.5) };
         assert_eq!(decide(&state, &f, &rules), Transition::Stay);
+    }
+
+    #[test]
+    fn a_done_task_reopens_when_its_final_waypoint_breaks_or_stays_off_beyond_its_tolerance() {
+        let rules = PhaseRules::default();
+        let done = |slipped_since: Option<f64>, final_broken: bool, time: f64| {
+            let state = PhaseState { slipped_since, ..PhaseState::new(0.0) };
+            decide(&state, &Facts { done: true, final_broken, ..facts(time) }, &rules)
+        };
+        assert_eq!(done(None, false, 5.0), Transition::Stay);
+        assert_eq!(done(None, true, 5.0), Transition::Reopen, "beyond θ̄: at once");
+        // Beyond θ̂ only: once it has been so for `reopen_after` (the controller restarts that
+        // clock whenever the waypoint holds again), not before.
+        assert_eq!(done(Some(5.0 - 0.9 * rules.reopen_after), false, 5.0), Transition::Stay);
+        assert_eq!(done(Some(5.0 - rules.reopen_after), false, 5.0), Transition::Reopen);
     }
 
     #[test]
