@@ -880,10 +880,10 @@ impl TimingSolver {
 
     /// Sets the waypoints that later solves pass at rest: waypoint `k` (0-based, in the order
     /// given to [`TimingSolver::solve`]) has velocity 0 if `stops[k]`; missing entries do not
-    /// stop, and the last waypoint always ends at rest. A stop makes the pieces on either side
-    /// of the waypoint rest-to-rest where it meets them, so the spline reaches the waypoint
-    /// along the chord from the one before it (a straight approach in configuration space when
-    /// that one stops too).
+    /// stop, and the last waypoint always ends at rest. A stop splits the problem into
+    /// independent plans before and after the waypoint: the piece into it ends at rest, and
+    /// follows the chord from the waypoint before when that one stops too (a straight line in
+    /// configuration space).
     ///
     /// # Memory
     /// Allocation-free once [`TimingSolver::prepare`] has run for the largest `K`.
