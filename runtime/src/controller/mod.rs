@@ -668,6 +668,8 @@ impl Controller {
     }
 
     /// What the phase logic needs to know this cycle (the waypoint only where `checks` asks).
+    /// When done, it also keeps the clock of how long the final waypoint has been off beyond
+    /// θ̂ (`PhaseState::slipped_since`, restarted whenever it holds again).
     fn facts(
         &mut self,
         obs: &Observation<'_>,
