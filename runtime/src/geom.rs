@@ -17,10 +17,28 @@ pub fn quat_to_matrix(q: [f64; 4]) -> Matrix3<f64> {
     UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])).to_rotation_matrix().into_inner()
 }
 
-/// `[w, x, y, z]` of a rotation matrix.
+/// `[w, x, y, z]` of a rotation matrix, in closed form (Shepperd's method: the largest of
+/// `4w² = 1 + tr R` and `4x² = 1 + 2R₀₀ − tr R` (and y, z alike) is taken from the diagonal, the
+/// other three from the off-diagonal sums and differences divided by it, so no component
+/// is found by dividing by a small number), normalised, with `w ≥ 0`.
 pub fn matrix_to_quat(r: &Matrix3<f64>) -> [f64; 4] {
-    let q = UnitQuaternion::from_matrix(r);
-    [q.w, q.i, q.j, q.k]
+    let trace = r[(0, 0)] + r[(1, 1)] + r[(2, 2)];
+    let q = if trace >= r[(0, 0)].max(r[(1, 1)]).max(r[(2, 2)]) {
+        let s = 2.0 * (1.0 + trace).sqrt();
+        [0.25 * s, (r[(2, 1)] - r[(1, 2)]) / s, (r[(0, 2)] - r[(2, 0)]) / s, (r[(1, 0)] - r[(0, 1)]) / s]
+    } else if r[(0, 0)] >= r[(1, 1)] && r[(0, 0)] >= r[(2, 2)] {
+        let s = 2.0 * (1.0 + 2.0 * r[(0, 0)] - trace).sqrt();
+        [(r[(2, 1)] - r[(1, 2)]) / s, 0.25 * s, (r[(0, 1)] + r[(1, 0)]) / s, (r[(0, 2)] + r[(2, 0)]) / s]
+    } else if r[(1, 1)] >= r[(2, 2)] {
+        let s = 2.0 * (1.0 + 2.0 * r[(1, 1)] - trace).sqrt();
+        [(r[(0, 2)] - r[(2, 0)]) / s, (r[(0, 1)] + r[(1, 0)]) / s, 0.25 * s, (r[(1, 2)] + r[(2, 1)]) / s]
+    } else {
+        let s = 2.0 * (1.0 + 2.0 * r[(2, 2)] - trace).sqrt();
+        [(r[(1, 0)] - r[(0, 1)]) / s, (r[(0, 2)] + r[(2, 0)]) / s, (r[(1, 2)] + r[(2, 1)]) / s, 0.25 * s]
+    };
+    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
+    q.map(|v| sign * v / norm)
 }
 
 /// Position and rotation matrix of a program pose.
@@ -150,5 +168,27 @@ mod tests {
             * nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), -0.2).into_inner()
             * nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), 0.3).into_inner();
         assert!((r - expect).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_rotation_matrix_gives_back_its_quaternion() {
+        // Rotations of every size about many axes, half turns (w = 0) and near-half turns
+        // among them, where one of the four branches has to take over.
+        let mut cases = vec![[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
+        for k in 0..200 {
+            let angle = std::f64::consts::PI * (k as f64 / 199.0);
+            let axis =
+                Vector3::new((k as f64 * 0.7).sin(), (k as f64 * 1.3).cos(), 0.4 - (k % 7) as f64 * 0.1).normalize();
+            let (s, c) = (0.5 * angle).sin_cos();
+            cases.push([c, s * axis.x, s * axis.y, s * axis.z]);
+        }
+        for q in cases {
+            let back = matrix_to_quat(&quat_to_matrix(q));
+            // q and −q are the same rotation.
+            let err = |sign: f64| back.iter().zip(&q).map(|(a, b)| (a - sign * b).abs()).fold(0.0, f64::max);
+            let err = err(1.0).min(err(-1.0));
+            assert!(err < 1e-14, "{q:?} → {back:?}");
+            assert!(back[0] >= 0.0);
+        }
     }
 }

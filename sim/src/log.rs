@@ -22,7 +22,7 @@ use std::path::Path;
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::thread::JoinHandle;
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use secmpc_runtime::geom::pose_parts;
 use secmpc_runtime::kin::{FrameTable, Kinematics};
 use secmpc_runtime::program::{Geometry, Op, Program};
@@ -73,8 +73,8 @@ fn stamp(t: f64) -> Value {
 }
 
 fn quat(r: &Matrix3<f64>) -> Value {
-    let q = UnitQuaternion::from_matrix(r);
-    json!({ "x": q.i, "y": q.j, "z": q.k, "w": q.w })
+    let [w, x, y, z] = secmpc_runtime::geom::matrix_to_quat(r);
+    json!({ "x": x, "y": y, "z": z, "w": w })
 }
 
 fn vec3(v: &Vector3<f64>) -> Value {
