@@ -169,13 +169,52 @@ fn a_target_at_constant_velocity_is_caught_within_one_and_a_half_times_the_stati
     }
     let m = median(times.clone());
     assert!(m <= 1.5 * static_time, "median {m:.2} s against {static_time:.2} s static: {times:?}");
-    // Outwards (+x), t1 leaves the arm's reach (about 0.82 m from the shoulder) after 3.2 s:
-    // it is caught at the edge or not at all, as the intercept of a receding target is timed
-    // late (the timing aims where the target will be after the last τ, a fixed point that
-    // ignores how the target's motion lengthens the approach). Every other direction is met
-    // within 1.5× the static time.
+    // Outwards (+x), t1 leaves the arm's reach (about 0.95 m from the shoulder at the tool)
+    // after about 4.3 s: it is caught at the edge or not at all, as the intercept of a
+    // receding target is timed late (the timing aims where the target will be after the last
+    // τ, a fixed point that ignores how the target's motion lengthens the approach) and the
+    // pass towards t2 arcs the tool above it. Every other direction is met within 1.5× the
+    // static time.
     let worst = others.iter().copied().fold(0.0, f64::max);
     assert!(worst <= 1.5 * static_time, "{times:?} against {static_time:.2} s static");
+}
+
+#[test]
+fn a_receding_target_whose_intercept_leaves_the_workspace_is_followed_and_caught_at_its_edge() {
+    // One reach of reach.seq's t1, which drifts outwards (+x) at 0.1 m/s: t1 leaves the
+    // arm's reach after about 3.3 s, and the intercept the controller plans (t1 where it will
+    // be by the planned arrival, 1–2 s ahead) leaves it from about 2.4 s on. The controller
+    // then aims at t1 where it is sensed instead of holding for an intercept it cannot reach
+    // (which it did, giving up in seeds 0 and 1).
+    let text = std::fs::read_to_string("examples/reach.seq").unwrap_or_else(|e| panic!("{e}"));
+    let (scene, _) = text.split_once("skeleton").expect("reach.seq has a skeleton");
+    let program = secmpc::compile_text(
+        "examples/reach.seq",
+        &format!(
+            "{scene}skeleton {{\n  reach(tool: panda.tcp, target: t1)\n}}\n\
+             scenario conveyor {{ at 0 drift(t1, velocity: (0.1, 0, 0), duration: 30) }}\n"
+        ),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let (unperturbed, _) = run_recording(&program, RunConfig::default(), |_| {});
+    assert!(unperturbed.success, "{unperturbed:?}");
+    for seed in 0..4 {
+        let mut sim = Simulation::new(&program, config("conveyor", seed, 8.0)).unwrap_or_else(|e| panic!("{e}"));
+        let mut held = 0;
+        while let Some(record) = sim.step().unwrap_or_else(|e| panic!("{e}")) {
+            held += usize::from(record.command.holding);
+        }
+        let s = sim.summary();
+        eprintln!("seed {seed}: done at {:.2} s (static {:.2} s)", s.time_s, unperturbed.time_s);
+        assert!(s.success, "seed {seed}: {s:?}");
+        assert_eq!(held, 0, "seed {seed}: held {held} cycles");
+        assert!(
+            s.time_s <= 1.75 * unperturbed.time_s,
+            "seed {seed}: {:.2} s against {:.2} s static",
+            s.time_s,
+            unperturbed.time_s
+        );
+    }
 }
 
 #[test]

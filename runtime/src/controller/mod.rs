@@ -843,36 +843,31 @@ impl Controller {
     /// Step 5. Returns whether the solution is a plan: feasible, or at least its first
     /// waypoints are (a *feasible prefix*: the near phases can be executed while a far one has
     /// no solution yet, which is then reported by name). Only a plan's waypoints are kept.
+    ///
+    /// An intercept that has no feasible solution (a target predicted to leave the
+    /// workspace by the planned arrival) is solved once more for the objects where they are
+    /// sensed, within what is left of the budget: the robot follows the target as far as it
+    /// can reach instead of holding.
     fn solve_waypoints(&mut self, obs: &Observation<'_>, budget: Option<Duration>) -> bool {
-        self.predict_objects();
+        let start = Instant::now();
+        self.predict_objects(true);
         let t = self.seq.template(self.kappa);
         let offset = self.kappa - self.templates[t].start;
         if self.active_template != Some(t) {
             self.warm_start_template(t, offset, obs);
             self.active_template = Some(t);
         }
-        let n = self.n;
         self.solved_kappa = self.kappa;
-        let tpl = &mut self.templates[t];
-        tpl.wp.set_inputs(&self.anchor, obs.q, &self.predicted);
-        let iterations =
-            if self.started { self.settings.waypoint_nlp.max_iterations } else { self.settings.first_cycle_iterations };
-        if budget != tpl.wp_solver.settings().time_budget || iterations != tpl.wp_solver.settings().max_iterations {
-            let s =
-                nlp::Settings { time_budget: budget, max_iterations: iterations, ..tpl.wp_solver.settings().clone() };
-            let _ = tpl.wp_solver.set_settings(s);
+        let Some(mut stats) = self.solve_waypoint_problem(t, obs, budget) else { return false };
+        if self.intercept && !self.is_feasible(&stats) {
+            self.predict_objects(false);
+            let rest = budget.map(|b| b.saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
+            let Some(retry) = self.solve_waypoint_problem(t, obs, rest) else { return false };
+            stats = retry;
         }
-        let stats = match tpl.wp_solver.solve(&mut tpl.wp, &mut tpl.wp_x) {
-            Ok(s) => s,
-            Err(_) => {
-                self.warn(Warning::SolverFailure { problem: SubProblem::Waypoints });
-                return false;
-            }
-        };
-        self.cmd.stats.waypoints = Some(stats);
-        self.note_time(SubProblem::Waypoints, &stats);
+        let n = self.n;
         let numerical = stats.status == Status::NumericalFailure;
-        let feasible = stats.max_violation <= self.settings.feasibility_tol && !numerical;
+        let feasible = self.is_feasible(&stats);
         let planned = if feasible {
             self.templates[t].wp.waypoints()
         } else {
@@ -894,15 +889,47 @@ impl Controller {
         true
     }
 
+    /// One solve of template `t`'s waypoint problem for the current inputs (the predicted
+    /// objects) from its last solution; `None` after a solver failure (warned).
+    fn solve_waypoint_problem(
+        &mut self,
+        t: usize,
+        obs: &Observation<'_>,
+        budget: Option<Duration>,
+    ) -> Option<nlp::SolveStats> {
+        let tpl = &mut self.templates[t];
+        tpl.wp.set_inputs(&self.anchor, obs.q, &self.predicted);
+        let iterations =
+            if self.started { self.settings.waypoint_nlp.max_iterations } else { self.settings.first_cycle_iterations };
+        if budget != tpl.wp_solver.settings().time_budget || iterations != tpl.wp_solver.settings().max_iterations {
+            let s =
+                nlp::Settings { time_budget: budget, max_iterations: iterations, ..tpl.wp_solver.settings().clone() };
+            let _ = tpl.wp_solver.set_settings(s);
+        }
+        let Ok(stats) = tpl.wp_solver.solve(&mut tpl.wp, &mut tpl.wp_x) else {
+            self.warn(Warning::SolverFailure { problem: SubProblem::Waypoints });
+            return None;
+        };
+        self.cmd.stats.waypoints = Some(stats);
+        self.note_time(SubProblem::Waypoints, &stats);
+        Some(stats)
+    }
+
+    /// Whether a waypoint solve ended feasible.
+    fn is_feasible(&self, stats: &nlp::SolveStats) -> bool {
+        stats.max_violation <= self.settings.feasibility_tol && stats.status != Status::NumericalFailure
+    }
+
     /// The poses the waypoint problem plans with: an object that no mode has moved yet (not
     /// held, pushed or put down by the robot: a conveyor's box before its grasp, a moving
     /// target) where its estimated velocity takes it by the current waypoint's planned arrival
     /// `τ_κ`, unless it touches another object; every other object where it is sensed. (A box
     /// the robot has put down, or one that touches another, moves because it is dragged or
     /// pushed, and friction stops it: a pushed box's target would run ahead of the push.) The plan is an
-    /// *intercept* when it aims more than [`INTERCEPT_LEAD`] ahead of a target.
-    fn predict_objects(&mut self) {
-        let horizon = self.timing.tau().first().copied().unwrap_or(0.0);
+    /// *intercept* when it aims more than [`INTERCEPT_LEAD`] ahead of a target. Without
+    /// `ahead`, every object is where it is sensed.
+    fn predict_objects(&mut self, ahead: bool) {
+        let horizon = if ahead { self.timing.tau().first().copied().unwrap_or(0.0) } else { 0.0 };
         let mut lead: f64 = 0.0;
         for (o, (predicted, sensed)) in self.predicted.iter_mut().zip(&self.objects).enumerate() {
             // The contact test is quadratic in the objects: only for one that moves.
