@@ -37,8 +37,13 @@ fn rest_to_rest_1d_matches_closed_form() {
 /// Minimises `f(τ) = τ + α ψ(x0, v0, 0, 0, τ)` by a dense scan and a golden-section refinement.
 fn scan_optimum(x0: f64, v0: f64, alpha: f64) -> f64 {
     let inst = Instance { dim: 1, x0: vec![x0], v0: vec![v0], waypoints: vec![0.0], alpha };
-    let f = |tau: f64| inst.objective(&[tau]);
-    let (lo, hi, n) = (0.01, 10.0, 100_000);
+    minimise_1d(|tau| inst.objective(&[tau]), 0.01, 10.0)
+}
+
+/// The minimum of `f` on `[lo, hi]` by a dense scan of 10⁵ points and a golden-section
+/// refinement around the best.
+fn minimise_1d(f: impl Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
+    let n = 100_000;
     let best =
         (0..=n).map(|i| lo + (hi - lo) * i as f64 / n as f64).min_by(|a, b| f(*a).total_cmp(&f(*b))).unwrap_or(lo);
     let step = (hi - lo) / n as f64;
@@ -53,6 +58,41 @@ fn scan_optimum(x0: f64, v0: f64, alpha: f64) -> f64 {
         }
     }
     0.5 * (a + b)
+}
+
+/// A waypoint on a target that recedes at `v` from `d0` (1-D, from rest, α = 1): the timing
+/// with the waypoint's motion finds the true intercept optimum, `min τ + 12α(d0 + vτ)²/τ³`,
+/// whatever arrival the waypoint was predicted for; re-timing a fixed waypoint predicted for
+/// the last τ (what a controller without the motion does, cycle after cycle) converges to a
+/// later arrival.
+#[test]
+fn a_moving_first_waypoint_is_met_at_the_true_intercept_optimum() {
+    let (d0, v, alpha) = (1.0, 0.3, 1.0);
+    let optimum = minimise_1d(|tau| tau + 12.0 * alpha * (d0 + v * tau).powi(2) / tau.powi(3), 0.1, 10.0);
+    for predicted_for in [0.5, 1.0, 2.5] {
+        let mut t = solver(1, alpha);
+        t.set_motion(Some(&[v]), predicted_for).expect("valid");
+        let stats = t.solve(&[0.0], &[0.0], &[d0 + v * predicted_for]).expect("solve");
+        assert_eq!(stats.status, Status::Converged);
+        assert_close(optimum, t.tau()[0], 1e-7, 0.0, &format!("predicted for {predicted_for} s"));
+        let (mut x, mut xd, mut xdd) = ([0.0], [0.0], [0.0]);
+        t.spline().eval(t.tau()[0], &mut x, &mut xd, &mut xdd).expect("eval");
+        assert_close(d0 + v * optimum, x[0], 1e-7, 0.0, "the spline ends where the target is");
+    }
+    let mut fixed = solver(1, alpha);
+    let mut tau = 1.0;
+    for _ in 0..100 {
+        fixed.solve(&[0.0], &[0.0], &[d0 + v * tau]).expect("solve");
+        tau = fixed.tau()[0];
+    }
+    assert!(tau > 1.05 * optimum, "fixed point {tau} against the optimum {optimum}");
+    // Without a motion the solver is the fixed-waypoint one again.
+    let mut t = solver(1, alpha);
+    t.set_motion(Some(&[v]), 1.0).expect("valid");
+    t.set_motion(None, 0.0).expect("valid");
+    t.solve(&[0.0], &[0.0], &[d0]).expect("solve");
+    assert_close((36.0 * alpha * d0 * d0).powf(0.25), t.tau()[0], 1e-10, 0.0, "fixed again");
+    assert!(t.set_motion(Some(&[f64::NAN]), 1.0).is_err() && t.set_motion(Some(&[1.0, 2.0]), 1.0).is_err());
 }
 
 /// With a small α a rest-to-rest piece is as fast as its acceleration limit allows: its

@@ -28,6 +28,17 @@
 //!   `6Δ/τ² − (4v_{k−1} + 2v_k)/τ` and `−6Δ/τ² + (2v_{k−1} + 4v_k)/τ` give
 //!   `±ξ̈_j / amax_j − 1 ≤ 0`.
 //!
+//! # A moving first waypoint
+//! A waypoint that follows a moving target (a box on a conveyor) is where the target will be
+//! when the robot arrives: `x_1(τ_1) = x̂_1 + w (τ_1 − τ̂)`, with `x̂_1` the waypoint for the
+//! arrival `τ̂` it was predicted for and `w` its velocity [units/s]
+//! ([`TimingProblem::set_motion`]). The optimum then weighs what a later arrival costs in
+//! distance too: it intercepts earlier than the fixed point of re-timing a fixed waypoint
+//! predicted for the last `τ_1`. The rows of pieces 1 and 2 depend on `τ_1` through `x_1`:
+//! `∂D_1/∂τ_1 = w − s/2`, `∂D_2/∂τ_1 = −w`, `∂Δ_1/∂τ_1 = w`, `∂Δ_2/∂τ_1 = −w`; the second-order
+//! terms gain, e.g., `−3a τ^(−5/2) w` in `∂²r/∂τ_1²` of piece 1's `D` rows and the coupling
+//! `∂²/∂τ_1∂τ_2` through piece 2's rows. With `w = 0` the problem is the one above.
+//!
 //! # Variables and rows
 //! `x = (τ_1..τ_K, v_1..v_{K−1})` with `v_k` at `K + (k−1)d`. Residual rows `2(kd + j)` (`D`)
 //! and `2(kd + j) + 1` (`V`) for piece `k` (0-based) and dimension `j`; then, per piece, the
@@ -289,13 +300,23 @@ pub struct TimingProblem {
     /// `stops[k]`: waypoint `k` (0-based) is passed at rest, `v_{k+1} = 0` (its bounds are
     /// `[0, 0]`); the last waypoint always is.
     stops: Vec<bool>,
-    /// First Hessian-structure entry of each segment.
+    /// The first waypoint as set (`x̂_1`, at `τ_1 = motion_at`), its velocity `w` and `τ̂`;
+    /// `waypoints[..d]` holds it moved to the `τ_1` of the last evaluation.
+    first: Vec<f64>,
+    motion: Vec<f64>,
+    motion_at: f64,
+    /// First Hessian-structure entry of each segment; the `(τ_1, τ_2)` entry is the last.
     hess_base: Vec<usize>,
 }
 
 /// The data of one piece at a point `x`.
 struct Piece<'a> {
     tau: f64,
+    /// Per dimension, `∂Δ/∂τ_1` of `Δ = p1 − p0` through the moving first waypoint: `w` on
+    /// the first piece (whose duration is `τ_1`), `−w` on the second, absent on the others.
+    moving: &'a [f64],
+    /// The piece's rows depend on `τ_1` besides its own duration (the second piece).
+    has_tau1: bool,
     p0: &'a [f64],
     p1: &'a [f64],
     vs: &'a [f64],
@@ -312,7 +333,9 @@ struct JacWriter<'a> {
 }
 
 impl JacWriter<'_> {
-    fn row(&mut self, piece: &Piece<'_>, d_tau: f64, d_vs: f64, d_ve: f64) {
+    /// One row: `∂/∂τ` (own duration), `∂/∂v_start`, `∂/∂v_end`, and `∂/∂τ_1` on the second
+    /// piece.
+    fn row(&mut self, piece: &Piece<'_>, d_tau: f64, d_vs: f64, d_ve: f64, d_tau1: f64) {
         self.jac[self.pos] = d_tau;
         self.pos += 1;
         if piece.has_vs {
@@ -321,6 +344,10 @@ impl JacWriter<'_> {
         }
         if piece.has_ve {
             self.jac[self.pos] = d_ve;
+            self.pos += 1;
+        }
+        if piece.has_tau1 {
+            self.jac[self.pos] = d_tau1;
             self.pos += 1;
         }
     }
@@ -352,6 +379,7 @@ impl TimingProblem {
             let vel_vars = usize::from(k > 0) + usize::from(k + 1 < segments);
             next += 1 + dim * vel_vars;
         }
+        hess_base.push(next);
         Ok(Self {
             segments,
             dim,
@@ -366,6 +394,9 @@ impl TimingProblem {
             waypoints: vec![0.0; segments * dim],
             zeros: vec![0.0; dim],
             stops: vec![false; segments],
+            first: vec![0.0; dim],
+            motion: vec![0.0; 2 * dim],
+            motion_at: 0.0,
             hess_base,
         })
     }
@@ -381,7 +412,47 @@ impl TimingProblem {
         self.x0.copy_from_slice(x0);
         self.v0.copy_from_slice(v0);
         self.waypoints.copy_from_slice(waypoints);
+        self.first.copy_from_slice(&waypoints[..self.dim]);
         Ok(())
+    }
+
+    /// Makes the first waypoint move: it is where [`TimingProblem::set_data`] put it when its
+    /// arrival is `tau_at` [s], and moves at `velocity` (length `d`, per second of a later
+    /// arrival) — `x_1(τ_1) = x̂_1 + w (τ_1 − τ̂)`. `None` holds it fixed.
+    ///
+    /// # Errors
+    /// A wrong length or a non-finite value; the motion is then unchanged.
+    ///
+    /// # Memory
+    /// Allocation-free.
+    pub fn set_motion(&mut self, velocity: Option<&[f64]>, tau_at: f64) -> Result<(), TimingError> {
+        let d = self.dim;
+        match velocity {
+            Some(w) => {
+                check_finite("velocity", w, d)?;
+                if !tau_at.is_finite() {
+                    return Err(TimingError::NotFinite { what: "tau_at", index: 0 });
+                }
+                self.motion[..d].copy_from_slice(w);
+                for j in 0..d {
+                    self.motion[d + j] = -w[j];
+                }
+                self.motion_at = tau_at;
+            }
+            None => {
+                self.motion.fill(0.0);
+                self.motion_at = 0.0;
+            }
+        }
+        Ok(())
+    }
+
+    /// Moves the first waypoint (`waypoints[..d]`) to where it is for the arrival `tau1`.
+    fn place_first(&mut self, tau1: f64) {
+        let shift = tau1 - self.motion_at;
+        for j in 0..self.dim {
+            self.waypoints[j] = self.first[j] + self.motion[j] * shift;
+        }
     }
 
     /// Marks the waypoints passed at rest: waypoint `k` (0-based) stops if `stops[k]`; missing
@@ -425,7 +496,8 @@ impl TimingProblem {
         &self.v0
     }
 
-    /// The waypoints, `K×d` row-major.
+    /// The waypoints, `K×d` row-major: the first one where it is for the `τ_1` last
+    /// evaluated (where it was set without a motion).
     #[must_use]
     pub fn waypoints(&self) -> &[f64] {
         &self.waypoints
@@ -440,8 +512,15 @@ impl TimingProblem {
         let (n_seg, d) = (self.segments, self.dim);
         let has_vs = k > 0;
         let has_ve = k + 1 < n_seg;
+        let moving = match k {
+            0 => &self.motion[..d],
+            1 => &self.motion[d..],
+            _ => &[],
+        };
         Piece {
             tau: x[k],
+            moving,
+            has_tau1: k == 1,
             p0: if has_vs { &self.waypoints[(k - 1) * d..k * d] } else { &self.x0 },
             p1: &self.waypoints[k * d..(k + 1) * d],
             vs: if has_vs { &x[n_seg + (k - 1) * d..n_seg + k * d] } else { &self.v0 },
@@ -454,10 +533,24 @@ impl TimingProblem {
     /// The objective `Σ τ_k + α Σ ψ_k` at `x` (NaN or ∞ if a `τ` is not positive).
     #[must_use]
     pub fn objective(&self, x: &[f64]) -> f64 {
+        let d = self.dim;
+        // The first waypoint where it is for x's τ_1 (`waypoints[..d]` holds it for the τ_1
+        // last evaluated).
+        let shift = x.first().map_or(0.0, |t1| t1 - self.motion_at);
+        let first = |j: usize| self.first[j] + self.motion[j] * shift;
         (0..self.segments)
             .map(|k| {
                 let p = self.piece(x, k);
-                p.tau + self.alpha * psi(p.p0, p.vs, p.p1, p.ve, p.tau)
+                let (mut dd, mut vv) = (0.0, 0.0);
+                for j in 0..d {
+                    let p0 = if k == 1 { first(j) } else { p.p0[j] };
+                    let p1 = if k == 0 { first(j) } else { p.p1[j] };
+                    let dj = (p1 - p0) - 0.5 * p.tau * (p.vs[j] + p.ve[j]);
+                    let vj = p.ve[j] - p.vs[j];
+                    dd += dj * dj;
+                    vv += vj * vj;
+                }
+                p.tau + self.alpha * (12.0 * dd / (p.tau * p.tau * p.tau) + vv / p.tau)
             })
             .sum()
     }
@@ -521,6 +614,10 @@ impl Problem for TimingProblem {
             if k + 1 < n_seg {
                 out.push((row, n_seg + k * d + j));
             }
+            if k == 1 {
+                // Through the moving first waypoint.
+                out.push((row, 0));
+            }
         };
         for k in 0..n_seg {
             for j in 0..d {
@@ -560,6 +657,9 @@ impl Problem for TimingProblem {
                 }
             }
         }
+        if n_seg > 1 {
+            out.push((0, 1));
+        }
         out
     }
 
@@ -587,6 +687,7 @@ impl Problem for TimingProblem {
         if x[..self.segments].iter().any(|t| !(t.is_finite() && *t > 0.0)) {
             return Err(EvalError("a duration is not finite and positive"));
         }
+        self.place_first(x[0]);
         let d = self.dim;
         let a = (12.0 * self.alpha).sqrt();
         let b = self.alpha.sqrt();
@@ -601,12 +702,15 @@ impl Problem for TimingProblem {
                 let s = p.vs[j] + p.ve[j];
                 let dd = (p.p1[j] - p.p0[j]) - 0.5 * p.tau * s;
                 let vv = p.ve[j] - p.vs[j];
+                let m = p.moving.get(j).copied().unwrap_or(0.0);
                 let row = 2 * (k * d + j);
                 values[row] = a * t32 * dd;
                 let dv = -0.5 * a * t12;
-                w.row(&p, a * (-1.5 * t52 * dd - 0.5 * t32 * s), dv, dv);
+                // ∂Δ/∂τ_1 = m: on the first piece τ is τ_1, on the second it is a separate column.
+                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
+                w.row(&p, a * (-1.5 * t52 * dd + t32 * (own - 0.5 * s)), dv, dv, a * t32 * tau1);
                 values[row + 1] = b * t12 * vv;
-                w.row(&p, -0.5 * b * t32 * vv, -b * t12, b * t12);
+                w.row(&p, -0.5 * b * t32 * vv, -b * t12, b * t12, 0.0);
             }
         }
         let mut row = 2 * self.segments * d;
@@ -615,28 +719,34 @@ impl Problem for TimingProblem {
             let ti = 1.0 / p.tau;
             for (j, &c) in self.inv_vmax.iter().enumerate() {
                 let delta = p.p1[j] - p.p0[j];
+                let m = p.moving.get(j).copied().unwrap_or(0.0);
+                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
                 let mid = 3.0 * delta * ti - p.vs[j] - p.ve[j];
-                let d_tau = -3.0 * delta * ti * ti;
+                let d_tau = -3.0 * delta * ti * ti + 3.0 * own * ti;
                 for sign in [1.0, -1.0] {
                     values[row] = sign * c * mid - 1.0;
-                    w.row(&p, sign * c * d_tau, -sign * c, -sign * c);
+                    w.row(&p, sign * c * d_tau, -sign * c, -sign * c, sign * c * 3.0 * tau1 * ti);
                     row += 1;
                 }
             }
             for (j, &c) in self.inv_amax.iter().enumerate() {
                 let delta = p.p1[j] - p.p0[j];
+                let m = p.moving.get(j).copied().unwrap_or(0.0);
+                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
                 let (vs, ve) = (p.vs[j], p.ve[j]);
-                let acc0 = 6.0 * delta * ti * ti - (4.0 * vs + 2.0 * ve) * ti;
-                let acc0_tau = -12.0 * delta * ti * ti * ti + (4.0 * vs + 2.0 * ve) * ti * ti;
-                let acc1 = -6.0 * delta * ti * ti + (2.0 * vs + 4.0 * ve) * ti;
-                let acc1_tau = 12.0 * delta * ti * ti * ti - (2.0 * vs + 4.0 * ve) * ti * ti;
-                for (acc, acc_tau, acc_vs, acc_ve) in
-                    [(acc0, acc0_tau, -4.0 * ti, -2.0 * ti), (acc1, acc1_tau, 2.0 * ti, 4.0 * ti)]
-                {
+                let ti2 = ti * ti;
+                let acc0 = 6.0 * delta * ti2 - (4.0 * vs + 2.0 * ve) * ti;
+                let acc0_tau = -12.0 * delta * ti2 * ti + (4.0 * vs + 2.0 * ve) * ti2 + 6.0 * own * ti2;
+                let acc1 = -6.0 * delta * ti2 + (2.0 * vs + 4.0 * ve) * ti;
+                let acc1_tau = 12.0 * delta * ti2 * ti - (2.0 * vs + 4.0 * ve) * ti2 - 6.0 * own * ti2;
+                for (acc, acc_tau, acc_vs, acc_ve, acc_tau1) in [
+                    (acc0, acc0_tau, -4.0 * ti, -2.0 * ti, 6.0 * tau1 * ti2),
+                    (acc1, acc1_tau, 2.0 * ti, 4.0 * ti, -6.0 * tau1 * ti2),
+                ] {
                     for sign in [1.0, -1.0] {
                         let sc = sign * c;
                         values[row] = sc * acc - 1.0;
-                        w.row(&p, sc * acc_tau, sc * acc_vs, sc * acc_ve);
+                        w.row(&p, sc * acc_tau, sc * acc_vs, sc * acc_ve, sc * acc_tau1);
                         row += 1;
                     }
                 }
@@ -649,7 +759,10 @@ impl Problem for TimingProblem {
         if x[..self.segments].iter().any(|t| !(t.is_finite() && *t > 0.0)) {
             return Err(EvalError("a duration is not finite and positive"));
         }
+        self.place_first(x[0]);
         let d = self.dim;
+        // The (τ_1, τ_2) entry, from the second piece's rows through the moving first waypoint.
+        let mut tau1_tau2 = 0.0;
         let a = (12.0 * self.alpha).sqrt();
         let b = self.alpha.sqrt();
         let per_piece = self.rows_per_piece();
@@ -679,10 +792,14 @@ impl Problem for TimingProblem {
                 let s = p.vs[j] + p.ve[j];
                 let dd = (p.p1[j] - p.p0[j]) - 0.5 * p.tau * s;
                 let vv = p.ve[j] - p.vs[j];
+                let m = p.moving.get(j).copied().unwrap_or(0.0);
+                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
                 let row = 2 * (k * d + j);
                 let (w_d, w_v) = (weights[row], weights[row + 1]);
-                // √(12α) τ^(−3/2) D: ∂ττ = a(15/4 τ^(−7/2) D + 3/2 τ^(−5/2) s), ∂τv = a/4 τ^(−3/2).
-                tau_tau += w_d * a * (3.75 * t72 * dd + 1.5 * t52 * s);
+                // √(12α) τ^(−3/2) D with ∂D/∂τ = own − s/2: ∂ττ = a(15/4 τ^(−7/2) D
+                // − 3 τ^(−5/2) ∂D/∂τ), ∂τv = a/4 τ^(−3/2); and ∂τ∂τ_1 = −3a/2 τ^(−5/2) ∂Δ/∂τ_1.
+                tau_tau += w_d * a * (3.75 * t72 * dd + 1.5 * t52 * s - 3.0 * t52 * own);
+                tau1_tau2 -= w_d * 1.5 * a * t52 * tau1;
                 let cross_d = w_d * 0.25 * a * t32;
                 // √α τ^(−1/2) V: ∂ττ = 3b/4 τ^(−5/2) V, ∂τv_start = b/2 τ^(−3/2) = −∂τv_end.
                 tau_tau += w_v * 0.75 * b * t52 * vv;
@@ -692,23 +809,33 @@ impl Problem for TimingProblem {
             let mut row = ineq_base + k * per_piece;
             for (j, &c) in self.inv_vmax.iter().enumerate() {
                 let delta = p.p1[j] - p.p0[j];
+                let m = p.moving.get(j).copied().unwrap_or(0.0);
+                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
                 let sigma = (weights[row] - weights[row + 1]) * c;
-                // ∂²(3Δ/τ)/∂τ² = 6Δ/τ³.
-                tau_tau += sigma * 6.0 * delta * ti * ti * ti;
+                // ∂²(3Δ/τ)/∂τ² = 6Δ/τ³ − 6 ∂Δ/∂τ /τ², ∂²(3Δ/τ)/∂τ∂τ_1 = −3 ∂Δ/∂τ_1 /τ².
+                tau_tau += sigma * (6.0 * delta * ti * ti * ti - 6.0 * own * ti * ti);
+                tau1_tau2 -= sigma * 3.0 * tau1 * ti * ti;
                 row += 2;
             }
             for (j, &c) in self.inv_amax.iter().enumerate() {
                 let delta = p.p1[j] - p.p0[j];
+                let m = p.moving.get(j).copied().unwrap_or(0.0);
+                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
                 let (vs, ve) = (p.vs[j], p.ve[j]);
                 let s0 = (weights[row] - weights[row + 1]) * c;
                 let s1 = (weights[row + 2] - weights[row + 3]) * c;
                 let (ti2, ti3, ti4) = (ti * ti, ti * ti * ti, ti * ti * ti * ti);
-                tau_tau += s0 * (36.0 * delta * ti4 - 2.0 * (4.0 * vs + 2.0 * ve) * ti3);
-                tau_tau += s1 * (-36.0 * delta * ti4 + 2.0 * (2.0 * vs + 4.0 * ve) * ti3);
+                // ±6Δ/τ²: ∂ττ = ±(36Δ/τ⁴ − 24 ∂Δ/∂τ /τ³), ∂τ∂τ_1 = ∓12 ∂Δ/∂τ_1 /τ³.
+                tau_tau += s0 * (36.0 * delta * ti4 - 24.0 * own * ti3 - 2.0 * (4.0 * vs + 2.0 * ve) * ti3);
+                tau_tau += s1 * (-36.0 * delta * ti4 + 24.0 * own * ti3 + 2.0 * (2.0 * vs + 4.0 * ve) * ti3);
+                tau1_tau2 += (s1 - s0) * 12.0 * tau1 * ti3;
                 add_cross(hessian, j, s0 * 4.0 * ti2 - s1 * 2.0 * ti2, s0 * 2.0 * ti2 - s1 * 4.0 * ti2);
                 row += 4;
             }
             hessian[base] += tau_tau;
+        }
+        if self.segments > 1 {
+            hessian[self.hess_base[self.segments]] += tau1_tau2;
         }
         Ok(())
     }
@@ -772,6 +899,10 @@ pub struct TimingSolver {
     spline: CubicSpline,
     /// The waypoints passed at rest in later solves (see [`TimingSolver::set_stops`]).
     stops: Vec<bool>,
+    /// The first waypoint's velocity and the arrival it is set for, in later solves (see
+    /// [`TimingSolver::set_motion`]); `None`: fixed.
+    motion: Vec<f64>,
+    motion_at: Option<f64>,
 }
 
 impl TimingSolver {
@@ -793,6 +924,8 @@ impl TimingSolver {
             stats: None,
             spline: CubicSpline::new(dim),
             stops: Vec::new(),
+            motion: vec![0.0; dim],
+            motion_at: None,
         })
     }
 
@@ -857,6 +990,10 @@ impl TimingSolver {
         let stage = stage_mut(&mut self.stages, k)?;
         stage.problem.set_data(x0, v0, waypoints)?;
         stage.problem.set_stops(&self.stops);
+        match self.motion_at {
+            Some(at) => stage.problem.set_motion(Some(&self.motion), at)?,
+            None => stage.problem.set_motion(None, 0.0)?,
+        }
         if warm {
             stage.x[..k].copy_from_slice(&self.tau);
             stage.x[k..].copy_from_slice(&self.velocities);
@@ -865,6 +1002,7 @@ impl TimingSolver {
             stage.solver.reset_multipliers();
         }
         let stats = stage.solver.solve(&mut stage.problem, &mut stage.x)?;
+        stage.problem.place_first(stage.x[0]);
         let Stage { problem, x, .. } = &*stage;
         self.spline.set_to_rest(problem.x0(), problem.v0(), &x[..k], problem.waypoints(), &x[k..])?;
         self.tau.clear();
@@ -890,6 +1028,32 @@ impl TimingSolver {
     pub fn set_stops(&mut self, stops: &[bool]) {
         self.stops.clear();
         self.stops.extend_from_slice(stops);
+    }
+
+    /// Makes the first waypoint of later solves move (a waypoint on a moving target): the
+    /// waypoint given to [`TimingSolver::solve`] is where it is for the arrival `tau_at` [s],
+    /// and it moves at `velocity` (length `dim`) per second of a later arrival (see
+    /// [`TimingProblem::set_motion`]); the spline passes it where the solution arrives.
+    /// `None` holds it fixed.
+    ///
+    /// # Errors
+    /// A wrong length or a non-finite value; the motion is then unchanged.
+    ///
+    /// # Memory
+    /// Allocation-free.
+    pub fn set_motion(&mut self, velocity: Option<&[f64]>, tau_at: f64) -> Result<(), TimingError> {
+        match velocity {
+            Some(w) => {
+                check_finite("velocity", w, self.dim)?;
+                if !tau_at.is_finite() {
+                    return Err(TimingError::NotFinite { what: "tau_at", index: 0 });
+                }
+                self.motion.copy_from_slice(w);
+                self.motion_at = Some(tau_at);
+            }
+            None => self.motion_at = None,
+        }
+        Ok(())
     }
 
     /// Sets the wall-time budget of every later solve (`None`: iteration limits only); a solve
@@ -1054,7 +1218,8 @@ impl TimingSolver {
 mod tests {
     use super::*;
 
-    fn problem(k: usize, d: usize, limits: bool, seed: u64) -> (TimingProblem, Vec<f64>) {
+    /// A random instance; with `moving`, its first waypoint moves at a random velocity.
+    fn problem(k: usize, d: usize, limits: bool, seed: u64, moving: bool) -> (TimingProblem, Vec<f64>) {
         let mut state = seed;
         let mut next = || {
             state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
@@ -1071,6 +1236,10 @@ mod tests {
         let v0: Vec<f64> = (0..d).map(|_| next()).collect();
         let w: Vec<f64> = (0..k * d).map(|_| next()).collect();
         p.set_data(&x0, &v0, &w).expect("valid");
+        if moving {
+            let velocity: Vec<f64> = (0..d).map(|_| next()).collect();
+            p.set_motion(Some(&velocity), 0.8).expect("valid");
+        }
         let mut x: Vec<f64> = (0..p.vars()).map(|_| next()).collect();
         for t in &mut x[..k] {
             *t = 0.6 + 0.5 * *t;
@@ -1088,8 +1257,10 @@ mod tests {
 
     #[test]
     fn jacobian_matches_central_differences() {
-        for (k, d, limits) in [(1, 1, false), (3, 2, true), (4, 3, true)] {
-            let (mut p, x) = problem(k, d, limits, 11 + k as u64);
+        for (k, d, limits, moving) in
+            [(1, 1, false, false), (3, 2, true, false), (4, 3, true, false), (1, 2, true, true), (3, 2, true, true)]
+        {
+            let (mut p, x) = problem(k, d, limits, 11 + k as u64, moving);
             let structure = p.jacobian_structure();
             let (_, jac) = eval(&mut p, &x);
             let h = 1e-6;
@@ -1117,8 +1288,10 @@ mod tests {
 
     #[test]
     fn second_order_terms_match_finite_differences_of_the_row_gradients() {
-        for (k, d, limits) in [(1, 2, false), (3, 2, true), (4, 1, true)] {
-            let (mut p, x) = problem(k, d, limits, 5 + k as u64);
+        for (k, d, limits, moving) in
+            [(1, 2, false, false), (3, 2, true, false), (4, 1, true, false), (1, 2, true, true), (3, 2, true, true)]
+        {
+            let (mut p, x) = problem(k, d, limits, 5 + k as u64, moving);
             let rows = p.dims().rows();
             let structure = p.jacobian_structure();
             let hs = p.hessian_structure();
@@ -1206,8 +1379,8 @@ mod tests {
     /// differences, so the solver's exact Newton matrix is the true Hessian.
     #[test]
     fn gauss_newton_plus_second_order_terms_is_the_objective_hessian() {
-        for (k, d) in [(1, 1), (2, 2), (3, 1)] {
-            let (mut p, x) = problem(k, d, false, 21 + k as u64);
+        for (k, d, moving) in [(1, 1, false), (2, 2, false), (3, 1, false), (1, 1, true), (2, 2, true), (3, 1, true)] {
+            let (mut p, x) = problem(k, d, false, 21 + k as u64, moving);
             let structure = p.jacobian_structure();
             let (values, jac) = eval(&mut p, &x);
             let hs = p.hessian_structure();
@@ -1242,7 +1415,7 @@ mod tests {
 
     #[test]
     fn eval_rejects_non_positive_durations() {
-        let (mut p, mut x) = problem(2, 2, false, 3);
+        let (mut p, mut x) = problem(2, 2, false, 3, false);
         x[1] = 0.0;
         let dims = p.dims();
         let mut values = vec![0.0; dims.rows()];
