@@ -40,6 +40,14 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// reach.seq with one reach of t1, and `scenarios`.
+fn one_reach(scenarios: &str) -> Program {
+    let text = std::fs::read_to_string("examples/reach.seq").unwrap_or_else(|e| panic!("{e}"));
+    let (scene, _) = text.split_once("skeleton").expect("reach.seq has a skeleton");
+    let source = format!("{scene}skeleton {{\n  reach(tool: panda.tcp, target: t1)\n}}\n{scenarios}");
+    secmpc::compile_text("examples/reach.seq", &source).unwrap_or_else(|e| panic!("{e}"))
+}
+
 #[test]
 fn a_target_on_a_random_walk_is_caught_within_one_and_a_half_times_the_static_time() {
     // t1 walks at σ = 0.05 m/√s for the whole run; the first phase completes while it moves.
@@ -146,10 +154,12 @@ fn a_force_limited_robot_does_not_shove_a_heavy_box() {
 #[test]
 fn a_target_at_constant_velocity_is_caught_within_one_and_a_half_times_the_static_time() {
     // t1 drifts at 0.1 m/s, as on a conveyor, along each of the six axis directions for the
-    // whole approach: the controller plans with t1 where it will be at the planned arrival.
+    // whole approach: the controller plans with t1 where it will be at the planned arrival,
+    // and the timing knows that this intercept moves with the arrival. Every run, not only
+    // the median, is met within 1.5× the static time.
     let static_time =
         first_phase_time_unperturbed(&secmpc::compile_file("examples/reach.seq").unwrap_or_else(|e| panic!("{e}")));
-    let (mut times, mut others) = (Vec::new(), Vec::new());
+    let mut times = Vec::new();
     for (axis, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)] {
         let mut v = [0.0; 3];
         v[axis] = 0.1 * sign;
@@ -162,55 +172,71 @@ fn a_target_at_constant_velocity_is_caught_within_one_and_a_half_times_the_stati
             let time = reached.get(1).copied().unwrap_or(f64::INFINITY);
             eprintln!("velocity {v:?}, seed {seed}: the first phase done at {time:.2} s (static {static_time:.2} s)");
             times.push(time);
-            if v[0] <= 0.0 {
-                others.push(time);
-            }
         }
     }
-    let m = median(times.clone());
-    assert!(m <= 1.5 * static_time, "median {m:.2} s against {static_time:.2} s static: {times:?}");
-    // Outwards (+x), t1 leaves the arm's reach (about 0.95 m from the shoulder at the tool)
-    // after about 4.3 s: it is caught at the edge or not at all, as the intercept of a
-    // receding target is timed late (the timing aims where the target will be after the last
-    // τ, a fixed point that ignores how the target's motion lengthens the approach) and the
-    // pass towards t2 arcs the tool above it. Every other direction is met within 1.5× the
-    // static time.
-    let worst = others.iter().copied().fold(0.0, f64::max);
+    // Outwards (+x) t1 leaves the arm's reach after about 4.3 s.
+    let worst = times.iter().copied().fold(0.0, f64::max);
     assert!(worst <= 1.5 * static_time, "{times:?} against {static_time:.2} s static");
 }
 
 #[test]
-fn a_receding_target_whose_intercept_leaves_the_workspace_is_followed_and_caught_at_its_edge() {
-    // One reach of reach.seq's t1, which drifts outwards (+x) at 0.1 m/s: t1 leaves the
-    // arm's reach after about 3.3 s, and the intercept the controller plans (t1 where it will
-    // be by the planned arrival, 1–2 s ahead) leaves it from about 2.4 s on. The controller
-    // then aims at t1 where it is sensed instead of holding for an intercept it cannot reach
-    // (which it did, giving up in seeds 0 and 1).
-    let text = std::fs::read_to_string("examples/reach.seq").unwrap_or_else(|e| panic!("{e}"));
-    let (scene, _) = text.split_once("skeleton").expect("reach.seq has a skeleton");
-    let program = secmpc::compile_text(
-        "examples/reach.seq",
-        &format!(
-            "{scene}skeleton {{\n  reach(tool: panda.tcp, target: t1)\n}}\n\
-             scenario conveyor {{ at 0 drift(t1, velocity: (0.1, 0, 0), duration: 30) }}\n"
-        ),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+fn a_target_at_constant_velocity_in_any_direction_is_caught_by_a_one_phase_reach() {
+    // t1 drifts at 0.1 m/s in each of the 26 directions of the axes, the face diagonals and
+    // the space diagonals. The timing knows that the intercept moves with the arrival, so
+    // outwards (+x, +x+y, where t1 leaves the arm's reach after about 3.3 s) it is met early.
+    let (s, _) = run_recording(&one_reach(""), RunConfig::default(), |_| {});
+    assert!(s.success, "{s:?}");
+    let static_time = s.time_s;
+    let mut worst: (f64, [f64; 3]) = (0.0, [0.0; 3]);
+    for d in 0..27 {
+        let direction = [d / 9, d / 3 % 3, d % 3].map(|c| c as f64 - 1.0);
+        let norm = direction.iter().map(|c| c * c).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            continue;
+        }
+        let v = direction.map(|c| 0.1 * c / norm);
+        let program = one_reach(&format!(
+            "scenario conveyor {{ at 0 drift(t1, velocity: ({}, {}, {}), duration: 30) }}",
+            v[0], v[1], v[2]
+        ));
+        let times: Vec<f64> = (0..3)
+            .map(|seed| {
+                let (s, _) = run_recording(&program, config("conveyor", seed, 8.0), |_| {});
+                assert!(s.success, "velocity {v:?}, seed {seed}: {s:?}");
+                s.time_s
+            })
+            .collect();
+        eprintln!("velocity {v:.3?}: done at {times:.2?} s (static {static_time:.2} s)");
+        let m = median(times);
+        if m > worst.0 {
+            worst = (m, v);
+        }
+    }
+    let (m, v) = worst;
+    assert!(m <= 1.5 * static_time, "velocity {v:?}: median {m:.2} s against {static_time:.2} s static");
+}
+
+#[test]
+fn a_target_that_runs_to_the_edge_of_the_workspace_and_stops_there_is_met_without_holding() {
+    // t1 runs out at 0.15 m/s for 2.2 s and stops at x = 0.83, at the edge of the arm's reach.
+    // While it runs, the intercept predicted for the planned arrival lies beyond the reach:
+    // the controller then aims at t1 where it is sensed, instead of holding until t1 stops
+    // (which took 6 s).
+    let program = one_reach("scenario edge { at 0 drift(t1, velocity: (0.15, 0, 0), duration: 2.2) }");
     let (unperturbed, _) = run_recording(&program, RunConfig::default(), |_| {});
-    assert!(unperturbed.success, "{unperturbed:?}");
     for seed in 0..4 {
-        let mut sim = Simulation::new(&program, config("conveyor", seed, 8.0)).unwrap_or_else(|e| panic!("{e}"));
+        let mut sim = Simulation::new(&program, config("edge", seed, 8.0)).unwrap_or_else(|e| panic!("{e}"));
         let mut held = 0;
         while let Some(record) = sim.step().unwrap_or_else(|e| panic!("{e}")) {
             held += usize::from(record.command.holding);
         }
         let s = sim.summary();
-        eprintln!("seed {seed}: done at {:.2} s (static {:.2} s)", s.time_s, unperturbed.time_s);
+        eprintln!("seed {seed}: done at {:.2} s (static {:.2} s), held {held} cycles", s.time_s, unperturbed.time_s);
         assert!(s.success, "seed {seed}: {s:?}");
         assert_eq!(held, 0, "seed {seed}: held {held} cycles");
         assert!(
-            s.time_s <= 1.75 * unperturbed.time_s,
-            "seed {seed}: {:.2} s against {:.2} s static",
+            s.time_s <= 1.5 * unperturbed.time_s,
+            "seed {seed}: {:.2} s against {:.2} s",
             s.time_s,
             unperturbed.time_s
         );

@@ -256,6 +256,13 @@ pub struct Controller {
     predicted: Vec<Pose>,
     /// The last waypoint solve aimed ahead of a moving target (see [`PhaseState::timed`]).
     intercept: bool,
+    /// With an intercept, the velocity of the first window waypoint (per joint, per second
+    /// of a later arrival) as the target moves on, and the arrival it was solved for (see
+    /// [`Controller::estimate_first_motion`]); `None`: the waypoint is fixed.
+    first_motion: Vec<f64>,
+    first_motion_at: Option<f64>,
+    /// A waypoint solution kept while the problem is probed (capacity of the largest).
+    wp_saved: Vec<f64>,
     /// The reference spline and the absolute time of its t = 0.
     reference_start: f64,
     hold: CubicSpline,
@@ -362,6 +369,7 @@ impl Controller {
         let max_rows = templates.iter().map(|t| t.wp.row_ids().len()).max().unwrap_or(0);
         let dof_layout = program.dof_layout();
         let dof_len = dof_layout.len();
+        let max_wp_vars = templates.iter().map(|t| t.wp_x.len()).max().unwrap_or(0);
         let mut cmd = Command {
             path: ShortPath {
                 times: Vec::with_capacity(steps + 1),
@@ -405,6 +413,9 @@ impl Controller {
             motion: ObjectMotion::new(program, settings.prediction),
             predicted: program.objects.iter().map(|o| o.initial_pose).collect(),
             intercept: false,
+            first_motion: vec![0.0; n],
+            first_motion_at: None,
+            wp_saved: Vec::with_capacity(max_wp_vars),
             reference_start: 0.0,
             hold: CubicSpline::with_capacity(n, 1),
             use_hold: false,
@@ -850,7 +861,9 @@ impl Controller {
     /// can reach instead of holding.
     fn solve_waypoints(&mut self, obs: &Observation<'_>, budget: Option<Duration>) -> bool {
         let start = Instant::now();
-        self.predict_objects(true);
+        let horizon = self.timing.tau().first().copied().unwrap_or(0.0);
+        self.first_motion_at = None;
+        self.predict_objects(horizon);
         let t = self.seq.template(self.kappa);
         let offset = self.kappa - self.templates[t].start;
         if self.active_template != Some(t) {
@@ -858,12 +871,15 @@ impl Controller {
             self.active_template = Some(t);
         }
         self.solved_kappa = self.kappa;
-        let Some(mut stats) = self.solve_waypoint_problem(t, obs, budget) else { return false };
+        let Some(mut stats) = self.solve_waypoint_problem(t, obs, budget, usize::MAX) else { return false };
+        let rest = || budget.map(|b| b.saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
         if self.intercept && !self.is_feasible(&stats) {
-            self.predict_objects(false);
-            let rest = budget.map(|b| b.saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
-            let Some(retry) = self.solve_waypoint_problem(t, obs, rest) else { return false };
+            self.predict_objects(0.0);
+            let Some(retry) = self.solve_waypoint_problem(t, obs, rest(), usize::MAX) else { return false };
             stats = retry;
+        } else if self.intercept {
+            self.estimate_first_motion(t, obs, horizon, rest());
+            self.cmd.stats.waypoints = Some(stats);
         }
         let n = self.n;
         let numerical = stats.status == Status::NumericalFailure;
@@ -889,6 +905,31 @@ impl Controller {
         true
     }
 
+    /// The velocity `w` of the first waypoint of an intercept as its target moves on, for the
+    /// timing (`x_1(τ_1) = x̂_1 + w (τ_1 − τ̂)`, see [`TimingSolver::set_motion`]): the waypoint
+    /// problem is solved again from its solution for the objects predicted [`MOTION_PROBE`]
+    /// later than `horizon` (at most [`PROBE_ITERATIONS`] iterations from the solution), and
+    /// the first waypoints are differenced. The solution, the inputs and the predictions are
+    /// then restored. No estimate when the probe is not feasible.
+    fn estimate_first_motion(&mut self, t: usize, obs: &Observation<'_>, horizon: f64, budget: Option<Duration>) {
+        let n = self.n;
+        self.wp_saved.clear();
+        self.wp_saved.extend_from_slice(&self.templates[t].wp_x);
+        self.predict_objects(horizon + MOTION_PROBE);
+        let probe = self.solve_waypoint_problem(t, obs, budget, PROBE_ITERATIONS);
+        if probe.is_some_and(|s| self.is_feasible(&s)) {
+            let tpl = &self.templates[t];
+            for j in 0..n {
+                self.first_motion[j] = (tpl.wp_x[j] - self.wp_saved[j]) / MOTION_PROBE;
+            }
+            self.first_motion_at = Some(horizon);
+        }
+        self.predict_objects(horizon);
+        let tpl = &mut self.templates[t];
+        tpl.wp_x.copy_from_slice(&self.wp_saved);
+        tpl.wp.set_inputs(&self.anchor, obs.q, &self.predicted);
+    }
+
     /// One solve of template `t`'s waypoint problem for the current inputs (the predicted
     /// objects) from its last solution; `None` after a solver failure (warned).
     fn solve_waypoint_problem(
@@ -896,11 +937,15 @@ impl Controller {
         t: usize,
         obs: &Observation<'_>,
         budget: Option<Duration>,
+        max_iterations: usize,
     ) -> Option<nlp::SolveStats> {
         let tpl = &mut self.templates[t];
         tpl.wp.set_inputs(&self.anchor, obs.q, &self.predicted);
-        let iterations =
-            if self.started { self.settings.waypoint_nlp.max_iterations } else { self.settings.first_cycle_iterations };
+        let iterations = max_iterations.min(if self.started {
+            self.settings.waypoint_nlp.max_iterations
+        } else {
+            self.settings.first_cycle_iterations
+        });
         if budget != tpl.wp_solver.settings().time_budget || iterations != tpl.wp_solver.settings().max_iterations {
             let s =
                 nlp::Settings { time_budget: budget, max_iterations: iterations, ..tpl.wp_solver.settings().clone() };
@@ -922,14 +967,13 @@ impl Controller {
 
     /// The poses the waypoint problem plans with: an object that no mode has moved yet (not
     /// held, pushed or put down by the robot: a conveyor's box before its grasp, a moving
-    /// target) where its estimated velocity takes it by the current waypoint's planned arrival
-    /// `τ_κ`, unless it touches another object; every other object where it is sensed. (A box
+    /// target) where its estimated velocity takes it by `horizon` (the current waypoint's
+    /// planned arrival `τ_κ`), unless it touches another object; every other object where it is sensed. (A box
     /// the robot has put down, or one that touches another, moves because it is dragged or
     /// pushed, and friction stops it: a pushed box's target would run ahead of the push.) The plan is an
-    /// *intercept* when it aims more than [`INTERCEPT_LEAD`] ahead of a target. Without
-    /// `ahead`, every object is where it is sensed.
-    fn predict_objects(&mut self, ahead: bool) {
-        let horizon = if ahead { self.timing.tau().first().copied().unwrap_or(0.0) } else { 0.0 };
+    /// *intercept* when it aims more than [`INTERCEPT_LEAD`] ahead of a target. `horizon` is
+    /// the arrival predicted for [s]: `τ_κ`, or 0 for every object where it is sensed.
+    fn predict_objects(&mut self, horizon: f64) {
         let mut lead: f64 = 0.0;
         for (o, (predicted, sensed)) in self.predicted.iter_mut().zip(&self.objects).enumerate() {
             // The contact test is quadratic in the objects: only for one that moves.
@@ -1059,6 +1103,11 @@ impl Controller {
         self.timing.set_time_budget(budget);
         self.window_stops(w);
         self.timing.set_stops(&self.stops);
+        // The velocity is finite and of the timing's dimension: this cannot fail.
+        let _ = match self.first_motion_at {
+            Some(at) => self.timing.set_motion(Some(&self.first_motion), at),
+            None => self.timing.set_motion(None, 0.0),
+        };
         match self.timing.solve(&self.x_ref, &self.v_ref, &self.waypoints_flat) {
             Ok(stats) => {
                 self.cmd.stats.timing = Some(stats);
@@ -1323,6 +1372,14 @@ impl Controller {
 /// How far ahead of a moving target [m] a waypoint must aim for its plan to count as an
 /// intercept (committed to, see [`PhaseState::timed`]); below it the target is as good as still.
 const INTERCEPT_LEAD: f64 = 0.005;
+
+/// How much later [s] an intercept's waypoint problem is solved again to difference the first
+/// waypoint's velocity (see [`Controller::estimate_first_motion`]).
+const MOTION_PROBE: f64 = 0.1;
+
+/// The iterations the probe of [`MOTION_PROBE`] may take: it starts at the solution of a
+/// problem whose target is a few centimetres away, so Newton's method needs one to three.
+const PROBE_ITERATIONS: usize = 5;
 
 /// The most violated constraint of a kind of phase `phase` at a state (all zero when the state
 /// cannot be evaluated).
