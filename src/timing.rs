@@ -4,8 +4,11 @@
 //! A problem is `{"x0": […], "v0": […], "waypoints": [[…], …], "alpha": α}` and optionally
 //! `"vmax"` and `"amax"`, each a positive number (every dimension) or an array with one
 //! positive number per dimension, `"tau_max"`, the longest duration of one segment [s]
-//! (default 100), and `"stops"`, the (0-based) indices of waypoints passed at rest (the last
-//! one always is). The solution gives the durations `tau`, the interior
+//! (default 100), `"stops"`, the (0-based) indices of waypoints passed at rest (the last
+//! one always is), and `"first_velocity"` with `"first_at"`: the first waypoint moves (a
+//! waypoint on a moving target) — it is where `waypoints[0]` says for the arrival `first_at`
+//! [s] and moves at `first_velocity` per second of a later arrival. The solution gives the
+//! durations `tau`, `intercept` (where a moving first waypoint is met, or null), the interior
 //! velocities `v` (`v_1..v_{K−1}`; `v_K = 0`), the total time, the iteration count, the
 //! solver status, `capped` (the first segment timed on `tau_max`, whose optimum is longer, or
 //! null), and `solve_us`: the wall time to build the problem and solve it from a cold
@@ -36,6 +39,9 @@ pub struct TimingInput {
     pub tau_max: Option<f64>,
     /// Indices (0-based) of the waypoints passed at rest.
     pub stops: Vec<usize>,
+    /// The first waypoint's velocity (`d` entries) and the arrival [s] at which it is at
+    /// `waypoints[0]`, if it moves.
+    pub moving_first: Option<(Vec<f64>, f64)>,
 }
 
 /// The timing-optimal spline, as `secmpc timing --json` prints it.
@@ -43,6 +49,8 @@ pub struct TimingInput {
 pub struct TimingSolution {
     /// Duration of each segment [s].
     pub tau: Vec<f64>,
+    /// Where a moving first waypoint is met, `x̂_1 + w (τ_1 − τ̂)` (`None`: it is fixed).
+    pub intercept: Option<Vec<f64>>,
     /// Velocities at the interior waypoints `v_1..v_{K−1}` (`v_K = 0`).
     pub v: Vec<Vec<f64>>,
     /// Total time [s].
@@ -135,7 +143,35 @@ impl TimingInput {
                 TimingSettings::default().tau_min
             ));
         }
-        Ok(Self { x0, v0, waypoints: waypoints.concat(), alpha, vmax, amax, tau_max, stops: Vec::new() })
+        Ok(Self {
+            x0,
+            v0,
+            waypoints: waypoints.concat(),
+            alpha,
+            vmax,
+            amax,
+            tau_max,
+            stops: Vec::new(),
+            moving_first: None,
+        })
+    }
+
+    /// The same problem with its first waypoint moving at `velocity` (`d` entries, per second
+    /// of a later arrival), at `waypoints[0]` for the arrival `at` [s].
+    ///
+    /// # Errors
+    /// A velocity of the wrong length or not finite, or an arrival that is not a finite
+    /// number ≥ 0.
+    pub fn with_moving_first(self, velocity: Vec<f64>, at: f64) -> Result<Self, String> {
+        let dim = self.x0.len();
+        if velocity.len() != dim {
+            return Err(format!("`first_velocity` has {} entries, `x0` has {dim}", velocity.len()));
+        }
+        finite(&velocity, "first_velocity")?;
+        if !(at.is_finite() && at >= 0.0) {
+            return Err(format!("`first_at` must be a finite number ≥ 0 [s], got {at}"));
+        }
+        Ok(Self { moving_first: Some((velocity, at)), ..self })
     }
 
     /// The same problem with the waypoints `stops` (0-based indices) passed at rest.
@@ -165,7 +201,8 @@ impl TimingInput {
         let Value::Object(map) = value else {
             return Err("the top level must be a JSON object".into());
         };
-        const KEYS: [&str; 8] = ["x0", "v0", "waypoints", "alpha", "vmax", "amax", "tau_max", "stops"];
+        const KEYS: [&str; 10] =
+            ["x0", "v0", "waypoints", "alpha", "vmax", "amax", "tau_max", "stops", "first_velocity", "first_at"];
         if let Some(key) = map.keys().find(|k| !KEYS.contains(&k.as_str())) {
             return Err(format!("unknown key `{key}` (expected {})", KEYS.join(", ")));
         }
@@ -196,7 +233,13 @@ impl TimingInput {
                 .collect::<Result<_, _>>()?,
             Some(_) => return Err("`stops` must be an array of waypoint indices".into()),
         };
-        Self::new(x0, v0, &waypoints, alpha, limit("vmax")?, limit("amax")?, tau_max)?.with_stops(&stops)
+        let input =
+            Self::new(x0, v0, &waypoints, alpha, limit("vmax")?, limit("amax")?, tau_max)?.with_stops(&stops)?;
+        match (map.get("first_velocity"), map.get("first_at")) {
+            (None, None) => Ok(input),
+            (Some(w), Some(at)) => input.with_moving_first(vector(w, "first_velocity")?, number(at, "first_at")?),
+            _ => Err("`first_velocity` and `first_at` go together: give both or neither".into()),
+        }
     }
 
     /// Builds the problem and solves it from a cold start; with `samples: Some(n)`, adds `n`
@@ -217,10 +260,18 @@ impl TimingInput {
         let mut solver = TimingSolver::new(dim, settings).map_err(|e| e.to_string())?;
         let count = self.waypoints.len() / dim;
         solver.set_stops(&(0..count).map(|k| self.stops.contains(&k)).collect::<Vec<_>>());
+        if let Some((velocity, at)) = &self.moving_first {
+            solver.set_motion(Some(velocity), *at).map_err(|e| e.to_string())?;
+        }
         let stats = solver.solve(&self.x0, &self.v0, &self.waypoints).map_err(|e| e.to_string())?;
         let solve_us = start.elapsed().as_secs_f64() * 1e6;
+        let intercept = self.moving_first.as_ref().map(|(velocity, at)| {
+            let shift = solver.tau()[0] - at;
+            self.waypoints[..dim].iter().zip(velocity).map(|(x, w)| x + w * shift).collect()
+        });
         Ok(TimingSolution {
             tau: solver.tau().to_vec(),
+            intercept,
             v: solver.velocities().chunks(dim).map(<[f64]>::to_vec).collect(),
             total: solver.total_time(),
             iterations: stats.iterations,
@@ -321,6 +372,13 @@ mod tests {
             (&format!("{{{base}, \"alpha\": 1, \"stops\": [-1]}}"), "`stops[0]` must be a waypoint index"),
             (&format!("{{{base}, \"alpha\": 1, \"stops\": [0.5]}}"), "`stops[0]` must be a waypoint index"),
             (&format!("{{{base}, \"alpha\": 1, \"stops\": 0}}"), "`stops` must be an array"),
+            (&format!("{{{base}, \"alpha\": 1, \"first_velocity\": [1]}}"), "go together"),
+            (&format!("{{{base}, \"alpha\": 1, \"first_at\": 1}}"), "go together"),
+            (
+                &format!("{{{base}, \"alpha\": 1, \"first_velocity\": [1, 2], \"first_at\": 1}}"),
+                "`first_velocity` has 2 entries",
+            ),
+            (&format!("{{{base}, \"alpha\": 1, \"first_velocity\": [1], \"first_at\": -1}}"), "`first_at` must be"),
         ] {
             let err = TimingInput::from_json(text).expect_err(text);
             assert!(err.contains(expected), "{text}: {err}");
@@ -353,5 +411,28 @@ mod tests {
         assert_eq!(stopped.v[1], [0.0]);
         assert!(stopped.v[0][0] > 0.1);
         assert!(stopped.total > free.total + 0.1, "{} vs {}", stopped.total, free.total);
+    }
+
+    #[test]
+    fn a_moving_first_waypoint_is_met_where_it_is_whatever_arrival_it_was_given_for() {
+        // A waypoint receding at 0.3 from 1.0 at t = 0, given for the arrivals 1 s and 2 s.
+        let solve = |at: f64| {
+            let text = format!(
+                r#"{{"x0": [0], "v0": [0], "waypoints": [[{}]], "alpha": 1, "first_velocity": [0.3], "first_at": {at}}}"#,
+                1.0 + 0.3 * at
+            );
+            TimingInput::from_json(&text).expect("valid").solve(None).expect("solves")
+        };
+        let (early, late) = (solve(1.0), solve(2.0));
+        assert_eq!(early.status, "converged");
+        assert!((early.tau[0] - late.tau[0]).abs() < 1e-8, "{early:?} vs {late:?}");
+        let met = early.intercept.expect("moving")[0];
+        assert!((met - (1.0 + 0.3 * early.tau[0])).abs() < 1e-12, "met at {met}");
+        let fixed = TimingInput::from_json(r#"{"x0": [0], "v0": [0], "waypoints": [[1]], "alpha": 1}"#)
+            .expect("valid")
+            .solve(None)
+            .expect("solves");
+        assert_eq!(fixed.intercept, None);
+        assert!(early.tau[0] > fixed.tau[0], "a receding waypoint takes longer: {} vs {}", early.tau[0], fixed.tau[0]);
     }
 }

@@ -201,10 +201,15 @@ fn plant_config(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<PlantConfig> 
 /// weighs time against effort; `vmax`, `amax`: a positive number or one per dimension;
 /// `tau_max`: the longest duration of one segment [s] (default 100). `capped` in the result
 /// is the first segment timed on `tau_max` (its optimum is longer), or `None`. `stops`: the
-/// 0-based indices of waypoints passed at rest (velocity 0 there).
+/// 0-based indices of waypoints passed at rest (velocity 0 there). `first_velocity` with
+/// `first_at`: the first waypoint moves at that velocity (`d` entries, per second of a later
+/// arrival) and is at `waypoints[0]` for the arrival `first_at` [s]; `intercept` in the result
+/// is where it is met (`None` when it is fixed).
 /// Bad input raises `ValueError` with the CLI's message.
 #[pyfunction]
-#[pyo3(signature = (x0, v0, waypoints, alpha, vmax=None, amax=None, tau_max=None, stops=None))]
+#[pyo3(signature = (
+    x0, v0, waypoints, alpha, vmax=None, amax=None, tau_max=None, stops=None, first_velocity=None, first_at=None
+))]
 #[allow(clippy::too_many_arguments)] // The Python signature: one argument per problem field.
 fn timing(
     py: Python<'_>,
@@ -216,6 +221,8 @@ fn timing(
     amax: Option<&Bound<'_, PyAny>>,
     tau_max: Option<f64>,
     stops: Option<Vec<i64>>,
+    first_velocity: Option<Vec<f64>>,
+    first_at: Option<f64>,
 ) -> PyResult<Py<PyAny>> {
     let limit = |v: Option<&Bound<'_, PyAny>>| -> PyResult<Option<Limit>> {
         Ok(match v {
@@ -228,6 +235,11 @@ fn timing(
     };
     let input = TimingInput::new(x0, v0, &waypoints, alpha, limit(vmax)?, limit(amax)?, tau_max)
         .and_then(|input| input.with_stops(&stops.unwrap_or_default()))
+        .and_then(|input| match (first_velocity, first_at) {
+            (None, None) => Ok(input),
+            (Some(velocity), Some(at)) => input.with_moving_first(velocity, at),
+            _ => Err("`first_velocity` and `first_at` go together: give both or neither".into()),
+        })
         .map_err(PyValueError::new_err)?;
     let solution = py.detach(|| input.solve(None)).map_err(PyValueError::new_err)?;
     let text = solution.to_json().to_string();

@@ -123,4 +123,10 @@ def test_bad_run_and_timing_arguments(tmp_path):
         secmpc.timing([0], [0], [[1], [2]], 1.0, stops=[2])
     with pytest.raises(ValueError, match="`stops\\[0\\]` must be a waypoint index"):
         secmpc.timing([0], [0], [[1]], 1.0, stops=[-1])
+    with pytest.raises(ValueError, match="go together"):
+        secmpc.timing([0], [0], [[1]], 1.0, first_velocity=[0.1])
+    with pytest.raises(ValueError, match="`first_velocity` has 2 entries"):
+        secmpc.timing([0], [0], [[1]], 1.0, first_velocity=[0.1, 0.2], first_at=1.0)
+    with pytest.raises(ValueError, match="`first_at` must be"):
+        secmpc.timing([0], [0], [[1]], 1.0, first_velocity=[0.1], first_at=float("nan"))
 

@@ -61,6 +61,7 @@ def test_run_trials_are_consecutive_seeds(cli):
         dict(x0=[0.0, 1.0], v0=[0.5, 0.0], waypoints=[[1.0, 1.0], [2.0, 0.0], [0.0, 0.5]], alpha=0.3),
         dict(x0=[0.0, 0.0], v0=[0.0, 0.0], waypoints=[[1.0, -1.0], [0.5, 2.0]], alpha=2.0, vmax=0.8, amax=[1.0, 3.0]),
         dict(x0=[0.0], v0=[0.2], waypoints=[[1.0], [2.0], [1.5]], alpha=1.0, stops=[1]),
+        dict(x0=[0.0, 0.0], v0=[0.0, 0.0], waypoints=[[1.3, 0.2], [0.0, 1.0]], alpha=1.0, first_velocity=[0.3, -0.1], first_at=1.0),
     ],
 )
 def test_timing_equals_the_cli_json(cli, tmp_path, problem):

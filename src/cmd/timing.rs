@@ -14,11 +14,12 @@ use secmpc::timing::TimingInput;
 pub struct TimingArgs {
     /// The problem file: {"x0": [..], "v0": [..], "waypoints": [[..], ..], "alpha": 1.0},
     /// optionally with "vmax" and "amax" (a number, or one number per dimension) and
-    /// "tau_max" (the longest duration of one segment [s], default 100) and "stops" (the
-    /// 0-based indices of waypoints passed at rest).
+    /// "tau_max" (the longest duration of one segment [s], default 100), "stops" (the
+    /// 0-based indices of waypoints passed at rest) and "first_velocity" with "first_at" (the
+    /// first waypoint moves at that velocity and is at waypoints[0] for the arrival first_at [s]).
     pub file: PathBuf,
-    /// Print one JSON object (keys tau, v, total, iterations, status, solve_us, and samples
-    /// with --samples) instead of text.
+    /// Print one JSON object (keys tau, intercept, v, total, iterations, status, capped,
+    /// solve_us, and samples with --samples) instead of text.
     #[arg(long)]
     pub json: bool,
     /// Add N samples (t, x, ẋ, ẍ) of the spline, evenly spaced over [0, total].
@@ -56,6 +57,9 @@ fn solve(args: &TimingArgs) -> Result<String, String> {
     let _ = writeln!(out, "iterations  {}", solution.iterations);
     let _ = writeln!(out, "total       {:.9} s", solution.total);
     let _ = writeln!(out, "tau         {} s", vector(&solution.tau));
+    if let Some(intercept) = &solution.intercept {
+        let _ = writeln!(out, "intercept   {}  (where the moving first waypoint is met)", vector(intercept));
+    }
     let listed: Vec<String> = solution.v.iter().map(|r| vector(r)).collect();
     let _ = writeln!(out, "v           [{}]  (v_1..v_K-1; v_K = 0)", listed.join(", "));
     let _ = writeln!(out, "solve_us    {:.1}", solution.solve_us);

@@ -186,9 +186,13 @@ def timing(
     amax: Optional[Union[float, Sequence[float]]] = None,
     tau_max: Optional[float] = None,
     stops: Optional[Sequence[int]] = None,
+    first_velocity: Optional[Sequence[float]] = None,
+    first_at: Optional[float] = None,
 ) -> Dict[str, Any]:
     """Solves one timing problem from a cold start, as ``secmpc timing --json``: ``tau`` [s],
     ``v``, ``total`` [s], ``iterations``, ``status``, ``capped`` (the first segment timed on
     ``tau_max`` [s], default 100, whose optimum is longer; or ``None``), ``solve_us`` [µs].
-    ``stops``: the 0-based indices of waypoints passed at rest. ``ValueError`` with the CLI's
-    message for bad input."""
+    ``stops``: the 0-based indices of waypoints passed at rest. ``first_velocity`` with
+    ``first_at``: the first waypoint moves at that velocity per second of a later arrival and
+    is at ``waypoints[0]`` for the arrival ``first_at`` [s]; ``intercept`` is where it is met
+    (``None`` when fixed). ``ValueError`` with the CLI's message for bad input."""
