@@ -51,7 +51,8 @@ fn json_output_has_exactly_the_documented_keys() {
     let v = json(&run(REST_TO_REST, &["--json"]));
     let mut keys: Vec<&str> = v.as_object().expect("object").keys().map(String::as_str).collect();
     keys.sort_unstable();
-    assert_eq!(keys, ["capped", "iterations", "solve_us", "status", "tau", "total", "v"]);
+    assert_eq!(keys, ["capped", "intercept", "iterations", "solve_us", "status", "tau", "total", "v"]);
+    assert!(v["intercept"].is_null(), "a fixed first waypoint has no intercept");
     assert_eq!(v["status"], "converged");
     let tau = v["tau"][0].as_f64().expect("number");
     assert!((tau - 3f64.sqrt()).abs() < 1e-9);
