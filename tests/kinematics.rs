@@ -437,3 +437,53 @@ fn phase_checks_agree_with_the_whole_scene() {
         }
     }
 }
+
+#[test]
+fn the_touch_test_agrees_with_the_distance() {
+    // `Shapes::within` (GJK up to a margin, no penetration depth) against `Shapes::distance`
+    // for every pair of shape kinds, in contact, penetrating and apart.
+    let shapes = [
+        "sphere(0.04)",
+        "capsule(radius: 0.03, length: 0.12)",
+        "box(0.08, 0.05, 0.1)",
+        "cylinder(radius: 0.04, length: 0.1)",
+    ];
+    let margin = 0.01;
+    let mut rng = StdRng::seed_from_u64(9);
+    let (mut touching, mut apart, mut inside) = (0, 0, 0);
+    for a in 0..shapes.len() {
+        for b in 0..shapes.len() {
+            let extra = format!(
+                "frame tool on panda.hand at (0, 0, 0.12) rpy(0.4, 0.2, 0) shape {}\nobject obst shape {} at (0.45, 0.05, 0.45) rpy(0.3, -0.2, 0.5)",
+                shapes[a], shapes[b]
+            );
+            let p = panda_program(&extra);
+            let geometry = Shapes::new(&p);
+            let kin = Kinematics::new(&p);
+            let mut table = FrameTable::new(kin.frames(), p.joints.len());
+            let (tool, obst) = (frame(&p, "tool"), frame(&p, "obst"));
+            kin.set_object_pose(0, &p.objects[0].initial_pose, &mut table);
+            let mut kept = 0;
+            for _ in 0..50_000 {
+                let base = [0.0, 0.2, 0.0, -1.9, 0.0, 2.0, 0.785];
+                let q: Vec<f64> = base.iter().map(|v| v + rng.random_range(-0.5..0.5)).collect();
+                kin.update_robot(&q, &mut table);
+                let d = geometry.distance(tool, obst, &table).expect("shapes").dist;
+                // Near the obstacle (and not on the margin itself, where rounding decides).
+                if d > 0.05 || (d - margin).abs() < 1e-4 {
+                    continue;
+                }
+                kept += 1;
+                if kept > 100 {
+                    break;
+                }
+                let within = geometry.within(tool, obst, &table, margin);
+                assert_eq!(within, d < margin, "{} vs {} at {q:?}: distance {d}", shapes[a], shapes[b]);
+                touching += usize::from(within);
+                apart += usize::from(!within);
+                inside += usize::from(d < 0.0);
+            }
+        }
+    }
+    assert!(touching > 200 && apart > 200 && inside > 50, "{touching} within, {apart} apart, {inside} inside");
+}

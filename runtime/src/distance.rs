@@ -26,7 +26,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 use parry3d_f64::math::{Pose as PPose, Vector as PVector};
-use parry3d_f64::query::gjk::{GJKResult, VoronoiSimplex};
+use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
 use parry3d_f64::shape::{Cuboid, Cylinder, Segment, SupportMap};
 
 use crate::geom::pose_parts;
@@ -275,6 +275,35 @@ impl Shapes {
     /// No allocation unless two shape cores intersect (deep penetration: EPA).
     pub fn distance(&self, a: usize, b: usize, table: &FrameTable) -> Option<Contact> {
         self.distance_within(a, b, table, f64::INFINITY)
+    }
+
+    /// Whether the shapes of frames a and b come within `margin` [m] of each other (touch or
+    /// overlap) at the poses in `table`: their bounding spheres, then GJK on each pair of
+    /// cores up to `margin` plus the pair's radii. No penetration depth is computed, so it
+    /// never falls back to EPA.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn within(&self, a: usize, b: usize, table: &FrameTable, margin: f64) -> bool {
+        let (Some(&(sa, ea)), Some(&(sb, eb))) = (self.ranges.get(a), self.ranges.get(b)) else { return false };
+        let ((ca, ra), (cb, rb)) = (self.bounds[a], self.bounds[b]);
+        let (ca, cb) = (table.pos(a) + table.rot(a) * ca, table.pos(b) + table.rot(b) * cb);
+        if (cb - ca).norm() - ra - rb > margin {
+            return false;
+        }
+        (sa..ea).any(|i| {
+            let pa = world_pose(&self.shapes[i], table.pos(a), table.rot(a));
+            (sb..eb).any(|j| {
+                let pb = world_pose(&self.shapes[j], table.pos(b), table.rot(b));
+                let (ga, gb) = (self.shapes[i].core.support(), self.shapes[j].core.support());
+                let pos12 = pa.inv_mul(&pb);
+                let dir = pos12.translation.try_normalize().unwrap_or(PVector::X);
+                let mut simplex = VoronoiSimplex::new();
+                simplex.reset(CsoPoint::from_shapes(&pos12, ga, gb, dir));
+                let reach = margin + self.shapes[i].radius + self.shapes[j].radius;
+                !matches!(gjk::closest_points(&pos12, ga, gb, reach, false, &mut simplex), GJKResult::NoIntersection(_))
+            })
+        })
     }
 
     /// As [`Shapes::distance`] where the frames may be within `reach` [m] of each other;
