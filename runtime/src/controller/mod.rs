@@ -593,6 +593,7 @@ impl Controller {
                 None => self.warn(Warning::ObjectNotSeen { object: o }),
             }
         }
+        self.motion.sense_robot(obs.q, &self.objects);
     }
 
     fn first_cycle(&mut self, obs: &Observation<'_>) {
@@ -968,9 +969,11 @@ impl Controller {
     /// The poses the waypoint problem plans with: an object that no mode has moved yet (not
     /// held, pushed or put down by the robot: a conveyor's box before its grasp, a moving
     /// target) where its estimated velocity takes it by `horizon` (the current waypoint's
-    /// planned arrival `τ_κ`), unless it touches another object; every other object where it is sensed. (A box
-    /// the robot has put down, or one that touches another, moves because it is dragged or
-    /// pushed, and friction stops it: a pushed box's target would run ahead of the push.) The plan is an
+    /// planned arrival `τ_κ`), unless it touches another object or began to move under the
+    /// robot's touch; every other object where it is sensed. (A box the robot has put down, or
+    /// one that touches another or that the robot set moving, moves because it is dragged or
+    /// pushed, and friction stops it: a pushed box's target would run ahead of the push, and the
+    /// robot would chase a box it drags.) The plan is an
     /// *intercept* when it aims more than [`INTERCEPT_LEAD`] ahead of a target. `horizon` is
     /// the arrival predicted for [s]: `τ_κ`, or 0 for every object where it is sensed.
     fn predict_objects(&mut self, horizon: f64) {

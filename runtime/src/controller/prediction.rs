@@ -19,11 +19,24 @@
 //! velocity; a random walk, a noisy sensor at rest or a jump (a box put somewhere else) are not
 //! predicted — the best guess of where a random walk will be is where it is. The estimate is of
 //! the translation only.
+//!
+//! An object whose motion began while the robot touched it (within [`ROBOT_CONTACT_MARGIN`] of
+//! a shape that a joint moves, at the measured configuration, in the cycle its velocity became
+//! significant) is not predicted either, until it comes to rest: it moves because the robot
+//! drags or pushes it, and a target predicted ahead of such a motion would make the robot chase
+//! the box it drags. A target that was moving before the robot reached it (a conveyor, a
+//! receding goal) is predicted also when the robot touches it.
 
+use crate::distance::Shapes;
+use crate::kin::{FrameTable, Kinematics};
 use crate::program::{Pose, Program};
 
 /// Two objects closer than their bounding spheres plus this [m] may touch.
 const CONTACT_MARGIN: f64 = 0.01;
+
+/// A robot shape closer than this [m] to an object's touches it (the distance of rounded
+/// shapes: a box's edges are rounded, so an edge contact reads a few millimetres).
+const ROBOT_CONTACT_MARGIN: f64 = 0.005;
 
 /// How moving objects are predicted.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,6 +99,43 @@ pub(super) struct ObjectMotion {
     tracks: Vec<Track>,
     /// Each object's bounding-sphere radius about its frame's origin [m] (0 without shapes).
     radii: Vec<f64>,
+    /// `None`: the robot has no shape a joint moves.
+    robot: Option<RobotContact>,
+    /// Per object, whether it moved at the last [`ObjectMotion::sense_robot`], and whether its
+    /// motion began while the robot touched it.
+    was_moving: Vec<bool>,
+    pushed_by_robot: Vec<bool>,
+}
+
+/// The robot's shapes against the objects', at a measured configuration.
+#[derive(Debug, Clone)]
+struct RobotContact {
+    kin: Kinematics,
+    shapes: Shapes,
+    table: FrameTable,
+    /// The frames with a shape that some joint moves (not an object's).
+    frames: Vec<usize>,
+    /// Each object's own frame.
+    object_frames: Vec<usize>,
+}
+
+impl RobotContact {
+    /// `None` when no joint moves a shape.
+    fn new(program: &Program) -> Option<Self> {
+        let kin = Kinematics::new(program);
+        let shapes = Shapes::new(program);
+        let frames: Vec<usize> = (0..kin.frames())
+            .filter(|&f| shapes.has_shape(f) && !kin.ancestor_joints(f).is_empty() && kin.object_of(f).is_none())
+            .collect();
+        let object_frames = program.objects.iter().map(|o| o.frame).collect();
+        (!frames.is_empty()).then(|| Self {
+            table: FrameTable::new(kin.frames(), 0),
+            kin,
+            shapes,
+            frames,
+            object_frames,
+        })
+    }
 }
 
 impl ObjectMotion {
@@ -102,12 +152,24 @@ impl ObjectMotion {
                 })
             })
             .collect();
-        Self { settings, tracks: vec![Track::default(); program.objects.len()], radii }
+        let count = program.objects.len();
+        Self {
+            settings,
+            tracks: vec![Track::default(); count],
+            radii,
+            robot: RobotContact::new(program),
+            was_moving: vec![false; count],
+            pushed_by_robot: vec![false; count],
+        }
     }
 
     /// Whether object `o` may touch another object at the poses `objects` (their bounding
-    /// spheres, grown by [`CONTACT_MARGIN`], overlap).
+    /// spheres, grown by [`CONTACT_MARGIN`], overlap), or its motion began under the robot's
+    /// touch (see [`ObjectMotion::sense_robot`]).
     pub(super) fn touching(&self, o: usize, objects: &[Pose]) -> bool {
+        if self.pushed_by_robot.get(o).copied().unwrap_or(false) {
+            return true;
+        }
         let (Some(me), Some(r)) = (objects.get(o), self.radii.get(o)) else { return false };
         objects.iter().zip(&self.radii).enumerate().any(|(p, (other, rp))| {
             let d2: f64 = me.translation.iter().zip(&other.translation).map(|(a, b)| (a - b) * (a - b)).sum();
@@ -115,9 +177,42 @@ impl ObjectMotion {
         })
     }
 
+    /// Notes, for every object whose velocity has just become significant, whether the robot
+    /// touches it at the measured configuration `q` (the objects at `objects`): such a motion
+    /// is the robot's push, until the object comes to rest. The robot's forward kinematics
+    /// runs only in a cycle where some object starts to move.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub(super) fn sense_robot(&mut self, q: &[f64], objects: &[Pose]) {
+        let mut posed = false;
+        for o in 0..self.tracks.len() {
+            let moving = self.velocity(o) != [0.0; 3];
+            if moving && !self.was_moving[o] {
+                self.pushed_by_robot[o] = match (&mut self.robot, objects.get(o)) {
+                    (Some(RobotContact { kin, shapes, table, frames, object_frames }), Some(pose)) => {
+                        if !posed {
+                            kin.update_robot_poses(q, table);
+                            posed = true;
+                        }
+                        let object_frame = object_frames[o];
+                        kin.set_object_pose(o, pose, table);
+                        frames.iter().any(|&f| shapes.within(f, object_frame, table, ROBOT_CONTACT_MARGIN))
+                    }
+                    _ => false,
+                };
+            } else if !moving {
+                self.pushed_by_robot[o] = false;
+            }
+            self.was_moving[o] = moving;
+        }
+    }
+
     /// Forgets every estimate (a new run).
     pub(super) fn reset(&mut self) {
         self.tracks.fill(Track::default());
+        self.was_moving.fill(false);
+        self.pushed_by_robot.fill(false);
     }
 
     /// Takes in object `o`'s sensed move from `before` to `after` over `delta` seconds.
@@ -192,8 +287,14 @@ mod tests {
 
     /// Feeds `steps` cycles of `dt` of positions from `path(t)`.
     fn track(path: impl Fn(usize) -> [f64; 3], steps: usize, dt: f64) -> ObjectMotion {
-        let mut m =
-            ObjectMotion { settings: PredictionSettings::default(), tracks: vec![Track::default()], radii: vec![0.0] };
+        let mut m = ObjectMotion {
+            settings: PredictionSettings::default(),
+            tracks: vec![Track::default()],
+            radii: vec![0.0],
+            robot: None,
+            was_moving: vec![false],
+            pushed_by_robot: vec![false],
+        };
         for k in 1..=steps {
             m.observe(0, &at(path(k - 1)), &at(path(k)), dt);
         }
@@ -278,5 +379,95 @@ mod tests {
             let young = track(|k| if k <= before { [0.0; 3] } else { [0.0, 0.1, 0.0] }, before + 1, 0.03);
             assert_eq!(young.velocity(0), [0.0; 3], "{before} samples before the jump");
         }
+    }
+
+    /// A tool (a 2 cm sphere) on a prismatic x joint and a 6 cm box, at rest at x = 0.5.
+    fn tool_and_box() -> Program {
+        use crate::program::{
+            FORMAT_VERSION, Frame, Geometry, Joint, JointKind, Object, Options, Robot, RobotModel, Scene, Shape,
+            SourceInfo,
+        };
+        let frame = |name: &str, parent, joint, object, shapes| Frame {
+            name: name.into(),
+            parent,
+            origin: Pose::IDENTITY,
+            joint,
+            object,
+            shapes,
+        };
+        let sphere = Shape { geometry: Geometry::Sphere { radius: 0.02 }, origin: Pose::IDENTITY };
+        let cube = Shape { geometry: Geometry::Box { half_extents: [0.03; 3] }, origin: Pose::IDENTITY };
+        Program {
+            format_version: FORMAT_VERSION,
+            source: SourceInfo { root: "test".into(), hash: String::new() },
+            scene: Scene {
+                frames: vec![
+                    frame("world", None, None, None, vec![]),
+                    frame("bot.tool", Some(0), Some(0), None, vec![sphere]),
+                    frame("box", Some(0), None, Some(0), vec![cube]),
+                ],
+            },
+            robots: vec![Robot {
+                name: "bot".into(),
+                model: RobotModel::Point { dim: 1 },
+                base_frame: 0,
+                joints: vec![0],
+            }],
+            joints: vec![Joint {
+                name: "bot.x".into(),
+                kind: JointKind::Prismatic,
+                axis: [1.0, 0.0, 0.0],
+                lower: -2.0,
+                upper: 2.0,
+                max_velocity: f64::INFINITY,
+                max_acceleration: f64::INFINITY,
+                home: 0.0,
+                frame: 1,
+            }],
+            mimics: vec![],
+            dofs: vec![],
+            objects: vec![Object { name: "box".into(), frame: 2, initial_pose: at([0.5, 0.0, 0.0]) }],
+            phases: vec![],
+            repeat_from: None,
+            options: Options::default(),
+            scenarios: vec![],
+        }
+    }
+
+    #[test]
+    fn a_box_the_robot_pushes_is_not_predicted_and_one_that_moves_on_its_own_is() {
+        let program = tool_and_box();
+        let dt = 0.03;
+        // The box moves at 0.1 m/s along x. Pushed: the tool is right behind it from the start
+        // (its sphere touches the box's face). On its own: the tool catches up from 10 cm
+        // behind and touches it only after 20 cycles — still its own motion, still predicted.
+        for (pushed, gap) in [(true, [0.0; 30]), (false, std::array::from_fn(|k| if k < 20 { 0.1 } else { 0.0 }))] {
+            let mut m = ObjectMotion::new(&program, PredictionSettings::default());
+            let mut objects = vec![at([0.5, 0.0, 0.0])];
+            for k in 1..=30 {
+                let before = objects[0];
+                objects[0] = at([0.5 + 0.1 * k as f64 * dt, 0.0, 0.0]);
+                m.observe(0, &before, &objects[0], dt);
+                let tool = objects[0].translation[0] - 0.03 - 0.02 - gap[k - 1];
+                m.sense_robot(&[tool], &objects);
+            }
+            assert!((m.velocity(0)[0] - 0.1).abs() < 1e-6, "{:?}", m.velocity(0));
+            assert_eq!(m.touching(0, &objects), pushed, "pushed {pushed}");
+        }
+        // Once the pushed box comes to rest, a later motion is judged afresh.
+        let mut m = ObjectMotion::new(&program, PredictionSettings::default());
+        let mut objects = vec![at([0.5, 0.0, 0.0])];
+        for k in 1..=200 {
+            let before = objects[0];
+            let x = if k <= 30 { 0.5 + 0.1 * k as f64 * dt } else if k <= 130 { 0.59 } else { 0.59 + 0.1 * (k - 130) as f64 * dt };
+            objects[0] = at([x, 0.0, 0.0]);
+            m.observe(0, &before, &objects[0], dt);
+            let tool = if k <= 30 { x - 0.05 } else { 0.0 };
+            m.sense_robot(&[tool], &objects);
+            if k == 130 {
+                assert_eq!(m.velocity(0), [0.0; 3], "at rest after 3 s");
+            }
+        }
+        assert!(m.velocity(0)[0] > 0.05 && !m.touching(0, &objects));
     }
 }
