@@ -911,7 +911,8 @@ impl Controller {
     /// problem is solved again from its solution for the objects predicted [`MOTION_PROBE`]
     /// later than `horizon` (at most [`PROBE_ITERATIONS`] iterations from the solution), and
     /// the first waypoints are differenced. The solution, the inputs and the predictions are
-    /// then restored. No estimate when the probe is not feasible.
+    /// then restored (the solver's multipliers stay the probe's, those of a problem 0.1 s of
+    /// target motion away: a warm start as good). No estimate when the probe is not feasible.
     fn estimate_first_motion(&mut self, t: usize, obs: &Observation<'_>, horizon: f64, budget: Option<Duration>) {
         let n = self.n;
         self.wp_saved.clear();
@@ -973,9 +974,9 @@ impl Controller {
     /// robot's touch; every other object where it is sensed. (A box the robot has put down, or
     /// one that touches another or that the robot set moving, moves because it is dragged or
     /// pushed, and friction stops it: a pushed box's target would run ahead of the push, and the
-    /// robot would chase a box it drags.) The plan is an
-    /// *intercept* when it aims more than [`INTERCEPT_LEAD`] ahead of a target. `horizon` is
-    /// the arrival predicted for [s]: `τ_κ`, or 0 for every object where it is sensed.
+    /// robot would chase a box it drags.) The plan is an *intercept* when it aims more than
+    /// [`INTERCEPT_LEAD`] ahead of a target. `horizon` is the arrival predicted for [s]: `τ_κ`,
+    /// or 0 for every object where it is sensed.
     fn predict_objects(&mut self, horizon: f64) {
         let mut lead: f64 = 0.0;
         for (o, (predicted, sensed)) in self.predicted.iter_mut().zip(&self.objects).enumerate() {
@@ -1381,7 +1382,7 @@ const INTERCEPT_LEAD: f64 = 0.005;
 const MOTION_PROBE: f64 = 0.1;
 
 /// The iterations the probe of [`MOTION_PROBE`] may take: it starts at the solution of a
-/// problem whose target is a few centimetres away, so Newton's method needs one to three.
+/// problem whose targets are a few centimetres away (at 0.1 m/s, 1 cm).
 const PROBE_ITERATIONS: usize = 5;
 
 /// The most violated constraint of a kind of phase `phase` at a state (all zero when the state

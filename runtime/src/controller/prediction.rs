@@ -459,7 +459,13 @@ mod tests {
         let mut objects = vec![at([0.5, 0.0, 0.0])];
         for k in 1..=200 {
             let before = objects[0];
-            let x = if k <= 30 { 0.5 + 0.1 * k as f64 * dt } else if k <= 130 { 0.59 } else { 0.59 + 0.1 * (k - 130) as f64 * dt };
+            let x = if k <= 30 {
+                0.5 + 0.1 * k as f64 * dt
+            } else if k <= 130 {
+                0.59
+            } else {
+                0.59 + 0.1 * (k - 130) as f64 * dt
+            };
             objects[0] = at([x, 0.0, 0.0]);
             m.observe(0, &before, &objects[0], dt);
             let tool = if k <= 30 { x - 0.05 } else { 0.0 };
