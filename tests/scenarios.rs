@@ -300,3 +300,17 @@ fn the_trials_do_not_depend_on_the_number_of_jobs() {
     };
     assert_eq!(go("1"), go("2"));
 }
+
+#[test]
+fn every_example_program_survives_a_json_round_trip_bit_for_bit() {
+    // Every f64 (quaternions from rotation matrices among them) reads back as it was written.
+    for name in
+        ["carousel", "gates", "obstacle", "pick_place", "point1d", "point2d", "push", "reach", "rearrange", "stack"]
+    {
+        let program = secmpc::compile_file(&format!("examples/{name}.seq")).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let text = program.to_json();
+        let again = Program::from_json(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(again == program, "{name}: the program changed in the round trip");
+        assert_eq!(again.to_json(), text, "{name}");
+    }
+}
