@@ -307,7 +307,7 @@ fn every_example_program_survives_a_json_round_trip_bit_for_bit() {
     for name in
         ["carousel", "gates", "obstacle", "pick_place", "point1d", "point2d", "push", "reach", "rearrange", "stack"]
     {
-        let program = secmpc::compile_file(&format!("examples/{name}.seq")).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let program = secmpc::compile_file(format!("examples/{name}.seq")).unwrap_or_else(|e| panic!("{name}: {e}"));
         let text = program.to_json();
         let again = Program::from_json(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(again == program, "{name}: the program changed in the round trip");
