@@ -880,7 +880,6 @@ impl Controller {
             stats = retry;
         } else if self.intercept {
             self.estimate_first_motion(t, obs, horizon, rest());
-            self.cmd.stats.waypoints = Some(stats);
         }
         let n = self.n;
         let numerical = stats.status == Status::NumericalFailure;
@@ -912,14 +911,17 @@ impl Controller {
     /// later than `horizon` (at most [`PROBE_ITERATIONS`] iterations from the solution), and
     /// the first waypoints are differenced. The solution, the inputs and the predictions are
     /// then restored (the solver's multipliers stay the probe's, those of a problem 0.1 s of
-    /// target motion away: a warm start as good). No estimate when the probe is not feasible.
+    /// target motion away: a warm start as good). No estimate when the probe is not feasible
+    /// or runs out of the budget; the probe is not reported in the cycle's statistics and
+    /// warnings (a budget spent by the plan's solve is no warning of the probe's).
     fn estimate_first_motion(&mut self, t: usize, obs: &Observation<'_>, horizon: f64, budget: Option<Duration>) {
         let n = self.n;
         self.wp_saved.clear();
         self.wp_saved.extend_from_slice(&self.templates[t].wp_x);
         self.predict_objects(horizon + MOTION_PROBE);
-        let probe = self.solve_waypoint_problem(t, obs, budget, PROBE_ITERATIONS);
-        if probe.is_some_and(|s| self.is_feasible(&s)) {
+        // Not reported: the cycle's waypoint statistics and time warnings are the plan's.
+        let probe = self.run_waypoint_solve(t, obs, budget, PROBE_ITERATIONS);
+        if probe.is_some_and(|s| s.status != Status::OutOfTime && self.is_feasible(&s)) {
             let tpl = &self.templates[t];
             for j in 0..n {
                 self.first_motion[j] = (tpl.wp_x[j] - self.wp_saved[j]) / MOTION_PROBE;
@@ -933,8 +935,26 @@ impl Controller {
     }
 
     /// One solve of template `t`'s waypoint problem for the current inputs (the predicted
-    /// objects) from its last solution; `None` after a solver failure (warned).
+    /// objects) from its last solution, reported in the command's statistics and warnings;
+    /// `None` after a solver failure (warned).
     fn solve_waypoint_problem(
+        &mut self,
+        t: usize,
+        obs: &Observation<'_>,
+        budget: Option<Duration>,
+        max_iterations: usize,
+    ) -> Option<nlp::SolveStats> {
+        let Some(stats) = self.run_waypoint_solve(t, obs, budget, max_iterations) else {
+            self.warn(Warning::SolverFailure { problem: SubProblem::Waypoints });
+            return None;
+        };
+        self.cmd.stats.waypoints = Some(stats);
+        self.note_time(SubProblem::Waypoints, &stats);
+        Some(stats)
+    }
+
+    /// [`Controller::solve_waypoint_problem`] without reporting: `None` after a solver failure.
+    fn run_waypoint_solve(
         &mut self,
         t: usize,
         obs: &Observation<'_>,
@@ -953,13 +973,7 @@ impl Controller {
                 nlp::Settings { time_budget: budget, max_iterations: iterations, ..tpl.wp_solver.settings().clone() };
             let _ = tpl.wp_solver.set_settings(s);
         }
-        let Ok(stats) = tpl.wp_solver.solve(&mut tpl.wp, &mut tpl.wp_x) else {
-            self.warn(Warning::SolverFailure { problem: SubProblem::Waypoints });
-            return None;
-        };
-        self.cmd.stats.waypoints = Some(stats);
-        self.note_time(SubProblem::Waypoints, &stats);
-        Some(stats)
+        tpl.wp_solver.solve(&mut tpl.wp, &mut tpl.wp_x).ok()
     }
 
     /// Whether a waypoint solve ended feasible.
