@@ -872,11 +872,13 @@ impl Controller {
             self.active_template = Some(t);
         }
         self.solved_kappa = self.kappa;
-        let Some(mut stats) = self.solve_waypoint_problem(t, obs, budget, usize::MAX) else { return false };
+        let solved = self.run_waypoint_solve(t, obs, budget, usize::MAX);
+        let Some(mut stats) = self.report_waypoints(solved) else { return false };
         let rest = || budget.map(|b| b.saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
         if self.intercept && !self.is_feasible(&stats) {
             self.predict_objects(0.0);
-            let Some(retry) = self.solve_waypoint_problem(t, obs, rest(), usize::MAX) else { return false };
+            let solved = self.run_waypoint_solve(t, obs, rest(), usize::MAX);
+            let Some(retry) = self.report_waypoints(solved) else { return false };
             stats = retry;
         } else if self.intercept {
             self.estimate_first_motion(t, obs, horizon, rest());
@@ -934,26 +936,22 @@ impl Controller {
         tpl.wp.set_inputs(&self.anchor, obs.q, &self.predicted);
     }
 
-    /// One solve of template `t`'s waypoint problem for the current inputs (the predicted
-    /// objects) from its last solution, reported in the command's statistics and warnings;
-    /// `None` after a solver failure (warned).
-    fn solve_waypoint_problem(
-        &mut self,
-        t: usize,
-        obs: &Observation<'_>,
-        budget: Option<Duration>,
-        max_iterations: usize,
-    ) -> Option<nlp::SolveStats> {
-        let Some(stats) = self.run_waypoint_solve(t, obs, budget, max_iterations) else {
-            self.warn(Warning::SolverFailure { problem: SubProblem::Waypoints });
-            return None;
-        };
-        self.cmd.stats.waypoints = Some(stats);
-        self.note_time(SubProblem::Waypoints, &stats);
-        Some(stats)
+    /// Reports a waypoint solve in the command's statistics and time warnings (a solver
+    /// failure, `None`, as a warning), and passes it on.
+    fn report_waypoints(&mut self, solved: Option<nlp::SolveStats>) -> Option<nlp::SolveStats> {
+        match solved {
+            Some(stats) => {
+                self.cmd.stats.waypoints = Some(stats);
+                self.note_time(SubProblem::Waypoints, &stats);
+            }
+            None => self.warn(Warning::SolverFailure { problem: SubProblem::Waypoints }),
+        }
+        solved
     }
 
-    /// [`Controller::solve_waypoint_problem`] without reporting: `None` after a solver failure.
+    /// One solve of template `t`'s waypoint problem for the current inputs (the predicted
+    /// objects) from its last solution, with at most `max_iterations`; `None` after a solver
+    /// failure. Not reported (see [`Controller::report_waypoints`]).
     fn run_waypoint_solve(
         &mut self,
         t: usize,
