@@ -236,6 +236,12 @@ fn check_finite(what: &'static str, values: &[f64], expected: usize) -> Result<(
     }
 }
 
+/// A first waypoint's motion: a finite velocity of `dim` entries and a finite arrival.
+fn check_motion(velocity: &[f64], tau_at: f64, dim: usize) -> Result<(), TimingError> {
+    check_finite("velocity", velocity, dim)?;
+    if tau_at.is_finite() { Ok(()) } else { Err(TimingError::NotFinite { what: "tau_at", index: 0 }) }
+}
+
 impl TimingSettings {
     /// The NLP settings tuned for the timing problem: the core's defaults with
     /// `dense_threshold = `[`TIMING_DENSE_THRESHOLD`] and `mu_init = `[`TIMING_MU_INIT`].
@@ -312,8 +318,8 @@ pub struct TimingProblem {
 /// The data of one piece at a point `x`.
 struct Piece<'a> {
     tau: f64,
-    /// Per dimension, `∂Δ/∂τ_1` of `Δ = p1 − p0` through the moving first waypoint: `w` on
-    /// the first piece (whose duration is `τ_1`), `−w` on the second, absent on the others.
+    /// The first waypoint's velocity `w` on the first two pieces (empty on the others): it is
+    /// the first piece's end and the second piece's start.
     moving: &'a [f64],
     /// The piece's rows depend on `τ_1` besides its own duration (the second piece).
     has_tau1: bool,
@@ -323,6 +329,15 @@ struct Piece<'a> {
     ve: &'a [f64],
     has_vs: bool,
     has_ve: bool,
+}
+
+impl Piece<'_> {
+    /// `(∂Δ_j/∂τ, ∂Δ_j/∂τ_1)` of `Δ = p1 − p0` through the moving first waypoint: `(w_j, 0)`
+    /// on the first piece (its duration is `τ_1`), `(0, −w_j)` on the second, zero elsewhere.
+    fn moving(&self, j: usize) -> (f64, f64) {
+        let w = self.moving.get(j).copied().unwrap_or(0.0);
+        if self.has_tau1 { (0.0, -w) } else { (w, 0.0) }
+    }
 }
 
 /// Writes Jacobian entries in structure order: `τ`, then the start and end velocity entries
@@ -395,7 +410,7 @@ impl TimingProblem {
             zeros: vec![0.0; dim],
             stops: vec![false; segments],
             first: vec![0.0; dim],
-            motion: vec![0.0; 2 * dim],
+            motion: vec![0.0; dim],
             motion_at: 0.0,
             hess_base,
         })
@@ -429,14 +444,8 @@ impl TimingProblem {
         let d = self.dim;
         match velocity {
             Some(w) => {
-                check_finite("velocity", w, d)?;
-                if !tau_at.is_finite() {
-                    return Err(TimingError::NotFinite { what: "tau_at", index: 0 });
-                }
-                self.motion[..d].copy_from_slice(w);
-                for j in 0..d {
-                    self.motion[d + j] = -w[j];
-                }
+                check_motion(w, tau_at, d)?;
+                self.motion.copy_from_slice(w);
                 self.motion_at = tau_at;
             }
             None => {
@@ -512,11 +521,7 @@ impl TimingProblem {
         let (n_seg, d) = (self.segments, self.dim);
         let has_vs = k > 0;
         let has_ve = k + 1 < n_seg;
-        let moving = match k {
-            0 => &self.motion[..d],
-            1 => &self.motion[d..],
-            _ => &[],
-        };
+        let moving = if k < 2 { &self.motion[..] } else { &[] };
         Piece {
             tau: x[k],
             moving,
@@ -702,12 +707,10 @@ impl Problem for TimingProblem {
                 let s = p.vs[j] + p.ve[j];
                 let dd = (p.p1[j] - p.p0[j]) - 0.5 * p.tau * s;
                 let vv = p.ve[j] - p.vs[j];
-                let m = p.moving.get(j).copied().unwrap_or(0.0);
+                let (own, tau1) = p.moving(j);
                 let row = 2 * (k * d + j);
                 values[row] = a * t32 * dd;
                 let dv = -0.5 * a * t12;
-                // ∂Δ/∂τ_1 = m: on the first piece τ is τ_1, on the second it is a separate column.
-                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
                 w.row(&p, a * (-1.5 * t52 * dd + t32 * (own - 0.5 * s)), dv, dv, a * t32 * tau1);
                 values[row + 1] = b * t12 * vv;
                 w.row(&p, -0.5 * b * t32 * vv, -b * t12, b * t12, 0.0);
@@ -719,8 +722,7 @@ impl Problem for TimingProblem {
             let ti = 1.0 / p.tau;
             for (j, &c) in self.inv_vmax.iter().enumerate() {
                 let delta = p.p1[j] - p.p0[j];
-                let m = p.moving.get(j).copied().unwrap_or(0.0);
-                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
+                let (own, tau1) = p.moving(j);
                 let mid = 3.0 * delta * ti - p.vs[j] - p.ve[j];
                 let d_tau = -3.0 * delta * ti * ti + 3.0 * own * ti;
                 for sign in [1.0, -1.0] {
@@ -731,8 +733,7 @@ impl Problem for TimingProblem {
             }
             for (j, &c) in self.inv_amax.iter().enumerate() {
                 let delta = p.p1[j] - p.p0[j];
-                let m = p.moving.get(j).copied().unwrap_or(0.0);
-                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
+                let (own, tau1) = p.moving(j);
                 let (vs, ve) = (p.vs[j], p.ve[j]);
                 let ti2 = ti * ti;
                 let acc0 = 6.0 * delta * ti2 - (4.0 * vs + 2.0 * ve) * ti;
@@ -792,8 +793,7 @@ impl Problem for TimingProblem {
                 let s = p.vs[j] + p.ve[j];
                 let dd = (p.p1[j] - p.p0[j]) - 0.5 * p.tau * s;
                 let vv = p.ve[j] - p.vs[j];
-                let m = p.moving.get(j).copied().unwrap_or(0.0);
-                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
+                let (own, tau1) = p.moving(j);
                 let row = 2 * (k * d + j);
                 let (w_d, w_v) = (weights[row], weights[row + 1]);
                 // √(12α) τ^(−3/2) D with ∂D/∂τ = own − s/2: ∂ττ = a(15/4 τ^(−7/2) D
@@ -809,8 +809,7 @@ impl Problem for TimingProblem {
             let mut row = ineq_base + k * per_piece;
             for (j, &c) in self.inv_vmax.iter().enumerate() {
                 let delta = p.p1[j] - p.p0[j];
-                let m = p.moving.get(j).copied().unwrap_or(0.0);
-                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
+                let (own, tau1) = p.moving(j);
                 let sigma = (weights[row] - weights[row + 1]) * c;
                 // ∂²(3Δ/τ)/∂τ² = 6Δ/τ³ − 6 ∂Δ/∂τ /τ², ∂²(3Δ/τ)/∂τ∂τ_1 = −3 ∂Δ/∂τ_1 /τ².
                 tau_tau += sigma * (6.0 * delta * ti * ti * ti - 6.0 * own * ti * ti);
@@ -819,8 +818,7 @@ impl Problem for TimingProblem {
             }
             for (j, &c) in self.inv_amax.iter().enumerate() {
                 let delta = p.p1[j] - p.p0[j];
-                let m = p.moving.get(j).copied().unwrap_or(0.0);
-                let (own, tau1) = if k == 0 { (m, 0.0) } else { (0.0, m) };
+                let (own, tau1) = p.moving(j);
                 let (vs, ve) = (p.vs[j], p.ve[j]);
                 let s0 = (weights[row] - weights[row + 1]) * c;
                 let s1 = (weights[row + 2] - weights[row + 3]) * c;
@@ -1044,10 +1042,7 @@ impl TimingSolver {
     pub fn set_motion(&mut self, velocity: Option<&[f64]>, tau_at: f64) -> Result<(), TimingError> {
         match velocity {
             Some(w) => {
-                check_finite("velocity", w, self.dim)?;
-                if !tau_at.is_finite() {
-                    return Err(TimingError::NotFinite { what: "tau_at", index: 0 });
-                }
+                check_motion(w, tau_at, self.dim)?;
                 self.motion.copy_from_slice(w);
                 self.motion_at = Some(tau_at);
             }
