@@ -157,12 +157,17 @@ impl TimingInput {
     }
 
     /// The same problem with its first waypoint moving at `velocity` (`d` entries, per second
-    /// of a later arrival), at `waypoints[0]` for the arrival `at` [s].
+    /// of a later arrival), at `waypoints[0]` for the arrival `at` [s]; neither: unchanged.
     ///
     /// # Errors
-    /// A velocity of the wrong length or not finite, or an arrival that is not a finite
-    /// number ≥ 0.
-    pub fn with_moving_first(self, velocity: Vec<f64>, at: f64) -> Result<Self, String> {
+    /// Only one of the two, a velocity of the wrong length or not finite, or an arrival that is
+    /// not a finite number ≥ 0.
+    pub fn with_moving_first(self, velocity: Option<Vec<f64>>, at: Option<f64>) -> Result<Self, String> {
+        let (velocity, at) = match (velocity, at) {
+            (None, None) => return Ok(self),
+            (Some(velocity), Some(at)) => (velocity, at),
+            _ => return Err("`first_velocity` and `first_at` go together: give both or neither".into()),
+        };
         let dim = self.x0.len();
         if velocity.len() != dim {
             return Err(format!("`first_velocity` has {} entries, `x0` has {dim}", velocity.len()));
@@ -233,13 +238,11 @@ impl TimingInput {
                 .collect::<Result<_, _>>()?,
             Some(_) => return Err("`stops` must be an array of waypoint indices".into()),
         };
-        let input =
-            Self::new(x0, v0, &waypoints, alpha, limit("vmax")?, limit("amax")?, tau_max)?.with_stops(&stops)?;
-        match (map.get("first_velocity"), map.get("first_at")) {
-            (None, None) => Ok(input),
-            (Some(w), Some(at)) => input.with_moving_first(vector(w, "first_velocity")?, number(at, "first_at")?),
-            _ => Err("`first_velocity` and `first_at` go together: give both or neither".into()),
-        }
+        let first_velocity = map.get("first_velocity").map(|w| vector(w, "first_velocity")).transpose()?;
+        let first_at = map.get("first_at").map(|v| number(v, "first_at")).transpose()?;
+        Self::new(x0, v0, &waypoints, alpha, limit("vmax")?, limit("amax")?, tau_max)?
+            .with_stops(&stops)?
+            .with_moving_first(first_velocity, first_at)
     }
 
     /// Builds the problem and solves it from a cold start; with `samples: Some(n)`, adds `n`

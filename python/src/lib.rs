@@ -235,11 +235,7 @@ fn timing(
     };
     let input = TimingInput::new(x0, v0, &waypoints, alpha, limit(vmax)?, limit(amax)?, tau_max)
         .and_then(|input| input.with_stops(&stops.unwrap_or_default()))
-        .and_then(|input| match (first_velocity, first_at) {
-            (None, None) => Ok(input),
-            (Some(velocity), Some(at)) => input.with_moving_first(velocity, at),
-            _ => Err("`first_velocity` and `first_at` go together: give both or neither".into()),
-        })
+        .and_then(|input| input.with_moving_first(first_velocity, first_at))
         .map_err(PyValueError::new_err)?;
     let solution = py.detach(|| input.solve(None)).map_err(PyValueError::new_err)?;
     let text = solution.to_json().to_string();
