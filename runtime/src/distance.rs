@@ -277,6 +277,12 @@ impl Shapes {
         self.distance_within(a, b, table, f64::INFINITY)
     }
 
+    /// Frame f's bounding sphere at the pose in `table`: world centre and radius [m].
+    fn world_bound(&self, f: usize, table: &FrameTable) -> (Vector3<f64>, f64) {
+        let (c, r) = self.bounds[f];
+        (table.pos(f) + table.rot(f) * c, r)
+    }
+
     /// Whether the shapes of frames a and b come within `margin` [m] of each other (touch or
     /// overlap) at the poses in `table`: their bounding spheres, then GJK on each pair of
     /// cores up to `margin` plus the pair's radii. No penetration depth is computed, so it
@@ -286,8 +292,7 @@ impl Shapes {
     /// No allocation.
     pub fn within(&self, a: usize, b: usize, table: &FrameTable, margin: f64) -> bool {
         let (Some(&(sa, ea)), Some(&(sb, eb))) = (self.ranges.get(a), self.ranges.get(b)) else { return false };
-        let ((ca, ra), (cb, rb)) = (self.bounds[a], self.bounds[b]);
-        let (ca, cb) = (table.pos(a) + table.rot(a) * ca, table.pos(b) + table.rot(b) * cb);
+        let ((ca, ra), (cb, rb)) = (self.world_bound(a, table), self.world_bound(b, table));
         if (cb - ca).norm() - ra - rb > margin {
             return false;
         }
@@ -324,8 +329,7 @@ impl Shapes {
         if ea == sa || eb == sb {
             return None;
         }
-        let ((ca, ra), (cb, rb)) = (self.bounds[a], self.bounds[b]);
-        let (ca, cb) = (table.pos(a) + table.rot(a) * ca, table.pos(b) + table.rot(b) * cb);
+        let ((ca, ra), (cb, rb)) = (self.world_bound(a, table), self.world_bound(b, table));
         let gap = cb - ca;
         let lower = if gap.norm() - ra - rb > reach {
             gap.norm() - ra - rb
