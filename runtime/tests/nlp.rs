@@ -57,6 +57,38 @@ fn active_and_inactive_inequalities() {
     assert_eq!(solver.multipliers()[1], 0.0, "inactive λ is exactly 0");
 }
 
+/// `min Σ (x_i − 10)²  s.t.  x_i ≤ 1` from `x = 0` with cold duals and a large penalty, as
+/// in an MPC re-solve whose target moved past its constraints: every row is inactive at the
+/// start, so the Gauss-Newton step alone goes to `x = 10`, where the merit is `μ·81` per row.
+/// The rejected full step puts the crossed rows into the step's model, and the refined full
+/// step is accepted: each Newton step takes at most two evaluations (without the refinement:
+/// 34 evaluations in 9 Newton steps), and the solution is the projection `x = 1`.
+#[test]
+fn a_step_across_inactive_inequalities_is_refined_not_backtracked() {
+    let n = 10;
+    let mut p = Affine::new(n);
+    for i in 0..n {
+        let mut row = vec![0.0; n];
+        row[i] = 1.0;
+        p.residuals.push((row.clone(), 10.0));
+        p.inequalities.push((row, 1.0));
+    }
+    let mut x = vec![0.0; n];
+    let settings = Settings { mu_init: 1e3, ..Settings::default() };
+    let (stats, solver) = solve(&mut p, &mut x, settings);
+    assert_eq!(stats.status, Status::Converged);
+    for (i, &xi) in x.iter().enumerate() {
+        assert_close(1.0, xi, 0.0, 1e-6, &format!("x_{i}"));
+        assert_close(18.0, solver.multipliers()[i], 1e-4, 0.0, &format!("λ_{i} = 2(10 − 1)"));
+    }
+    assert!(
+        stats.evaluations <= 1 + 2 * stats.iterations,
+        "{} evaluations in {} Newton steps",
+        stats.evaluations,
+        stats.iterations
+    );
+}
+
 /// `min (x₀ − 3)² + x₁ + (x₂ − 0.5)²` on `x₀ ≤ 1`, `x₁ ∈ [−2, 5]`, `x₂ ∈ [0, 1]`:
 /// `x = (1, −2, 0.5)`: one bound active through a residual, one through the linear cost, one
 /// inactive.

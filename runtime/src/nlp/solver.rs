@@ -13,8 +13,9 @@
 //! with the second-order sum only when the problem provides it (and it is positive definite;
 //! otherwise that iteration is Gauss-Newton), then backtracks on `α` until
 //! `m(Π(x + αΔ)) ≤ m(x) + σ ∇mᵀ(Π(x + αΔ) − x)` (`Π` projects onto the box) — or, when the
-//! change of `m` is within its rounding noise, until the projected gradient decreases. The
-//! damping `β`
+//! change of `m` is within its rounding noise, until the projected gradient decreases. A
+//! rejected full step is first solved again with the inequality rows it crossed in its model
+//! (`Solver::refine_step`), and the search restarts from that step. The damping `β`
 //! shrinks after full steps and grows after backtracking or failed factorisations. After an
 //! inner minimisation the multipliers are updated, `λ_eq ← λ + 2μh`,
 //! `λ_ineq ← max(0, λ + 2μg)`, and `μ` grows when the violation did not shrink enough.
@@ -91,6 +92,10 @@ pub struct SolveStats {
 /// search accepts `x⁺` only if it lowers the projected gradient instead.
 const MERIT_NOISE: f64 = 16.0 * f64::EPSILON;
 
+/// The most times one Newton step is solved again with the inequality rows it crosses
+/// ([`Solver::refine_step`]).
+const MAX_STEP_REFINEMENTS: usize = 3;
+
 /// Counters and adaptive parameters of one solve.
 #[derive(Debug)]
 struct Run {
@@ -151,8 +156,17 @@ pub struct Solver {
     weight: Vec<f64>,
     kappa: Vec<f64>,
     grad: Vec<f64>,
+    /// The row weights and merit gradient at a line-search trial point.
+    weight_trial: Vec<f64>,
+    kappa_trial: Vec<f64>,
     grad_trial: Vec<f64>,
     step: Vec<f64>,
+    /// The row weights and gradient of the step's model once inequality rows the step
+    /// crosses are in it ([`Solver::refine_step`]), and the step before a refinement.
+    kappa_model: Vec<f64>,
+    weight_model: Vec<f64>,
+    grad_model: Vec<f64>,
+    step_prev: Vec<f64>,
     fixed: Vec<bool>,
     h_gn: Vec<f64>,
     h_so: Vec<f64>,
@@ -197,8 +211,14 @@ impl Solver {
             weight: vec![0.0; rows],
             kappa: vec![0.0; rows],
             grad: vec![0.0; n],
+            weight_trial: vec![0.0; rows],
+            kappa_trial: vec![0.0; rows],
             grad_trial: vec![0.0; n],
             step: vec![0.0; n],
+            kappa_model: vec![0.0; rows],
+            weight_model: vec![0.0; rows],
+            grad_model: vec![0.0; n],
+            step_prev: vec![0.0; n],
             fixed: vec![false; n],
             h_gn: vec![0.0; nnz_k],
             h_so: vec![0.0; structure.hessian_nnz()],
@@ -452,22 +472,17 @@ impl Solver {
             } else {
                 SecondOrder::None
             };
-            if !self.newton_step(second, run) {
+            let Some(second) = self.newton_step(second, run) else {
                 return Inner::NumericalFailure;
-            }
-            let longest = self.step.iter().fold(0.0_f64, |m, s| m.max(s.abs()));
-            if longest > self.settings.max_step {
-                let shrink = self.settings.max_step / longest;
-                self.step.iter_mut().for_each(|s| *s *= shrink);
-            }
-            match self.line_search(problem, x, merit, pg, run) {
-                Some((alpha, first_trial)) => {
+            };
+            match self.line_search(problem, x, merit, pg, second, run) {
+                Some((length, first_trial)) => {
                     run.damping = if first_trial {
                         (run.damping * self.settings.damping_decrease).max(self.settings.damping_min)
                     } else {
                         (run.damping * self.settings.damping_increase).min(self.settings.damping_max)
                     };
-                    if alpha * longest.min(self.settings.max_step) <= self.settings.step_tolerance {
+                    if length <= self.settings.step_tolerance {
                         return Inner::Converged;
                     }
                 }
@@ -481,21 +496,24 @@ impl Solver {
         }
     }
 
+    /// Shrinks the step to [`Settings::max_step`] (max-norm) and returns its length.
+    fn limit_step(&mut self) -> f64 {
+        let longest = self.step.iter().fold(0.0_f64, |m, s| m.max(s.abs()));
+        if longest > self.settings.max_step {
+            let shrink = self.settings.max_step / longest;
+            self.step.iter_mut().for_each(|s| *s *= shrink);
+        }
+        longest.min(self.settings.max_step)
+    }
+
     /// Factorises the damped Newton matrix (with the second-order term if requested and
     /// positive definite, else Gauss-Newton, raising the damping until it factorises) and
-    /// solves for the step. Returns false if no descent step exists up to the largest damping.
-    fn newton_step(&mut self, mut second: SecondOrder, run: &mut Run) -> bool {
+    /// solves for the step. Returns the second-order term used, or `None` if no descent step
+    /// exists up to the largest damping.
+    fn newton_step(&mut self, mut second: SecondOrder, run: &mut Run) -> Option<SecondOrder> {
         loop {
-            self.newton_matrix(second, run.damping);
-            if self.cholesky.factorize(self.structure.pattern(), &self.k_vals).is_ok() {
-                for ((s, &g), &fixed) in self.step.iter_mut().zip(&self.grad).zip(&self.fixed) {
-                    *s = if fixed { 0.0 } else { -g };
-                }
-                self.cholesky.solve_in_place(&mut self.step);
-                let slope: f64 = self.step.iter().zip(&self.grad).map(|(s, g)| s * g).sum();
-                if slope < 0.0 && self.step.iter().all(|s| s.is_finite()) {
-                    return true;
-                }
+            if self.solve_newton_system(second, run.damping, false) {
+                return Some(second);
             }
             if second != SecondOrder::None {
                 second = SecondOrder::None;
@@ -503,9 +521,82 @@ impl Solver {
             }
             run.damping = (run.damping * self.settings.damping_increase).max(self.settings.damping_init);
             if run.damping > self.settings.damping_max {
-                return false;
+                return None;
             }
         }
+    }
+
+    /// Factorises `K` (from `h_gn`) and solves `K Δ = −g` with `g` the merit gradient, or the
+    /// model's gradient `grad_model` if `model`; true if `Δ` is finite and descends the merit.
+    fn solve_newton_system(&mut self, second: SecondOrder, damping: f64, model: bool) -> bool {
+        self.newton_matrix(second, damping);
+        if self.cholesky.factorize(self.structure.pattern(), &self.k_vals).is_err() {
+            return false;
+        }
+        let rhs = if model { &self.grad_model } else { &self.grad };
+        for ((s, &g), &fixed) in self.step.iter_mut().zip(rhs).zip(&self.fixed) {
+            *s = if fixed { 0.0 } else { -g };
+        }
+        self.cholesky.solve_in_place(&mut self.step);
+        let slope: f64 = self.step.iter().zip(&self.grad).map(|(s, g)| s * g).sum();
+        slope < 0.0 && self.step.iter().all(|s| s.is_finite())
+    }
+
+    /// Puts the inequality rows the rejected full step crossed into the step's model, and
+    /// solves for the step again. True if the step changed.
+    ///
+    /// The Gauss-Newton model leaves out an inactive inequality row (`λ + 2μg < 0`, where its
+    /// merit term is flat), so a step may cross it far: the merit there grows like `μ g²` and
+    /// the line search backtracks many times (push.seq's short path: the tool driven past the
+    /// box it must stay behind, 74 evaluations in 13 steps). On the rows' linearisation
+    /// `g + J Δ` the merit is a convex piecewise quadratic in `Δ`, minimised here by
+    /// semismooth Newton: every row active at the rejected trial point (`values_trial`), and
+    /// then every row predicted active at `x + Δ`, enters the model with `κ = 2μ` and the
+    /// unclipped weight `λ + 2μg` — 2μ times its distance to the activation point, so the
+    /// model's gradient at `Δ = 0` is still the merit's — and the step is solved again, at
+    /// most [`MAX_STEP_REFINEMENTS`] times. Rows only enter, so it ends; a system that fails to
+    /// factorise or to descend keeps the step before it. Only a rejected full step pays for
+    /// this: an accepted one costs nothing extra.
+    fn refine_step(&mut self, second: SecondOrder, run: &Run) -> bool {
+        let dims = self.dims();
+        let first_inequality = dims.residuals + dims.equalities;
+        let (mut refined, mut changed) = (false, false);
+        for pass in 0..MAX_STEP_REFINEMENTS {
+            let mut entered = false;
+            for k in first_inequality..dims.rows() {
+                if self.kappa[k] != 0.0 || (refined && self.kappa_model[k] != 0.0) {
+                    continue;
+                }
+                let g = if pass == 0 {
+                    self.values_trial[k]
+                } else {
+                    self.values[k] + self.structure.row_times(k, &self.jac, &self.step)
+                };
+                let l = self.multipliers[k - dims.residuals];
+                if l + 2.0 * run.mu * g > 0.0 {
+                    if !refined {
+                        self.kappa_model.copy_from_slice(&self.kappa);
+                        self.weight_model.copy_from_slice(&self.weight);
+                        refined = true;
+                    }
+                    self.kappa_model[k] = 2.0 * run.mu;
+                    self.weight_model[k] = l + 2.0 * run.mu * self.values[k];
+                    entered = true;
+                }
+            }
+            if !entered {
+                break;
+            }
+            self.step_prev.copy_from_slice(&self.step);
+            self.structure.gauss_newton(&self.kappa_model, &self.jac, &mut self.h_gn);
+            self.structure.gradient(&self.cost, &self.weight_model, &self.jac, &mut self.grad_model);
+            if !self.solve_newton_system(second, run.damping, true) {
+                self.step.copy_from_slice(&self.step_prev);
+                break;
+            }
+            changed = true;
+        }
+        changed
     }
 
     /// `K = H_GN (+ S) + βI`, with the rows and columns of fixed variables set to identity.
@@ -534,18 +625,25 @@ impl Solver {
     }
 
     /// Backtracking Armijo search along the projected path `Π(x + αΔ)` (`pg`: the projected
-    /// gradient norm at `x`). On success `x`, `values` and `jac` hold the accepted point;
-    /// returns `(α, accepted at first trial)`.
+    /// gradient norm at `x`), the step first limited to [`Settings::max_step`]. A rejected
+    /// full step is refined once ([`Solver::refine_step`], with the second-order term
+    /// `second` of its system) and the search starts again from the refined full step. On
+    /// success `x`, `values` and `jac` hold the accepted point; returns `(length of the
+    /// accepted step (max-norm), accepted at a full step)`.
     fn line_search<P: Problem + ?Sized>(
         &mut self,
         problem: &mut P,
         x: &mut [f64],
         merit: f64,
         pg: f64,
+        second: SecondOrder,
         run: &mut Run,
     ) -> Option<(f64, bool)> {
         let noise = MERIT_NOISE * merit.abs().max(1.0);
+        let mut length = self.limit_step();
         let mut alpha = 1.0;
+        let mut refinable = self.dims().inequalities > 0;
+        let mut full = 0;
         for trial in 0..self.settings.max_line_search_steps {
             for i in 0..x.len() {
                 self.x_trial[i] = project(x[i] + alpha * self.step[i], self.lower[i], self.upper[i]);
@@ -553,7 +651,7 @@ impl Solver {
             run.evaluations += 1;
             // The full step is usually accepted (three times in four on push.seq's short path),
             // so it is evaluated with its Jacobian; a backtracking trial first for its values.
-            let evaluated = if trial == 0 {
+            let evaluated = if trial == full {
                 evaluate(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial)
                     .map(|()| Evaluated::WithJacobian)
             } else {
@@ -579,7 +677,15 @@ impl Solver {
                     x.copy_from_slice(&self.x_trial);
                     std::mem::swap(&mut self.values, &mut self.values_trial);
                     std::mem::swap(&mut self.jac, &mut self.jac_trial);
-                    return Some((alpha, trial == 0));
+                    return Some((alpha * length, trial == full));
+                }
+                if trial == full && refinable {
+                    refinable = false;
+                    if self.refine_step(second, run) {
+                        length = self.limit_step();
+                        full = trial + 1;
+                        continue;
+                    }
                 }
             }
             alpha *= self.settings.backtrack;
@@ -623,18 +729,18 @@ impl Solver {
         self.merit(x, &self.values, mu)
     }
 
-    /// The projected merit gradient at the line-search trial point (overwrites the row
-    /// weights, which the next iteration recomputes).
+    /// The projected merit gradient at the line-search trial point (the current point's row
+    /// weights are kept: a refinement of the step still needs them).
     fn trial_gradient_norm(&mut self, mu: f64) -> f64 {
         row_weights(
             self.structure.dims(),
             &self.values_trial,
             &self.multipliers,
             mu,
-            &mut self.weight,
-            &mut self.kappa,
+            &mut self.weight_trial,
+            &mut self.kappa_trial,
         );
-        self.structure.gradient(&self.cost, &self.weight, &self.jac_trial, &mut self.grad_trial);
+        self.structure.gradient(&self.cost, &self.weight_trial, &self.jac_trial, &mut self.grad_trial);
         projected_norm(&self.x_trial, &self.grad_trial, &self.lower, &self.upper)
     }
 

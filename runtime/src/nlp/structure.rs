@@ -142,6 +142,11 @@ impl Structure {
         }
     }
 
+    /// `J_k · v`: row `k` of the Jacobian times `v`.
+    pub(crate) fn row_times(&self, k: usize, jac: &[f64], v: &[f64]) -> f64 {
+        self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]].iter().map(|&e| jac[e] * v[self.jac_col[e]]).sum()
+    }
+
     /// `h = Jᵀ diag(κ) J` in pattern order (rows with `κ_k = 0` are skipped).
     pub(crate) fn gauss_newton(&self, kappa: &[f64], jac: &[f64], h: &mut [f64]) {
         h.fill(0.0);
