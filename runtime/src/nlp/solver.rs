@@ -550,21 +550,21 @@ impl Solver {
     /// the line search backtracks many times (push.seq's short path: the tool driven past the
     /// box it must stay behind, 74 evaluations in 13 steps). On the rows' linearisation
     /// `g + J Δ` the merit is a convex piecewise quadratic in `Δ`, minimised here by
-    /// semismooth Newton: every row active at the rejected trial point (`values_trial`), and
-    /// then every row predicted active at `x + Δ`, enters the model with `κ = 2μ` and the
-    /// unclipped weight `λ + 2μg` — 2μ times its distance to the activation point, so the
-    /// model's gradient at `Δ = 0` is still the merit's — and the step is solved again, at
-    /// most [`MAX_STEP_REFINEMENTS`] times. Rows only enter, so it ends; a system that fails to
-    /// factorise or to descend keeps the step before it. Only a rejected full step pays for
-    /// this: an accepted one costs nothing extra.
+    /// semismooth Newton (a primal-dual active-set iteration): the model holds the rows active
+    /// at the rejected trial point (`values_trial`), then those predicted active at `x + Δ`,
+    /// each with `κ = 2μ` and the unclipped weight `λ + 2μg` — 2μ times its distance to the
+    /// activation point, so the model's gradient at `Δ = 0` is still the merit's — and the
+    /// step is solved again until that set stops changing, at most [`MAX_STEP_REFINEMENTS`]
+    /// times. A system that fails to factorise or to descend keeps the step before it. Only a
+    /// rejected full step pays for this: an accepted one costs nothing extra.
     fn refine_step(&mut self, second: SecondOrder, run: &Run) -> bool {
         let dims = self.dims();
         let first_inequality = dims.residuals + dims.equalities;
         let (mut refined, mut changed) = (false, false);
         for pass in 0..MAX_STEP_REFINEMENTS {
-            let mut entered = false;
+            let mut entered_or_left = false;
             for k in first_inequality..dims.rows() {
-                if self.kappa[k] != 0.0 || (refined && self.kappa_model[k] != 0.0) {
+                if self.kappa[k] != 0.0 {
                     continue;
                 }
                 let g = if pass == 0 {
@@ -573,18 +573,21 @@ impl Solver {
                     self.values[k] + self.structure.row_times(k, &self.jac, &self.step)
                 };
                 let l = self.multipliers[k - dims.residuals];
-                if l + 2.0 * run.mu * g > 0.0 {
-                    if !refined {
-                        self.kappa_model.copy_from_slice(&self.kappa);
-                        self.weight_model.copy_from_slice(&self.weight);
-                        refined = true;
-                    }
-                    self.kappa_model[k] = 2.0 * run.mu;
-                    self.weight_model[k] = l + 2.0 * run.mu * self.values[k];
-                    entered = true;
+                let active = l + 2.0 * run.mu * g > 0.0;
+                let in_model = refined && self.kappa_model[k] != 0.0;
+                if active == in_model {
+                    continue;
                 }
+                if !refined {
+                    self.kappa_model.copy_from_slice(&self.kappa);
+                    self.weight_model.copy_from_slice(&self.weight);
+                    refined = true;
+                }
+                (self.kappa_model[k], self.weight_model[k]) =
+                    if active { (2.0 * run.mu, l + 2.0 * run.mu * self.values[k]) } else { (0.0, 0.0) };
+                entered_or_left = true;
             }
-            if !entered {
+            if !entered_or_left {
                 break;
             }
             self.step_prev.copy_from_slice(&self.step);
