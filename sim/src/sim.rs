@@ -508,6 +508,12 @@ impl Simulation {
         &self.cycle_us
     }
 
+    /// What the controller observed in the last cycle (sensing noise included). Fed to a
+    /// fresh controller in the same order, these replay the run's cycles exactly.
+    pub fn observation(&self) -> Observation<'_> {
+        Observation { time: self.plant.time(), q: &self.q, qdot: &self.qdot, objects: &self.sensed }
+    }
+
     /// The plant.
     pub fn plant(&self) -> &Plant {
         &self.plant
