@@ -560,7 +560,9 @@ impl Solver {
     fn refine_step(&mut self, second: SecondOrder, run: &Run) -> bool {
         let dims = self.dims();
         let first_inequality = dims.residuals + dims.equalities;
-        let (mut refined, mut changed) = (false, false);
+        self.kappa_model.copy_from_slice(&self.kappa);
+        self.weight_model.copy_from_slice(&self.weight);
+        let mut changed = false;
         for pass in 0..MAX_STEP_REFINEMENTS {
             let mut entered_or_left = false;
             for k in first_inequality..dims.rows() {
@@ -574,14 +576,8 @@ impl Solver {
                 };
                 let l = self.multipliers[k - dims.residuals];
                 let active = l + 2.0 * run.mu * g > 0.0;
-                let in_model = refined && self.kappa_model[k] != 0.0;
-                if active == in_model {
+                if active == (self.kappa_model[k] != 0.0) {
                     continue;
-                }
-                if !refined {
-                    self.kappa_model.copy_from_slice(&self.kappa);
-                    self.weight_model.copy_from_slice(&self.weight);
-                    refined = true;
                 }
                 (self.kappa_model[k], self.weight_model[k]) =
                     if active { (2.0 * run.mu, l + 2.0 * run.mu * self.values[k]) } else { (0.0, 0.0) };
