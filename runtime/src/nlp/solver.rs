@@ -711,15 +711,17 @@ impl Solver {
         let linear: f64 = self.cost.iter().zip(x).map(|(c, x)| c * x).sum();
         let squares: f64 = res.iter().map(|r| r * r).sum();
         let equalities: f64 = eq.iter().zip(l_eq).map(|(h, l)| l * h + mu * h * h).sum();
+        // Σ (t² − λ²) / 4μ, divided once: a division per row was most of the merit's cost
+        // on the short path, whose speed and acceleration rows are mostly inactive (t = λ = 0).
         let inequalities: f64 = ineq
             .iter()
             .zip(l_in)
             .map(|(g, l)| {
                 let t = (l + 2.0 * mu * g).max(0.0);
-                (t * t - l * l) / (4.0 * mu)
+                t * t - l * l
             })
             .sum();
-        linear + squares + equalities + inequalities
+        linear + squares + equalities + inequalities / (4.0 * mu)
     }
 
     /// Computes the merit at the current point and the row weights `w = φ'`, `κ = φ''`.
@@ -771,9 +773,11 @@ impl Solver {
     /// Final statistics, with the Lagrangian gradient at the current multipliers.
     fn stats(&mut self, x: &[f64], run: &Run, status: Status) -> SolveStats {
         let r = self.dims().residuals;
-        for k in 0..self.values.len() {
-            self.weight[k] = if k < r { 2.0 * self.values[k] } else { self.multipliers[k - r] };
+        let (residual_weights, constraint_weights) = self.weight.split_at_mut(r);
+        for (w, &v) in residual_weights.iter_mut().zip(&self.values) {
+            *w = 2.0 * v;
         }
+        constraint_weights.copy_from_slice(&self.multipliers);
         self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
         SolveStats {
             status,

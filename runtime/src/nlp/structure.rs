@@ -17,8 +17,6 @@ use super::{Dims, NlpError, Problem};
 #[derive(Debug, Clone)]
 pub(crate) struct Structure {
     dims: Dims,
-    /// Row of each Jacobian structure entry.
-    jac_row: Vec<usize>,
     /// Column of each Jacobian structure entry.
     jac_col: Vec<usize>,
     /// `row_entries[row_ptr[k]..row_ptr[k+1]]`: the structure entries of row `k`, by column.
@@ -111,7 +109,7 @@ impl Structure {
         }
         let hess_slot = hess.iter().map(|&(a, b)| slot_of(&pattern, a, b)).collect::<Result<Vec<_>, _>>()?;
         let max_row_len = row_ptr.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
-        Ok(Self { dims, jac_row, jac_col, row_ptr, row_entries, pair_ptr, pair_slot, hess_slot, max_row_len, pattern })
+        Ok(Self { dims, jac_col, row_ptr, row_entries, pair_ptr, pair_slot, hess_slot, max_row_len, pattern })
     }
 
     /// The problem sizes this structure was built for.
@@ -121,7 +119,7 @@ impl Structure {
 
     /// Number of Jacobian structure entries.
     pub(crate) fn jacobian_nnz(&self) -> usize {
-        self.jac_row.len()
+        self.jac_col.len()
     }
 
     /// Number of declared Hessian entries.
@@ -134,11 +132,18 @@ impl Structure {
         &self.pattern
     }
 
-    /// `grad = c + Jᵀ w`.
+    /// `grad = c + Jᵀ w`, by row: rows with `w_k = 0` (inactive inequalities, often most of
+    /// a problem's Jacobian entries, e.g. the short path's speed and acceleration limits) are
+    /// skipped.
     pub(crate) fn gradient(&self, c: &[f64], w: &[f64], jac: &[f64], grad: &mut [f64]) {
         grad.copy_from_slice(c);
-        for ((&r, &col), &v) in self.jac_row.iter().zip(&self.jac_col).zip(jac) {
-            grad[col] += w[r] * v;
+        for (k, &wk) in w.iter().enumerate() {
+            if wk == 0.0 {
+                continue;
+            }
+            for &e in &self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]] {
+                grad[self.jac_col[e]] += wk * jac[e];
+            }
         }
     }
 

@@ -132,41 +132,63 @@ impl Linear {
     }
 }
 
-/// The speed and acceleration rows `Σ_k c_k x_k + b − 1 ≤ 0`, stored flat: row `r`'s terms
-/// are `terms[start[r]..start[r + 1]]`, already scaled by `±1/((1 − m)·limit)`, and its
-/// constant `b = c_q q_{0,j} + c_v v_{0,j}` is set per solve from the start state. The rows
-/// stay in units of the limit: scaled to unit largest coefficient (joint-position units, like
-/// the tracking rows) the fast reach took 2.8 instead of 3.6 short-path iterations per cycle,
-/// but a solve that stops early enforces them less — `push` under `box_knocked` commanded
-/// 1.012 of an acceleration limit.
+/// The speed and acceleration rows: for every bounded expression `e = Σ_k c_k x_k + b`
+/// (scaled by `1/((1 − m)·limit)`) the pair `e − 1 ≤ 0`, `−e − 1 ≤ 0`, rows `2i` and `2i + 1`.
+/// Expression `i`'s columns are `columns[start[i]..start[i + 1]]`; the Jacobian entries of its
+/// two rows, in that order, are `jacobian[2·start[i]..2·start[i + 1]]` (`c`, then `−c`), a
+/// constant block copied whole into each Jacobian. Its constant `b = c_q q_{0,j} + c_v v_{0,j}`
+/// is set per solve from the start state. The rows stay in units of the limit: scaled to unit
+/// largest coefficient (joint-position units, like the tracking rows) the fast reach took 2.8
+/// instead of 3.6 short-path iterations per cycle, but a solve that stops early enforces them
+/// less — `push` under `box_knocked` commanded 1.012 of an acceleration limit.
 #[derive(Debug, Clone, Default)]
 struct LimitRows {
-    /// (column, coefficient) of every row in turn.
-    terms: Vec<(usize, f64)>,
+    columns: Vec<usize>,
+    coefficients: Vec<f64>,
     start: Vec<usize>,
-    /// Per row: its joint and the scaled coefficients `c_q`, `c_v` of its start state.
+    jacobian: Vec<f64>,
+    /// Per expression: its joint and the scaled coefficients `c_q`, `c_v` of its start state.
     start_state: Vec<(usize, f64, f64)>,
     constant: Vec<f64>,
 }
 
 impl LimitRows {
+    /// Number of rows (two per expression).
     fn len(&self) -> usize {
-        self.constant.len()
+        2 * self.constant.len()
     }
 
+    /// Adds the row pair `±scale·expr − 1 ≤ 0`.
     fn push(&mut self, expr: &Linear, joint: usize, scale: f64) {
         if self.start.is_empty() {
             self.start.push(0);
         }
-        self.terms.extend(expr.terms.iter().map(|&(k, a)| (k, scale * a)));
-        self.start.push(self.terms.len());
+        self.columns.extend(expr.terms.iter().map(|&(k, _)| k));
+        self.coefficients.extend(expr.terms.iter().map(|&(_, a)| scale * a));
+        self.jacobian.extend(expr.terms.iter().map(|&(_, a)| scale * a));
+        self.jacobian.extend(expr.terms.iter().map(|&(_, a)| -scale * a));
+        self.start.push(self.columns.len());
         self.start_state.push((joint, scale * expr.q0, scale * expr.v0));
         self.constant.push(0.0);
     }
 
-    /// Row `r`'s terms.
-    fn row(&self, r: usize) -> &[(usize, f64)] {
-        &self.terms[self.start[r]..self.start[r + 1]]
+    /// The Jacobian structure of the rows, numbered from `first`.
+    fn structure(&self, first: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.start.windows(2).enumerate().flat_map(move |(i, w)| {
+            let columns = &self.columns[w[0]..w[1]];
+            let row = first + 2 * i;
+            columns.iter().map(move |&k| (row, k)).chain(columns.iter().map(move |&k| (row + 1, k)))
+        })
+    }
+
+    /// The rows' values at `x` into `values` (length [`LimitRows::len`]).
+    fn values(&self, x: &[f64], values: &mut [f64]) {
+        for ((pair, w), &b) in values.chunks_exact_mut(2).zip(self.start.windows(2)).zip(&self.constant) {
+            let terms = self.columns[w[0]..w[1]].iter().zip(&self.coefficients[w[0]..w[1]]);
+            let e = terms.fold(b, |e, (&k, &c)| e + c * x[k]);
+            pair[0] = e - 1.0;
+            pair[1] = -e - 1.0;
+        }
     }
 }
 
@@ -207,9 +229,7 @@ fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> LimitRows {
             ];
             for (limit, expr) in bounded {
                 if limit.is_finite() {
-                    for sign in [1.0, -1.0] {
-                        rows.push(expr, j, sign / ((1.0 - LIMIT_MARGIN) * limit));
-                    }
+                    rows.push(expr, j, 1.0 / ((1.0 - LIMIT_MARGIN) * limit));
                 }
             }
         }
@@ -440,9 +460,7 @@ impl Problem for ShortPathProblem {
     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
         let first = self.assembly.dims().rows();
         let mut structure = self.assembly.structure();
-        for r in 0..self.limits.len() {
-            structure.extend(self.limits.row(r).iter().map(|&(k, _)| (first + r, k)));
-        }
+        structure.extend(self.limits.structure(first));
         structure
     }
 
@@ -469,14 +487,10 @@ impl ShortPathProblem {
         let (values, limit_values) = values.split_at_mut(self.assembly.dims().rows());
         let limits = &self.limits;
         if let Some(jacobian) = jacobian.as_deref_mut() {
-            let first_entry = jacobian.len() - limits.terms.len();
-            for (entry, &(_, c)) in jacobian[first_entry..].iter_mut().zip(&limits.terms) {
-                *entry = c;
-            }
+            let first_entry = jacobian.len() - limits.jacobian.len();
+            jacobian[first_entry..].copy_from_slice(&limits.jacobian);
         }
-        for (r, (value, &b)) in limit_values.iter_mut().zip(&limits.constant).enumerate() {
-            *value = limits.row(r).iter().fold(b - 1.0, |e, &(k, c)| e + c * x[k]);
-        }
+        limits.values(x, limit_values);
         if self.assembly.instances.is_empty() {
             // No running constraints: the problem is the tracking and smoothness costs alone.
             return Ok(());
