@@ -377,7 +377,8 @@ fn mimic_joints_survive_the_program_format_and_bad_indices_are_rejected() {
 }
 
 /// A scope of a few frames computes them exactly as the whole scene does, objects included
-/// (a box with a frame fixed on it, a sphere elsewhere), and holds nothing else.
+/// (a box with a frame fixed on it, a sphere elsewhere), and holds nothing else: the poses of
+/// all its frames, the Jacobians of those it reads (the links between get poses only).
 #[test]
 fn a_scope_computes_its_frames_as_the_whole_scene_does() {
     let p = panda_program(
@@ -388,6 +389,7 @@ fn a_scope_computes_its_frames_as_the_whole_scene_does() {
     let scope = Scope::new(&p, [tcp, top], |_, _| {});
     assert!(scope.frame(ball).is_none() && scope.object(1).is_none(), "the ball is not read");
     assert_eq!(scope.objects(), &[0]);
+    assert_eq!(scope.jacobian_frames(), &[tcp.min(top), tcp.max(top)], "only the frames read get Jacobians");
     let n = p.joints.len();
     let (full, part) = (Kinematics::new(&p), Kinematics::scoped(&p, scope.clone()));
     let (mut t_full, mut t_part) = (FrameTable::new(full.frames(), n), FrameTable::new(part.frames(), n));
@@ -403,8 +405,10 @@ fn a_scope_computes_its_frames_as_the_whole_scene_does() {
         for (local, &f) in scope.frames().iter().enumerate() {
             assert_eq!(t_part.pos(local), t_full.pos(f), "frame {}", p.scene.frames[f].name);
             assert_eq!(t_part.rot(local), t_full.rot(f));
-            assert_eq!(t_part.jac_p(local), t_full.jac_p(f));
-            assert_eq!(t_part.jac_w(local), t_full.jac_w(f));
+            if scope.jacobian_frames().contains(&f) {
+                assert_eq!(t_part.jac_p(local), t_full.jac_p(f), "frame {}", p.scene.frames[f].name);
+                assert_eq!(t_part.jac_w(local), t_full.jac_w(f));
+            }
         }
     }
 }

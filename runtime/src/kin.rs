@@ -52,6 +52,9 @@ struct KinFrame {
     motion: Option<Motion>,
     /// The object this frame is, or the object it is fixed on.
     under_object: Option<usize>,
+    /// Whether its Jacobians are computed (a robot frame the scope reads, see
+    /// [`Scope::jacobian_frames`]); the others get poses only.
+    jacobian: bool,
 }
 
 /// How an object's pose is given in one evaluation (DESIGN §3, "Modes"). Variables are read
@@ -73,7 +76,8 @@ pub enum ObjectSource {
 
 /// A part of a program's scene: a set of frames closed under parents, and the objects whose
 /// frames are among them. Local index i is the i-th of them in program order (parents precede
-/// children, as in the program).
+/// children, as in the program). Of its frames, those read (the `used` and placement frames
+/// of [`Scope::new`]) get Jacobians; their ancestors are there for their poses.
 ///
 /// # Memory
 /// Linear in the frames and objects it holds, not in the scene's.
@@ -81,17 +85,21 @@ pub enum ObjectSource {
 pub struct Scope {
     frames: Vec<usize>,
     objects: Vec<usize>,
+    /// The program frames whose Jacobians are read, sorted.
+    jacobian_frames: Vec<usize>,
 }
 
 impl Scope {
-    /// The whole scene.
+    /// The whole scene, every frame with its Jacobians.
     pub fn all(program: &Program) -> Self {
-        Self { frames: (0..program.scene.frames.len()).collect(), objects: (0..program.objects.len()).collect() }
+        let frames: Vec<usize> = (0..program.scene.frames.len()).collect();
+        Self { jacobian_frames: frames.clone(), frames, objects: (0..program.objects.len()).collect() }
     }
 
     /// The frames `used` with their ancestors and — for every object among them — the frames
     /// `placement(object, out)` adds (where the object's modes put it: the frame it is attached
-    /// to, the surface it slides on), closed again. Indices out of range are ignored.
+    /// to, the surface it slides on), closed again. The `used` and placement frames are the
+    /// [`Scope::jacobian_frames`]. Indices out of range are ignored.
     pub fn new(
         program: &Program,
         used: impl IntoIterator<Item = usize>,
@@ -100,6 +108,7 @@ impl Scope {
         let frames = &program.scene.frames;
         let mut scope = Scope::default();
         let mut todo: Vec<usize> = used.into_iter().collect();
+        let mut read = todo.clone();
         let mut more = Vec::new();
         while let Some(f) = todo.pop() {
             let mut cur = Some(f);
@@ -111,11 +120,16 @@ impl Scope {
                 {
                     scope.objects.insert(at, o);
                     placement(o, &mut more);
+                    read.extend_from_slice(&more);
                     todo.append(&mut more);
                 }
                 cur = frames[c].parent;
             }
         }
+        read.retain(|&f| f < frames.len());
+        read.sort_unstable();
+        read.dedup();
+        scope.jacobian_frames = read;
         scope
     }
 
@@ -137,6 +151,11 @@ impl Scope {
     /// The program objects, by local index.
     pub fn objects(&self) -> &[usize] {
         &self.objects
+    }
+
+    /// The program frames whose Jacobians are computed (the frames read), sorted.
+    pub fn jacobian_frames(&self) -> &[usize] {
+        &self.jacobian_frames
     }
 }
 
@@ -165,6 +184,9 @@ pub struct FrameTable {
     m: usize,
     pos: Vec<Vector3<f64>>,
     rot: Vec<Matrix3<f64>>,
+    /// The world axis of each frame's joint motion times its mimic multiplier (zero without
+    /// a motion): the Jacobian column its joint contributes.
+    axis: Vec<Vector3<f64>>,
     /// Row-major 3×m blocks, one per frame.
     jac_p: Vec<f64>,
     jac_w: Vec<f64>,
@@ -177,6 +199,7 @@ impl FrameTable {
             m,
             pos: vec![Vector3::zeros(); frames],
             rot: vec![Matrix3::identity(); frames],
+            axis: vec![Vector3::zeros(); frames],
             jac_p: vec![0.0; frames * 3 * m],
             jac_w: vec![0.0; frames * 3 * m],
         }
@@ -266,6 +289,7 @@ impl Kinematics {
                     origin_r,
                     motion,
                     under_object: None,
+                    jacobian: scope.jacobian_frames.binary_search(&g).is_ok(),
                 }
             })
             .collect();
@@ -362,7 +386,8 @@ impl Kinematics {
     }
 
     /// Computes every frame that is not part of an object subtree from the joint positions
-    /// `q`; their Jacobians occupy columns `0..n_joints` of the table.
+    /// `q`, with the Jacobians of those the scope reads ([`Scope::jacobian_frames`]) in
+    /// columns `0..n_joints` of the table (the others' are left as they were).
     ///
     /// # Real-time
     /// No allocation.
@@ -497,50 +522,72 @@ impl Kinematics {
         self.place_object(object, &ObjectSource::Fixed { t, r }, table);
     }
 
-    /// Pose and Jacobian of frame f from its (already computed) parent p.
+    /// Pose of frame f from its (already computed) parent p, and its Jacobian if `jacobians`
+    /// and the frame needs one.
     ///
-    /// A robot frame's Jacobian is nonzero only in the columns of its chain
-    /// ([`Kinematics::ancestor_joints`]); the other columns are zero from
-    /// [`FrameTable::new`] and are never written, so only the chain's columns are visited.
-    /// Frames fixed on an object follow its Jacobian in every column.
+    /// A robot frame's Jacobian comes from its motion chain: every ancestor joint frame `a`
+    /// (the frame itself included) with world axis `u_a` (times its mimic multiplier)
+    /// contributes to its column `J_ω += u_a`, `J_p += u_a × (p_f − p_a)` if revolute, or
+    /// `J_p += u_a` if prismatic. Only frames the scope reads need it
+    /// ([`Scope::jacobian_frames`]): the links between the root and a tool get poses only.
+    /// The Jacobian is nonzero only in the columns of the chain
+    /// ([`Kinematics::ancestor_joints`]); the other columns are zero from [`FrameTable::new`]
+    /// and are never written. Frames fixed on an object follow its Jacobian in every column,
+    /// shifted by their lever: `J_ω = J_ω(p)`, `J_p = J_p(p) − [r]× J_ω(p)`.
     fn propagate(&self, f: usize, p: usize, q: &[f64], table: &mut FrameTable, jacobians: bool) {
         let fr = &self.frames[f];
         let (pp, rp) = (table.pos[p], table.rot[p]);
         let mut pos = pp + rp * fr.origin_t;
         let mut rot = rp * fr.origin_r;
-        let mut joint_col: Option<(usize, JointKind, Vector3<f64>)> = None;
-        if let Some(Motion { col, kind, axis, scale, offset }) = fr.motion {
+        if let Some(Motion { kind, axis, scale, offset, col }) = fr.motion {
             let theta = scale * q.get(col).copied().unwrap_or(0.0) + offset;
             let a_world = rot * axis;
             match kind {
                 JointKind::Revolute | JointKind::Continuous => rot = rotate(&rot, &axis, theta),
                 JointKind::Prismatic => pos += a_world * theta,
             }
-            joint_col = Some((col, kind, a_world * scale));
+            table.axis[f] = a_world * scale;
         }
-        let r = pos - pp;
         table.pos[f] = pos;
         table.rot[f] = rot;
         if !jacobians {
             return;
         }
         let m = table.m;
-        let (src, dst) = (p * 3 * m, f * 3 * m);
+        let dst = f * 3 * m;
         if fr.under_object.is_some() {
+            let (src, r) = (p * 3 * m, pos - pp);
             for c in 0..m {
                 table.shift_column(src, dst, c, &r);
             }
-        } else {
-            for &c in self.ancestor_joints(f).iter().filter(|&&c| c < m) {
-                table.shift_column(src, dst, c, &r);
+            return;
+        }
+        if !fr.jacobian {
+            return;
+        }
+        for &c in self.ancestor_joints(f).iter().filter(|&&c| c < m) {
+            for k in 0..3 {
+                table.jac_p[dst + k * m + c] = 0.0;
+                table.jac_w[dst + k * m + c] = 0.0;
             }
         }
-        if let Some((j, kind, a)) = joint_col
-            && j < m
-        {
-            let target = if kind == JointKind::Prismatic { &mut table.jac_p } else { &mut table.jac_w };
+        let (s, e) = self.motion_ranges[f];
+        for &a in &self.motion_chain[s..e] {
+            let Some(Motion { col, kind, .. }) = self.frames[a].motion else { continue };
+            if col >= m {
+                continue;
+            }
+            let u = table.axis[a];
+            let linear = if kind == JointKind::Prismatic {
+                u
+            } else {
+                for k in 0..3 {
+                    table.jac_w[dst + k * m + col] += u[k];
+                }
+                u.cross(&(pos - table.pos[a]))
+            };
             for k in 0..3 {
-                target[dst + k * m + j] += a[k];
+                table.jac_p[dst + k * m + col] += linear[k];
             }
         }
     }
