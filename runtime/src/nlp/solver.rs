@@ -173,6 +173,11 @@ pub struct Solver {
     /// Per-row secant Hessian approximations ([`Settings::secant`]; empty when off).
     secant: Secant,
     k_vals: Vec<f64>,
+    /// The matrix `cholesky` holds the factor of, if it holds one: a Newton matrix equal to
+    /// the last one is not factorised again (reach.seq's short path is the same QP every cycle
+    /// while no limit is active: its matrix only changes with the damping).
+    k_factored: Vec<f64>,
+    factored: bool,
     multipliers: Vec<f64>,
     /// The penalty `μ` the next solve starts with: part of the dual warm start.
     penalty: f64,
@@ -224,6 +229,8 @@ impl Solver {
             h_so: vec![0.0; structure.hessian_nnz()],
             secant,
             k_vals: vec![0.0; nnz_k],
+            k_factored: vec![0.0; nnz_k],
+            factored: false,
             multipliers: vec![0.0; dims.constraints()],
             penalty: mu_init,
             iteration_time: Duration::ZERO,
@@ -252,6 +259,7 @@ impl Solver {
         let dense = settings.uses_dense(self.dims().vars);
         if dense != self.cholesky.is_dense() {
             self.cholesky = Cholesky::new(self.structure.pattern(), dense)?;
+            self.factored = false;
         }
         self.penalty = self.penalty.max(settings.mu_init).min(settings.mu_max);
         if settings.secant != self.settings.secant {
@@ -526,12 +534,17 @@ impl Solver {
         }
     }
 
-    /// Factorises `K` (from `h_gn`) and solves `K Δ = −g` with `g` the merit gradient, or the
-    /// model's gradient `grad_model` if `model`; true if `Δ` is finite and descends the merit.
+    /// Factorises `K` (from `h_gn`; unless the factor held is of this very matrix) and solves
+    /// `K Δ = −g` with `g` the merit gradient, or the model's gradient `grad_model` if
+    /// `model`; true if `Δ` is finite and descends the merit.
     fn solve_newton_system(&mut self, second: SecondOrder, damping: f64, model: bool) -> bool {
         self.newton_matrix(second, damping);
-        if self.cholesky.factorize(self.structure.pattern(), &self.k_vals).is_err() {
-            return false;
+        if !(self.factored && self.k_vals == self.k_factored) {
+            self.factored = self.cholesky.factorize(self.structure.pattern(), &self.k_vals).is_ok();
+            if !self.factored {
+                return false;
+            }
+            self.k_factored.copy_from_slice(&self.k_vals);
         }
         let rhs = if model { &self.grad_model } else { &self.grad };
         for ((s, &g), &fixed) in self.step.iter_mut().zip(rhs).zip(&self.fixed) {
@@ -818,11 +831,7 @@ fn evaluate<P: Problem + ?Sized>(
     jac: &mut [f64],
 ) -> Result<(), EvalError> {
     problem.eval(x, values, jac)?;
-    if values.iter().chain(jac.iter()).all(|v| v.is_finite()) {
-        Ok(())
-    } else {
-        Err(EvalError("non-finite value or Jacobian entry"))
-    }
+    if all_finite(values) && all_finite(jac) { Ok(()) } else { Err(EvalError("non-finite value or Jacobian entry")) }
 }
 
 /// [`Problem::eval_values`], rejecting non-finite outputs (of the Jacobian too, if written).
@@ -834,11 +843,26 @@ fn evaluate_values<P: Problem + ?Sized>(
 ) -> Result<Evaluated, EvalError> {
     let evaluated = problem.eval_values(x, values, jac)?;
     let jac: &[f64] = if evaluated == Evaluated::WithJacobian { jac } else { &[] };
-    if values.iter().chain(jac).all(|v| v.is_finite()) {
+    if all_finite(values) && all_finite(jac) {
         Ok(evaluated)
     } else {
         Err(EvalError("non-finite value or Jacobian entry"))
     }
+}
+
+/// Whether every entry of `v` is finite: `v − v` is 0 for a finite entry and NaN for ±∞ or
+/// NaN, summed in four independent lanes so that the check vectorises (the solver checks
+/// every value and Jacobian entry of every evaluation).
+fn all_finite(v: &[f64]) -> bool {
+    let mut lanes = [0.0_f64; 4];
+    let chunks = v.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (lane, &x) in lanes.iter_mut().zip(c) {
+            *lane += x - x;
+        }
+    }
+    lanes.iter().sum::<f64>() == 0.0 && rest.iter().all(|x| x.is_finite())
 }
 
 /// `v` clamped to `[lo, hi]` (never panics; `lo ≤ hi` is checked per solve).
@@ -857,4 +881,24 @@ fn projected_norm(x: &[f64], g: &[f64], lower: &[f64], upper: &[f64]) -> f64 {
 
 fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), NlpError> {
     if expected == got { Ok(()) } else { Err(NlpError::WrongLength { what, expected, got }) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::all_finite;
+
+    #[test]
+    fn all_finite_finds_a_non_finite_entry_at_every_position() {
+        for len in 0..11 {
+            let v: Vec<f64> = (0..len).map(|i| (i as f64 - 4.5) * 1e300).collect();
+            assert!(all_finite(&v), "length {len}");
+            for at in 0..len {
+                for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+                    let mut w = v.clone();
+                    w[at] = bad;
+                    assert!(!all_finite(&w), "{bad} at {at} of {len}");
+                }
+            }
+        }
+    }
 }
