@@ -81,6 +81,9 @@ fn a_step_across_inactive_inequalities_is_refined_not_backtracked() {
         assert_close(1.0, xi, 0.0, 1e-6, &format!("x_{i}"));
         assert_close(18.0, solver.multipliers()[i], 1e-4, 0.0, &format!("λ_{i} = 2(10 − 1)"));
     }
+    // The reported gradient is the Lagrangian's at the reported multipliers: 2(x − 10) + λ.
+    let lagrangian = x.iter().zip(solver.multipliers()).map(|(xi, l)| (2.0 * (xi - 10.0) + l).abs());
+    assert_close(lagrangian.fold(0.0, f64::max), stats.gradient_norm, 1e-12, 1e-12, "gradient norm");
     assert!(
         stats.evaluations <= 1 + 2 * stats.iterations,
         "{} evaluations in {} Newton steps",

@@ -44,12 +44,16 @@ impl Dims {
     #[must_use]
     pub fn violation(&self, f: &[f64], rows: std::ops::Range<usize>) -> f64 {
         let eq_end = self.residuals + self.equalities;
-        rows.filter_map(|k| match f.get(k) {
-            Some(v) if k >= eq_end => Some(v.max(0.0)),
-            Some(v) if k >= self.residuals => Some(v.abs()),
-            _ => None,
-        })
-        .fold(0.0, f64::max)
+        // The parts of `rows` (clamped to `f`) among the equality and the inequality rows.
+        let end = rows.end.min(f.len());
+        let part = |lo: usize, hi: usize| {
+            let start = lo.max(rows.start).min(end);
+            &f[start..hi.min(end).max(start)]
+        };
+        let equalities = part(self.residuals, eq_end).iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+        // From 0, `max(m, g)` is `max(m, max(0, g))`; NaN rows count as 0 either way.
+        let inequalities = part(eq_end, end).iter().fold(0.0, |m: f64, &g| m.max(g));
+        equalities.max(inequalities)
     }
 }
 
@@ -174,5 +178,35 @@ pub trait Problem {
     fn add_hessian(&mut self, x: &[f64], weights: &[f64], hessian: &mut [f64]) -> Result<(), EvalError> {
         let _ = (x, weights, hessian);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Dims;
+
+    /// `Dims::violation` row by row, as documented.
+    fn reference(dims: &Dims, f: &[f64], rows: std::ops::Range<usize>) -> f64 {
+        let eq_end = dims.residuals + dims.equalities;
+        rows.filter_map(|k| match f.get(k) {
+            Some(v) if k >= eq_end => Some(v.max(0.0)),
+            Some(v) if k >= dims.residuals => Some(v.abs()),
+            _ => None,
+        })
+        .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn violation_is_the_largest_over_the_rows_given() {
+        let dims = Dims { vars: 1, residuals: 2, equalities: 3, inequalities: 4 };
+        let f = [9.0, -9.0, 0.5, -0.7, 0.1, -2.0, 0.3, f64::NAN, 0.2];
+        for start in 0..12 {
+            for end in 0..12 {
+                assert_eq!(dims.violation(&f, start..end), reference(&dims, &f, start..end), "{start}..{end}");
+            }
+        }
+        assert_eq!(dims.violation(&f, 0..9), 0.7);
+        assert_eq!(dims.violation(&f, 5..9), 0.3);
+        assert_eq!(dims.violation(&f[..4], 0..9), 0.7, "rows beyond the values are ignored");
     }
 }

@@ -156,6 +156,8 @@ pub struct Solver {
     weight: Vec<f64>,
     kappa: Vec<f64>,
     grad: Vec<f64>,
+    /// Whether `weight` and `grad` are the merit's at the current point.
+    grad_current: bool,
     /// The row weights and merit gradient at a line-search trial point.
     weight_trial: Vec<f64>,
     kappa_trial: Vec<f64>,
@@ -216,6 +218,7 @@ impl Solver {
             weight: vec![0.0; rows],
             kappa: vec![0.0; rows],
             grad: vec![0.0; n],
+            grad_current: false,
             weight_trial: vec![0.0; rows],
             kappa_trial: vec![0.0; rows],
             grad_trial: vec![0.0; n],
@@ -359,6 +362,7 @@ impl Solver {
                 time: start.elapsed(),
             });
         }
+        self.grad_current = false;
         let status = self.outer_loop(problem, x, &mut run);
         let stats = self.stats(x, &run, status);
         self.penalty = run.mu;
@@ -449,6 +453,7 @@ impl Solver {
             }
             let merit = self.merit_weights(x, run.mu);
             self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
+            self.grad_current = true;
             let pg = projected_norm(x, &self.grad, &self.lower, &self.upper);
             let scale = self.objective(x, &self.values).abs().max(1.0);
             if pg <= self.settings.gradient_tolerance * scale {
@@ -687,6 +692,7 @@ impl Solver {
                         self.secant.update(&self.structure, x, &self.x_trial, &self.jac, &self.jac_trial);
                     }
                     x.copy_from_slice(&self.x_trial);
+                    self.grad_current = false;
                     std::mem::swap(&mut self.values, &mut self.values_trial);
                     std::mem::swap(&mut self.jac, &mut self.jac_trial);
                     return Some((alpha * length, trial == full));
@@ -785,13 +791,19 @@ impl Solver {
 
     /// Final statistics, with the Lagrangian gradient at the current multipliers.
     fn stats(&mut self, x: &[f64], run: &Run, status: Status) -> SolveStats {
-        let r = self.dims().residuals;
-        let (residual_weights, constraint_weights) = self.weight.split_at_mut(r);
-        for (w, &v) in residual_weights.iter_mut().zip(&self.values) {
-            *w = 2.0 * v;
+        // A converged solve updated the multipliers from the point its merit gradient was last
+        // computed at, if it has not moved since: the merit's row weights `2r`, `λ + 2μh`,
+        // `max(0, λ + 2μg)` are then exactly those multipliers, and its gradient the
+        // Lagrangian's.
+        if !(status == Status::Converged && self.grad_current) {
+            let r = self.dims().residuals;
+            let (residual_weights, constraint_weights) = self.weight.split_at_mut(r);
+            for (w, &v) in residual_weights.iter_mut().zip(&self.values) {
+                *w = 2.0 * v;
+            }
+            constraint_weights.copy_from_slice(&self.multipliers);
+            self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
         }
-        constraint_weights.copy_from_slice(&self.multipliers);
-        self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
         SolveStats {
             status,
             iterations: run.iterations,
