@@ -727,20 +727,15 @@ impl Solver {
         let (res, rest) = values.split_at(dims.residuals);
         let (eq, ineq) = rest.split_at(dims.equalities);
         let (l_eq, l_in) = self.multipliers.split_at(dims.equalities);
-        let linear: f64 = self.cost.iter().zip(x).map(|(c, x)| c * x).sum();
-        let squares: f64 = res.iter().map(|r| r * r).sum();
-        let equalities: f64 = eq.iter().zip(l_eq).map(|(h, l)| l * h + mu * h * h).sum();
+        let squares = sum_pairs(res, res, |r, _| r * r);
+        let equalities = sum_pairs(eq, l_eq, |h, l| l * h + mu * h * h);
         // Σ (t² − λ²) / 4μ, divided once: a division per row was most of the merit's cost
         // on the short path, whose speed and acceleration rows are mostly inactive (t = λ = 0).
-        let inequalities: f64 = ineq
-            .iter()
-            .zip(l_in)
-            .map(|(g, l)| {
-                let t = (l + 2.0 * mu * g).max(0.0);
-                t * t - l * l
-            })
-            .sum();
-        linear + squares + equalities + inequalities / (4.0 * mu)
+        let inequalities = sum_pairs(ineq, l_in, |g, l| {
+            let t = (l + 2.0 * mu * g).max(0.0);
+            t * t - l * l
+        });
+        sum_pairs(&self.cost, x, |c, x| c * x) + squares + equalities + inequalities / (4.0 * mu)
     }
 
     /// Computes the merit at the current point and the row weights `w = φ'`, `κ = φ''`.
@@ -778,9 +773,8 @@ impl Solver {
 
     /// `cᵀx + Σ r²`.
     fn objective(&self, x: &[f64], values: &[f64]) -> f64 {
-        let linear: f64 = self.cost.iter().zip(x).map(|(c, x)| c * x).sum();
-        let squares: f64 = values[..self.dims().residuals].iter().map(|r| r * r).sum();
-        linear + squares
+        let res = &values[..self.dims().residuals];
+        sum_pairs(&self.cost, x, |c, x| c * x) + sum_pairs(res, res, |r, _| r * r)
     }
 
     /// `max(|h|∞, max(0, g)∞)` at the current point.
@@ -860,6 +854,22 @@ fn evaluate_values<P: Problem + ?Sized>(
     } else {
         Err(EvalError("non-finite value or Jacobian entry"))
     }
+}
+
+/// `Σ_i f(a_i, b_i)` over slices of equal length, in four independent partial sums: one
+/// chain of dependent additions costs an addition's latency per row, and the merit sums
+/// every row at every trial point.
+fn sum_pairs(a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) -> f64 {
+    debug_assert_eq!(a.len(), b.len());
+    let (chunks_a, chunks_b) = (a.chunks_exact(4), b.chunks_exact(4));
+    let rest: f64 = chunks_a.remainder().iter().zip(chunks_b.remainder()).map(|(&x, &y)| f(x, y)).sum();
+    let mut lanes = [0.0_f64; 4];
+    for (x, y) in chunks_a.zip(chunks_b) {
+        for ((lane, &x), &y) in lanes.iter_mut().zip(x).zip(y) {
+            *lane += f(x, y);
+        }
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + rest
 }
 
 /// Whether every entry of `v` is finite: `v − v` is 0 for a finite entry and NaN for ±∞ or
