@@ -815,17 +815,14 @@ impl Solver {
 /// residuals; `λ + 2μh`, `2μ` for equalities; `max(0, λ + 2μg)` and `2μ` or 0 for
 /// inequalities).
 fn row_weights(dims: Dims, values: &[f64], multipliers: &[f64], mu: f64, weight: &mut [f64], kappa: &mut [f64]) {
-    let r = dims.residuals;
-    let e = r + dims.equalities;
-    for (k, ((&v, w), kk)) in values.iter().zip(weight.iter_mut()).zip(kappa.iter_mut()).enumerate() {
-        (*w, *kk) = if k < r {
-            (2.0 * v, 2.0)
-        } else if k < e {
-            (multipliers[k - r] + 2.0 * mu * v, 2.0 * mu)
-        } else {
-            let t = multipliers[k - r] + 2.0 * mu * v;
-            if t > 0.0 { (t, 2.0 * mu) } else { (0.0, 0.0) }
-        };
+    let (r, e) = (dims.residuals, dims.residuals + dims.equalities);
+    let mut rows = values.iter().zip(weight.iter_mut()).zip(kappa.iter_mut());
+    for ((&v, w), kk) in rows.by_ref().take(r) {
+        (*w, *kk) = (2.0 * v, 2.0);
+    }
+    for (k, (((&v, w), kk), &l)) in rows.zip(multipliers).enumerate() {
+        let t = l + 2.0 * mu * v;
+        (*w, *kk) = if k + r < e || t > 0.0 { (t, 2.0 * mu) } else { (0.0, 0.0) };
     }
 }
 
@@ -872,19 +869,15 @@ fn sum_pairs(a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) -> f64 {
     (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + rest
 }
 
-/// Whether every entry of `v` is finite: `v − v` is 0 for a finite entry and NaN for ±∞ or
-/// NaN, summed in four independent lanes so that the check vectorises (the solver checks
-/// every value and Jacobian entry of every evaluation).
+/// Whether every entry of `v` is finite. An entry is ±∞ or NaN iff its 11 exponent bits are
+/// all set, and then adding one to the exponent field carries into the sign bit; OR-ing
+/// those sums is an integer reduction, which the compiler vectorises and reorders freely
+/// (the solver checks every value and Jacobian entry of every evaluation).
 fn all_finite(v: &[f64]) -> bool {
-    let mut lanes = [0.0_f64; 4];
-    let chunks = v.chunks_exact(4);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for (lane, &x) in lanes.iter_mut().zip(c) {
-            *lane += x - x;
-        }
-    }
-    lanes.iter().sum::<f64>() == 0.0 && rest.iter().all(|x| x.is_finite())
+    const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+    const EXPONENT_ONE: u64 = 0x0010_0000_0000_0000;
+    let carried = v.iter().fold(0_u64, |acc, x| acc | ((x.to_bits() & EXPONENT) + EXPONENT_ONE));
+    carried >> 63 == 0
 }
 
 /// `v` clamped to `[lo, hi]` (never panics; `lo ≤ hi` is checked per solve).
