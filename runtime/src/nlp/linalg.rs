@@ -118,6 +118,9 @@ pub(crate) struct DenseCholesky {
     /// `l_rows[l_ptr[j]..l_ptr[j+1]]`: the rows `i > j` where `L[i][j]` may be nonzero, sorted.
     l_ptr: Vec<usize>,
     l_rows: Vec<usize>,
+    /// How many of column `j`'s structural rows the last factorisation left up to its last
+    /// nonzero: the rest of the column is exactly zero, and updates and solves skip it.
+    l_used: Vec<usize>,
 }
 
 impl DenseCholesky {
@@ -147,12 +150,17 @@ impl DenseCholesky {
             }
             l_ptr.push(l_rows.len());
         }
-        Self { n, a: vec![0.0; n * n], l_ptr, l_rows }
+        Self { n, a: vec![0.0; n * n], l_ptr, l_rows, l_used: vec![0; n] }
     }
 
     /// Scatters the upper-triangle `values` of `pattern` into the lower triangle and
     /// factorises them in place (right-looking: after column `j` is scaled, every later
     /// column `k` in its structure gets `L[i][k] −= L[k][j] · L[i][j]` for its rows `i ≥ k`).
+    ///
+    /// A column's structure ends where its last nonzero does: entries the pattern allows but
+    /// the values leave zero — the rows of inactive inequalities, which have `κ = 0` (the
+    /// short path's speed and acceleration limits widen its band from 2 to 3 steps) — cost
+    /// nothing when they trail a column, in the factorisation and in the solves.
     fn factorize(&mut self, pattern: &UpperPattern, values: &[f64]) -> Result<(), NotPositiveDefinite> {
         let n = self.n;
         for j in 0..n {
@@ -179,6 +187,9 @@ impl DenseCholesky {
             for &i in rows {
                 self.a[i + j * n] *= inv;
             }
+            let used = rows.iter().rposition(|&i| self.a[i + j * n] != 0.0).map_or(0, |p| p + 1);
+            self.l_used[j] = used;
+            let rows = &rows[..used];
             let (left, right) = self.a.split_at_mut((j + 1) * n);
             let col_j = &left[j * n..];
             // A column whose rows are one range `k..end` (every column of a band) updates
@@ -213,14 +224,15 @@ impl DenseCholesky {
             let col = &self.a[j * n..(j + 1) * n];
             let yj = rhs[j] / col[j];
             rhs[j] = yj;
-            for &i in &self.l_rows[self.l_ptr[j]..self.l_ptr[j + 1]] {
+            for &i in &self.l_rows[self.l_ptr[j]..self.l_ptr[j] + self.l_used[j]] {
                 rhs[i] -= col[i] * yj;
             }
         }
         // Lᵀ x = y: x_j = (y_j − Σ_i L[i][j] x_i) / L[j][j].
         for j in (0..n).rev() {
             let col = &self.a[j * n..(j + 1) * n];
-            let dot: f64 = self.l_rows[self.l_ptr[j]..self.l_ptr[j + 1]].iter().map(|&i| col[i] * rhs[i]).sum();
+            let dot: f64 =
+                self.l_rows[self.l_ptr[j]..self.l_ptr[j] + self.l_used[j]].iter().map(|&i| col[i] * rhs[i]).sum();
             rhs[j] = (rhs[j] - dot) / col[j];
         }
     }
