@@ -449,6 +449,30 @@ mod tests {
         assert_eq!(dense.l_rows.len(), triplets.len() - n);
     }
 
+    /// Entries of the pattern that are zero in the values (the rows of inactive inequalities)
+    /// shorten the columns when they trail them, and a later factorisation with them nonzero
+    /// uses the whole structure again.
+    #[test]
+    fn structural_zeros_trailing_a_column_are_skipped_and_refactorised() {
+        let (n, b) = (40, 6);
+        let band = band_arrow(n, b, 0);
+        let outer_zero: Vec<((usize, usize), f64)> =
+            band.iter().map(|&((i, j), v)| ((i, j), if j - i > 3 { 0.0 } else { v })).collect();
+        let mut entries: Vec<(usize, usize)> = band.iter().map(|t| t.0).collect();
+        let pattern = UpperPattern::new(n, &mut entries);
+        let mut chol = DenseCholesky::new(&pattern);
+        for (triplets, trimmed) in [(&outer_zero, true), (&band, false), (&outer_zero, true)] {
+            check_triplets(n, triplets, true);
+            let mut values = vec![0.0; pattern.nnz()];
+            for &((i, j), v) in triplets {
+                values[pattern.slot(i, j).expect("in pattern")] = v;
+            }
+            chol.factorize(&pattern, &values).expect("SPD");
+            let used: usize = chol.l_used.iter().sum();
+            assert_eq!(used < chol.l_rows.len(), trimmed, "{used} of {} rows used", chol.l_rows.len());
+        }
+    }
+
     #[test]
     fn indefinite_matrix_is_reported_by_both_paths() {
         // [[1, 2], [2, 1]] has eigenvalues 3 and −1.
