@@ -185,6 +185,8 @@ impl Structure {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Secant {
     b: Vec<f64>,
+    /// Per row: whether its `B_k` has been updated (is not still exactly 0).
+    updated: Vec<bool>,
     r: Vec<f64>,
     s: Vec<f64>,
 }
@@ -196,7 +198,12 @@ impl Secant {
             return Self::default();
         }
         let m = structure.max_row_len;
-        Self { b: vec![0.0; structure.pair_slot.len()], r: vec![0.0; m], s: vec![0.0; m] }
+        Self {
+            b: vec![0.0; structure.pair_slot.len()],
+            updated: vec![false; structure.dims.rows()],
+            r: vec![0.0; m],
+            s: vec![0.0; m],
+        }
     }
 
     /// Whether the approximations are kept.
@@ -207,10 +214,13 @@ impl Secant {
     /// Partitioned SR1 update (Griewank–Toint) after the step `s = x⁺ − x`: for every row,
     /// with `y = ∇f_k(x⁺) − ∇f_k(x)` on the row's columns and `r = y − B_k s`,
     /// `B_k ← B_k + r rᵀ / (rᵀ s)`, skipped when `|rᵀ s| ≤ 1e-8 ‖r‖ ‖s‖` (SR1's safeguard)
-    /// or `r = 0` (a linear row stays exactly 0).
+    /// or `r = 0` (a linear row stays exactly 0, and is passed over as soon as its `y` is 0).
     pub(crate) fn update(&mut self, st: &Structure, x: &[f64], x_new: &[f64], jac: &[f64], jac_new: &[f64]) {
         for k in 0..st.dims.rows() {
             let entries = &st.row_entries[st.row_ptr[k]..st.row_ptr[k + 1]];
+            if !self.updated[k] && entries.iter().all(|&e| jac_new[e] == jac[e]) {
+                continue;
+            }
             let bk = &mut self.b[st.pair_ptr[k]..st.pair_ptr[k + 1]];
             let m = entries.len();
             let (r, s) = (&mut self.r[..m], &mut self.s[..m]);
@@ -235,6 +245,7 @@ impl Secant {
             if rn == 0.0 || rs.abs() <= 1e-8 * rn * sn {
                 continue;
             }
+            self.updated[k] = true;
             let mut slot = 0;
             for p in 0..m {
                 let a = r[p] / rs;
