@@ -144,7 +144,6 @@ impl Linear {
 #[derive(Debug, Clone, Default)]
 struct LimitRows {
     columns: Vec<usize>,
-    coefficients: Vec<f64>,
     start: Vec<usize>,
     jacobian: Vec<f64>,
     /// Per expression: its joint and the scaled coefficients `c_q`, `c_v` of its start state.
@@ -164,7 +163,6 @@ impl LimitRows {
             self.start.push(0);
         }
         self.columns.extend(expr.terms.iter().map(|&(k, _)| k));
-        self.coefficients.extend(expr.terms.iter().map(|&(_, a)| scale * a));
         self.jacobian.extend(expr.terms.iter().map(|&(_, a)| scale * a));
         self.jacobian.extend(expr.terms.iter().map(|&(_, a)| -scale * a));
         self.start.push(self.columns.len());
@@ -184,7 +182,8 @@ impl LimitRows {
     /// The rows' values at `x` into `values` (length [`LimitRows::len`]).
     fn values(&self, x: &[f64], values: &mut [f64]) {
         for ((pair, w), &b) in values.chunks_exact_mut(2).zip(self.start.windows(2)).zip(&self.constant) {
-            let terms = self.columns[w[0]..w[1]].iter().zip(&self.coefficients[w[0]..w[1]]);
+            // The first row's Jacobian entries are the expression's coefficients.
+            let terms = self.columns[w[0]..w[1]].iter().zip(&self.jacobian[2 * w[0]..w[0] + w[1]]);
             let e = terms.fold(b, |e, (&k, &c)| e + c * x[k]);
             pair[0] = e - 1.0;
             pair[1] = -e - 1.0;
