@@ -724,10 +724,8 @@ impl Solver {
     /// The merit at `x` with row values `values`.
     fn merit(&self, x: &[f64], values: &[f64], mu: f64) -> f64 {
         let dims = self.dims();
-        let (res, rest) = values.split_at(dims.residuals);
-        let (eq, ineq) = rest.split_at(dims.equalities);
+        let (eq, ineq) = values[dims.residuals..].split_at(dims.equalities);
         let (l_eq, l_in) = self.multipliers.split_at(dims.equalities);
-        let squares = sum_pairs(res, res, |r, _| r * r);
         let equalities = sum_pairs(eq, l_eq, |h, l| l * h + mu * h * h);
         // Σ (t² − λ²) / 4μ, divided once: a division per row was most of the merit's cost
         // on the short path, whose speed and acceleration rows are mostly inactive (t = λ = 0).
@@ -735,7 +733,7 @@ impl Solver {
             let t = (l + 2.0 * mu * g).max(0.0);
             t * t - l * l
         });
-        sum_pairs(&self.cost, x, |c, x| c * x) + squares + equalities + inequalities / (4.0 * mu)
+        self.objective(x, values) + equalities + inequalities / (4.0 * mu)
     }
 
     /// Computes the merit at the current point and the row weights `w = φ'`, `κ = φ''`.
@@ -815,14 +813,15 @@ impl Solver {
 /// residuals; `λ + 2μh`, `2μ` for equalities; `max(0, λ + 2μg)` and `2μ` or 0 for
 /// inequalities).
 fn row_weights(dims: Dims, values: &[f64], multipliers: &[f64], mu: f64, weight: &mut [f64], kappa: &mut [f64]) {
-    let (r, e) = (dims.residuals, dims.residuals + dims.equalities);
+    let r = dims.residuals;
     let mut rows = values.iter().zip(weight.iter_mut()).zip(kappa.iter_mut());
     for ((&v, w), kk) in rows.by_ref().take(r) {
         (*w, *kk) = (2.0 * v, 2.0);
     }
     for (k, (((&v, w), kk), &l)) in rows.zip(multipliers).enumerate() {
         let t = l + 2.0 * mu * v;
-        (*w, *kk) = if k + r < e || t > 0.0 { (t, 2.0 * mu) } else { (0.0, 0.0) };
+        // An equality's weight is `t` whatever its sign; an inequality's only where active.
+        (*w, *kk) = if k < dims.equalities || t > 0.0 { (t, 2.0 * mu) } else { (0.0, 0.0) };
     }
 }
 
