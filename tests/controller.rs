@@ -240,6 +240,40 @@ fn a_moved_target_changes_the_far_waypoints_at_once() {
 }
 
 #[test]
+fn a_warm_waypoint_solve_takes_its_few_steps_and_goes_on_while_infeasible() {
+    use secmpc::runtime::nlp::Status;
+    let settings = Settings { warm_iterations: 1, ..Settings::default() };
+    let mut sim = Sim::with_settings(compile("examples/reach.seq"), 0.03, settings);
+    // A solve after a converged one (of the same phase) is warm and takes one step; one after
+    // a solve cut short is a full one.
+    let mut previous = sim.step().stats.waypoints.expect("a waypoint solve");
+    let mut warm = 0;
+    while warm < 5 || previous.status != Status::Converged {
+        let stats = sim.step().stats.waypoints.expect("a waypoint solve");
+        if previous.status == Status::Converged {
+            assert!(stats.iterations <= 1, "a warm solve took {} steps", stats.iterations);
+            warm += 1;
+        }
+        previous = stats;
+        assert!(sim.time < 2.0, "{warm} warm solves by {} s", sim.time);
+    }
+    // A jump of 0.4 m before a warm solve: one Gauss-Newton step of the arm's kinematics leaves
+    // the far waypoint off by more than the feasibility tolerance, and the solve goes on.
+    let t4 = sim.object("t4");
+    sim.pose(t4).translation = [0.45, -0.2, 0.35];
+    let after = sim.step();
+    assert_eq!(after.phase, 0);
+    let stats = after.stats.waypoints.expect("a waypoint solve");
+    assert!(stats.iterations > 1, "the solve stopped after {} step(s)", stats.iterations);
+    assert!(stats.max_violation <= Settings::default().feasibility_tol, "violation {}", stats.max_violation);
+    assert!(!after.warnings.iter().any(|w| matches!(w, Warning::WaypointInfeasible { .. })), "{:?}", after.warnings);
+    let n = sim.program.joints.len();
+    let tcp = frame_position(&sim.program, &after.waypoints[3 * n..4 * n], "panda.tcp");
+    assert!((tcp - nalgebra::Vector3::new(0.45, -0.2, 0.35)).norm() < 1e-3, "the last waypoint reaches {tcp}");
+    assert!(sim.run(40.0).last().is_some_and(|c| c.done));
+}
+
+#[test]
 fn dofs_follow_the_objects_that_constrain_them() {
     // push.place is where the red box will end up: next to green. Move green; place moves.
     let mut sim = Sim::new(compile("examples/push.seq"), 0.03);

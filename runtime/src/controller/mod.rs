@@ -98,6 +98,16 @@ pub struct Settings {
     /// Iteration limit of the waypoint problem in the first cycle, which starts cold (every
     /// waypoint at the current configuration). Default 500.
     pub first_cycle_iterations: usize,
+    /// Newton steps of a *warm* waypoint solve: one of the same phase as the last cycle's,
+    /// which converged to a feasible plan. Its solution is then a warm start of a problem that
+    /// moved only by a cycle's motion and sensing, and a few steps restore feasibility (a
+    /// real-time iteration). A warm solve that is not feasible after them goes on up to
+    /// `waypoint_nlp.max_iterations`, so infeasibility is judged only on full solves; one
+    /// that stops short of convergence makes the next solve a full one, so the plan is never
+    /// more than one short solve from a converged one (iterates left short solve after short
+    /// solve drift, and a phase change from there can start a far waypoint in a basin without
+    /// a feasible solution). At least 1; default 3.
+    pub warm_iterations: usize,
     /// When a phase is stuck, and how often it is retried before the controller holds.
     pub phase_rules: PhaseRules,
     /// How free objects that move (a target on a conveyor) are predicted to where they will
@@ -142,6 +152,7 @@ impl Default for Settings {
             cycle_budget: None,
             max_warnings: 32,
             first_cycle_iterations: 500,
+            warm_iterations: 3,
             phase_rules: PhaseRules::default(),
             prediction: PredictionSettings::default(),
         }
@@ -247,6 +258,9 @@ pub struct Controller {
     active_template: Option<usize>,
     /// The virtual index of the last waypoint solve.
     solved_kappa: usize,
+    /// Whether the last waypoint solve converged to a plan: the next one of the same virtual
+    /// index is warm (see [`Settings::warm_iterations`]).
+    solved_converged: bool,
     dofs: Vec<f64>,
     objects: Vec<Pose>,
     seen: Vec<bool>,
@@ -312,8 +326,14 @@ impl Controller {
         if n == 0 {
             return Err(SetupError::NoJoints);
         }
-        if !(settings.feasibility_tol > 0.0) || !(settings.stall_factor >= 0.0) || settings.max_warnings == 0 {
-            return Err(SetupError::Setting("feasibility_tol > 0, stall_factor ≥ 0, max_warnings ≥ 1"));
+        if !(settings.feasibility_tol > 0.0)
+            || !(settings.stall_factor >= 0.0)
+            || settings.max_warnings == 0
+            || settings.warm_iterations == 0
+        {
+            return Err(SetupError::Setting(
+                "feasibility_tol > 0, stall_factor ≥ 0, max_warnings ≥ 1, warm_iterations ≥ 1",
+            ));
         }
         if !settings.prediction.is_valid() {
             return Err(SetupError::Setting("prediction: window, significance and max_horizon ≥ 0 and finite"));
@@ -407,6 +427,7 @@ impl Controller {
             passage_objects: program.objects.iter().map(|o| o.initial_pose).collect(),
             active_template: None,
             solved_kappa: 0,
+            solved_converged: false,
             dofs: vec![0.0; dof_len],
             objects: program.objects.iter().map(|o| o.initial_pose).collect(),
             seen: vec![false; program.objects.len()],
@@ -871,10 +892,12 @@ impl Controller {
             self.warm_start_template(t, offset, obs);
             self.active_template = Some(t);
         }
+        let warm = self.started && self.solved_converged && self.solved_kappa == self.kappa;
         self.solved_kappa = self.kappa;
-        let solved = self.run_waypoint_solve(t, obs, budget, usize::MAX);
-        let Some(mut stats) = self.report_waypoints(solved) else { return false };
+        self.solved_converged = false;
         let rest = || budget.map(|b| b.saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
+        let solved = self.solve_plan(t, obs, warm, budget, rest);
+        let Some(mut stats) = self.report_waypoints(solved) else { return false };
         if self.intercept && !self.is_feasible(&stats) {
             self.predict_objects(0.0);
             let solved = self.run_waypoint_solve(t, obs, rest(), usize::MAX);
@@ -893,6 +916,7 @@ impl Controller {
             self.warn(Warning::WaypointInfeasible { worst, violation: stats.max_violation });
             if numerical { 0 } else { prefix }
         };
+        self.solved_converged = feasible && stats.status == Status::Converged;
         if planned == 0 {
             return false;
         }
@@ -905,6 +929,37 @@ impl Controller {
             self.phase_q[p].extend_from_slice(&tpl.wp_x[i * n..(i + 1) * n]);
         }
         true
+    }
+
+    /// The plan's solve of template `t`: a warm one (see [`Settings::warm_iterations`]) first
+    /// takes that many Newton steps, and goes on with the rest of the iteration limit
+    /// within `rest()` of the budget only when it ended infeasible on the limit. The
+    /// statistics are of the whole solve.
+    fn solve_plan(
+        &mut self,
+        t: usize,
+        obs: &Observation<'_>,
+        warm: bool,
+        budget: Option<Duration>,
+        rest: impl Fn() -> Option<Duration>,
+    ) -> Option<nlp::SolveStats> {
+        if !warm {
+            return self.run_waypoint_solve(t, obs, budget, usize::MAX);
+        }
+        let cap = self.settings.warm_iterations;
+        let first = self.run_waypoint_solve(t, obs, budget, cap)?;
+        let limit = self.settings.waypoint_nlp.max_iterations;
+        if first.status != Status::MaxIterations || self.is_feasible(&first) || limit <= cap {
+            return Some(first);
+        }
+        let more = self.run_waypoint_solve(t, obs, rest(), limit - cap)?;
+        Some(nlp::SolveStats {
+            iterations: first.iterations + more.iterations,
+            outer_iterations: first.outer_iterations + more.outer_iterations,
+            evaluations: first.evaluations + more.evaluations,
+            time: first.time + more.time,
+            ..more
+        })
     }
 
     /// The velocity `w` of the first waypoint of an intercept as its target moves on, for the
