@@ -33,7 +33,7 @@ use crate::program::{ArrayPair, Program};
 /// `Controller(program, cycle_budget=None, **settings)`: `cycle_budget` is an optional
 /// wall-time budget of one cycle [s]; the other settings are those of the runtime's
 /// `Settings` by name: `feasibility_tol`, `stall_cycles`, `stall_factor`, `passage_samples`,
-/// `max_warnings`, `first_cycle_iterations`, `waypoint_max_iterations`,
+/// `max_warnings`, `first_cycle_iterations`, `warm_iterations`, `waypoint_max_iterations`,
 /// `short_path_max_iterations`, and the phase rules `stuck_factor`, `stuck_min` [s],
 /// `infeasible_patience` [s], `hold_after` [s], `max_attempts`, `reopen_after` [s]. Raises `ValueError` for an invalid setting or program,
 /// `TypeError` for an unknown keyword.
@@ -53,13 +53,14 @@ pub struct Controller {
 }
 
 /// The settings a `Controller` accepts as keyword arguments, besides `cycle_budget`.
-const SETTINGS: [&str; 14] = [
+const SETTINGS: [&str; 15] = [
     "feasibility_tol",
     "stall_cycles",
     "stall_factor",
     "passage_samples",
     "max_warnings",
     "first_cycle_iterations",
+    "warm_iterations",
     "waypoint_max_iterations",
     "short_path_max_iterations",
     "stuck_factor",
@@ -90,6 +91,7 @@ fn settings(cycle_budget: Option<f64>, overrides: Option<&Bound<'_, PyDict>>) ->
             "passage_samples" => s.passage_samples = value.extract()?,
             "max_warnings" => s.max_warnings = value.extract()?,
             "first_cycle_iterations" => s.first_cycle_iterations = value.extract()?,
+            "warm_iterations" => s.warm_iterations = value.extract()?,
             "waypoint_max_iterations" => s.waypoint_nlp.max_iterations = value.extract()?,
             "short_path_max_iterations" => s.short_path_nlp.max_iterations = value.extract()?,
             "stuck_factor" => s.phase_rules.stuck_factor = value.extract()?,

@@ -90,6 +90,9 @@ def test_controller_settings_are_keywords(reach):
         secmpc.Controller(reach, stal_cycles=5)
     with pytest.raises(ValueError, match="feasibility_tol"):
         secmpc.Controller(reach, feasibility_tol=0.0)
+    secmpc.Controller(reach, warm_iterations=1)
+    with pytest.raises(ValueError, match="warm_iterations"):
+        secmpc.Controller(reach, warm_iterations=0)
     secmpc.Controller(reach, reopen_after=1.0)
     with pytest.raises(ValueError, match="reopen_after"):
         secmpc.Controller(reach, reopen_after=-1.0)
