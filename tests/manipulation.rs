@@ -192,3 +192,22 @@ fn sixteen_pick_and_place_steps_carry_four_boxes_around_a_ring_of_pads() {
         assert_on_pads(&program, &last.expect("cycles ran"), &pairs, &format!("carousel seed {seed}"));
     }
 }
+
+#[test]
+fn a_phase_entering_the_planning_window_is_planned_from_home_not_from_a_drifted_posture() {
+    // rearrange.seq, `rand_arm_shoved`, seed 38: when `place.preplace` begins, the next grasp's
+    // pregrasp enters the window. Started where the waypoint before it was, it inherited the
+    // posture the chain had drifted to along the Panda's self-motion (joint 1 at 0.58, 1.15,
+    // 1.77 rad over the window) and converged to 2.75 rad with joints 3 and 7 at their limits,
+    // 14 cm from the pregrasp above `b`, for 165 cycles. Started at home, every cycle's plan
+    // is feasible.
+    let program = secmpc::compile_file("examples/rearrange.seq").unwrap_or_else(|e| panic!("{e}"));
+    let config = RunConfig { scenario: Some("rand_arm_shoved".into()), seed: 38, ..RunConfig::default() };
+    let mut infeasible = 0;
+    let s = run(&program, &config, |r| {
+        infeasible += usize::from(r.command.warnings.iter().any(|w| matches!(w, Warning::WaypointInfeasible { .. })));
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.success, "{s:?}");
+    assert_eq!(infeasible, 0, "cycles with an infeasible waypoint problem");
+}

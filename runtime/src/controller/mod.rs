@@ -1088,7 +1088,7 @@ impl Controller {
         // The previous template was last solved at virtual index `solved_kappa`.
         let prev_offset = prev.map_or(0, |p| self.solved_kappa.saturating_sub(self.templates[p].start));
         let n = self.n;
-        let Self { templates, seq, phase_q, dofs, dof_layout, anchor, predicted, dual_scratch, .. } = self;
+        let Self { templates, seq, phase_q, dofs, dof_layout, anchor, predicted, dual_scratch, program, .. } = self;
         let (cur, old) = match prev {
             Some(p) if p < t => {
                 let (a, b) = templates.split_at_mut(t);
@@ -1104,14 +1104,13 @@ impl Controller {
         cur.wp.init_mode_vars(&mut cur.wp_x);
         for (k, id) in cur.wp.var_ids().iter().enumerate() {
             match *id {
-                // A phase not planned yet starts where the waypoint before it is (the joint
-                // variables come waypoint by waypoint): near the plan it extends, in the same
-                // branch of the inverse kinematics, rather than at the run's start pose.
+                // A phase not planned yet starts at the robot's home posture (the first
+                // waypoint where the robot is).
                 VarId::Joint { v, j } => {
                     let p = seq.phase(v + offset);
                     cur.wp_x[k] = match phase_q[p].get(j) {
                         Some(&q) => q,
-                        None if k >= n => cur.wp_x[k - n],
+                        None if k >= n => program.joints[j].home,
                         None => obs.q[j],
                     };
                 }
