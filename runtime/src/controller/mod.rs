@@ -104,9 +104,7 @@ pub struct Settings {
     /// real-time iteration). A warm solve that is not feasible after them goes on up to
     /// `waypoint_nlp.max_iterations`, so infeasibility is judged only on full solves; one
     /// that stops short of convergence makes the next solve a full one, so the plan is never
-    /// more than one short solve from a converged one (iterates left short solve after short
-    /// solve drift, and a phase change from there can start a far waypoint in a basin without
-    /// a feasible solution). At least 1; default 3.
+    /// more than one short solve from a converged one. At least 1; default 3.
     pub warm_iterations: usize,
     /// When a phase is stuck, and how often it is retried before the controller holds.
     pub phase_rules: PhaseRules,
