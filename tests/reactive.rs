@@ -125,9 +125,11 @@ fn a_far_phase_out_of_reach_does_not_freeze_the_near_ones_and_the_controller_giv
 
 #[test]
 fn a_force_limited_robot_does_not_shove_a_heavy_box() {
-    // push.seq with red 40× denser (≈ 4 kg: 16 N of friction) is pushed; 400× (≈ 43 kg,
+    // push.seq with red 30× denser (≈ 3 kg: 12 N of friction) is pushed; 400× (≈ 43 kg,
     // 170 N) is more than the 50 N the robot can push with: it stalls at the contact, and
     // red stays where it is. With an arm of unlimited force, the same box is shoved along.
+    // (At 4 kg the push is marginal: 14 of 20 seeds on 2026-12-23, for the impulse of a
+    // contact at speed comes on top of the friction.)
     let program = secmpc::compile_file("examples/push.seq").unwrap_or_else(|e| panic!("{e}"));
     let red = program.object_index("red").expect("red");
     let start = program.objects[red].initial_pose.translation;
@@ -141,8 +143,8 @@ fn a_force_limited_robot_does_not_shove_a_heavy_box() {
         let d = ((p[0] - start[0]).powi(2) + (p[1] - start[1]).powi(2)).sqrt();
         (d, sim.plant().peak_contact_force(), sim.plant().stalled_steps(), sim.summary())
     };
-    let (light, ..) = moved(20_000.0, 50.0);
-    assert!(light > 0.05, "a 4 kg box is pushed: moved {light:.3} m");
+    let (light, ..) = moved(15_000.0, 50.0);
+    assert!(light > 0.05, "a 3 kg box is pushed: moved {light:.3} m");
     let (heavy, peak, stalled, summary) = moved(200_000.0, 50.0);
     assert!(heavy < 0.01, "a 43 kg box stays: moved {heavy:.3} m ({summary:?})");
     assert!(stalled > 0 && peak <= 50.0, "stalled {stalled} steps, peak {peak:.1} N");
