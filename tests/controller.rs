@@ -563,3 +563,64 @@ fn a_budget_too_small_for_one_iteration_warns_but_does_not_stall() {
     assert!(cmds.last().is_some_and(|c| c.done), "not done after {} s", sim.time);
     assert!(cmds.iter().any(|c| c.warnings.iter().any(|w| matches!(w, Warning::BudgetTooSmall { .. }))));
 }
+
+#[test]
+fn a_warm_short_path_solve_takes_its_few_steps_and_goes_on_while_infeasible() {
+    use secmpc::runtime::nlp::Status;
+    let settings = Settings { short_path_warm_iterations: 1, ..Settings::default() };
+    let tol = settings.feasibility_tol;
+    let mut sim = Sim::with_settings(compile("examples/obstacle.seq"), 0.03, settings);
+    // Whether the next short-path solve is warm: the last one converged, in this phase.
+    let converged = |c: &Command| c.stats.short_path.is_some_and(|s| s.status == Status::Converged);
+    let warm_after = |c: &Command, next: &Command| c.phase == next.phase && converged(c);
+    let mut previous = sim.step();
+    let mut warm = 0;
+    while warm < 20 {
+        let c = sim.step();
+        let stats = c.stats.short_path.expect("a short-path solve");
+        if warm_after(&previous, &c) {
+            assert!(stats.iterations <= 1, "a warm solve took {} steps", stats.iterations);
+            warm += 1;
+        }
+        previous = c;
+        assert!(sim.time < 3.0, "{warm} warm solves by {} s", sim.time);
+    }
+    // The ball appears 13–25 cm ahead of the hand, on its way (it needs 3 cm of clearance):
+    // where the one step from the shifted path leaves the clearance violated, the solve goes
+    // on — a warm solve is never left infeasible after its one step.
+    let ball = sim.object("ball");
+    let mut went_on_to_feasible = 0;
+    for cm in 13..=25 {
+        sim.pose(ball).translation = [0.0, 0.0, -1.0];
+        let mut c = sim.step();
+        loop {
+            let next = sim.step();
+            let warm = warm_after(&c, &next);
+            c = next;
+            if warm {
+                break;
+            }
+            assert!(sim.time < 30.0, "no warm solve by {} s", sim.time);
+        }
+        let hand = frame_position(&sim.program, &sim.q.clone(), "panda.hand");
+        let before = sim.q.clone();
+        let c = sim.step();
+        let along = frame_position(&sim.program, &sim.q.clone(), "panda.hand")
+            - frame_position(&sim.program, &before, "panda.hand");
+        let at = hand + along.normalize() * (0.01 * f64::from(cm));
+        sim.pose(ball).translation = [at.x, at.y, at.z];
+        let warm = converged(&c);
+        let placed = sim.step();
+        let stats = placed.stats.short_path.expect("a short-path solve");
+        if warm && placed.phase == c.phase {
+            assert!(
+                stats.iterations > 1 || stats.max_violation <= tol,
+                "{cm} cm: left infeasible after one step: {stats:?}"
+            );
+            went_on_to_feasible += usize::from(stats.iterations > 1 && stats.max_violation <= tol);
+        }
+    }
+    assert!(went_on_to_feasible > 0, "no placement made a warm solve go on");
+    sim.pose(ball).translation = [0.0, 0.0, -1.0];
+    assert!(sim.run(40.0).last().is_some_and(|c| c.done));
+}

@@ -34,7 +34,7 @@ use crate::program::{ArrayPair, Program};
 /// wall-time budget of one cycle [s]; the other settings are those of the runtime's
 /// `Settings` by name: `feasibility_tol`, `stall_cycles`, `stall_factor`, `passage_samples`,
 /// `max_warnings`, `first_cycle_iterations`, `warm_iterations`, `waypoint_max_iterations`,
-/// `short_path_max_iterations`, and the phase rules `stuck_factor`, `stuck_min` [s],
+/// `short_path_max_iterations`, `short_path_warm_iterations`, and the phase rules `stuck_factor`, `stuck_min` [s],
 /// `infeasible_patience` [s], `hold_after` [s], `max_attempts`, `reopen_after` [s]. Raises `ValueError` for an invalid setting or program,
 /// `TypeError` for an unknown keyword.
 #[pyclass(module = "secmpc")]
@@ -53,7 +53,7 @@ pub struct Controller {
 }
 
 /// The settings a `Controller` accepts as keyword arguments, besides `cycle_budget`.
-const SETTINGS: [&str; 15] = [
+const SETTINGS: [&str; 16] = [
     "feasibility_tol",
     "stall_cycles",
     "stall_factor",
@@ -63,6 +63,7 @@ const SETTINGS: [&str; 15] = [
     "warm_iterations",
     "waypoint_max_iterations",
     "short_path_max_iterations",
+    "short_path_warm_iterations",
     "stuck_factor",
     "stuck_min",
     "infeasible_patience",
@@ -94,6 +95,7 @@ fn settings(cycle_budget: Option<f64>, overrides: Option<&Bound<'_, PyDict>>) ->
             "warm_iterations" => s.warm_iterations = value.extract()?,
             "waypoint_max_iterations" => s.waypoint_nlp.max_iterations = value.extract()?,
             "short_path_max_iterations" => s.short_path_nlp.max_iterations = value.extract()?,
+            "short_path_warm_iterations" => s.short_path_warm_iterations = value.extract()?,
             "stuck_factor" => s.phase_rules.stuck_factor = value.extract()?,
             "stuck_min" => s.phase_rules.stuck_min = value.extract()?,
             "infeasible_patience" => s.phase_rules.infeasible_patience = value.extract()?,

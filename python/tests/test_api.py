@@ -93,6 +93,9 @@ def test_controller_settings_are_keywords(reach):
     secmpc.Controller(reach, warm_iterations=1)
     with pytest.raises(ValueError, match="warm_iterations"):
         secmpc.Controller(reach, warm_iterations=0)
+    secmpc.Controller(reach, short_path_warm_iterations=2)
+    with pytest.raises(ValueError, match="short_path_warm_iterations"):
+        secmpc.Controller(reach, short_path_warm_iterations=0)
     secmpc.Controller(reach, reopen_after=1.0)
     with pytest.raises(ValueError, match="reopen_after"):
         secmpc.Controller(reach, reopen_after=-1.0)

@@ -106,6 +106,16 @@ pub struct Settings {
     /// that stops short of convergence makes the next solve a full one, so the plan is never
     /// more than one short solve from a converged one. At least 1; default 3.
     pub warm_iterations: usize,
+    /// Newton steps of a *warm* short-path solve: one of the same template as the last
+    /// cycle's, after one that converged. The path moved on by a cycle and the reference and
+    /// the measurements by a cycle's change, so few Newton steps from the shifted path
+    /// suffice (push.seq: projected gradient 1–3 at the start, 0.02–0.08 after one step,
+    /// ~3·10⁻⁷ after two). As for the waypoints ([`Settings::warm_iterations`]), one still
+    /// above `feasibility_tol` after its steps goes on up to `short_path_nlp.max_iterations`,
+    /// and one cut short makes the next solve a full one. At least 1; default 2: two steps
+    /// converge, so the warm solves follow one another, where one step leaves the solve cut
+    /// short and the next cycle's a full one.
+    pub short_path_warm_iterations: usize,
     /// When a phase is stuck, and how often it is retried before the controller holds.
     pub phase_rules: PhaseRules,
     /// How free objects that move (a target on a conveyor) are predicted to where they will
@@ -151,10 +161,41 @@ impl Default for Settings {
             max_warnings: 32,
             first_cycle_iterations: 500,
             warm_iterations: 3,
+            short_path_warm_iterations: 2,
             phase_rules: PhaseRules::default(),
             prediction: PredictionSettings::default(),
         }
     }
+}
+
+/// A solve that may be *warm*: with `cap = Some(c)`, `run(budget, c)` first takes at most `c`
+/// Newton steps, and goes on with the rest of `limit` within `rest()` of the budget only
+/// when it ended on that cap with a violation above `feasibility_tol` (so infeasibility is
+/// judged on full solves only); without a cap it is `run(budget, limit)`. The statistics are
+/// of the whole solve.
+fn warm_solve(
+    cap: Option<usize>,
+    limit: usize,
+    feasibility_tol: f64,
+    budget: Option<Duration>,
+    rest: impl Fn() -> Option<Duration>,
+    mut run: impl FnMut(Option<Duration>, usize) -> Option<nlp::SolveStats>,
+) -> Option<nlp::SolveStats> {
+    let Some(cap) = cap.filter(|&c| c < limit) else {
+        return run(budget, limit);
+    };
+    let first = run(budget, cap)?;
+    if first.status != Status::MaxIterations || first.max_violation <= feasibility_tol {
+        return Some(first);
+    }
+    let more = run(rest(), limit - cap)?;
+    Some(nlp::SolveStats {
+        iterations: first.iterations + more.iterations,
+        outer_iterations: first.outer_iterations + more.outer_iterations,
+        evaluations: first.evaluations + more.evaluations,
+        time: first.time + more.time,
+        ..more
+    })
 }
 
 /// The measured state of one cycle.
@@ -259,6 +300,9 @@ pub struct Controller {
     /// Whether the last waypoint solve converged to a plan: the next one of the same virtual
     /// index is warm (see [`Settings::warm_iterations`]).
     solved_converged: bool,
+    /// The template whose last short-path solve converged: the next one of it is warm (see
+    /// [`Settings::short_path_warm_iterations`]).
+    short_path_warm: Option<usize>,
     dofs: Vec<f64>,
     objects: Vec<Pose>,
     seen: Vec<bool>,
@@ -328,9 +372,11 @@ impl Controller {
             || !(settings.stall_factor >= 0.0)
             || settings.max_warnings == 0
             || settings.warm_iterations == 0
+            || settings.short_path_warm_iterations == 0
         {
             return Err(SetupError::Setting(
-                "feasibility_tol > 0, stall_factor ≥ 0, max_warnings ≥ 1, warm_iterations ≥ 1",
+                "feasibility_tol > 0, stall_factor ≥ 0, max_warnings ≥ 1, warm_iterations ≥ 1, \
+                 short_path_warm_iterations ≥ 1",
             ));
         }
         if !settings.prediction.is_valid() {
@@ -426,6 +472,7 @@ impl Controller {
             active_template: None,
             solved_kappa: 0,
             solved_converged: false,
+            short_path_warm: None,
             dofs: vec![0.0; dof_len],
             objects: program.objects.iter().map(|o| o.initial_pose).collect(),
             seen: vec![false; program.objects.len()],
@@ -929,10 +976,7 @@ impl Controller {
         true
     }
 
-    /// The plan's solve of template `t`: a warm one (see [`Settings::warm_iterations`]) first
-    /// takes that many Newton steps, and goes on with the rest of the iteration limit
-    /// within `rest()` of the budget only when it ended infeasible on the limit. The
-    /// statistics are of the whole solve.
+    /// The plan's solve of template `t`, warm or full (see [`warm_solve`]).
     fn solve_plan(
         &mut self,
         t: usize,
@@ -941,22 +985,11 @@ impl Controller {
         budget: Option<Duration>,
         rest: impl Fn() -> Option<Duration>,
     ) -> Option<nlp::SolveStats> {
-        if !warm {
-            return self.run_waypoint_solve(t, obs, budget, usize::MAX);
-        }
-        let cap = self.settings.warm_iterations;
-        let first = self.run_waypoint_solve(t, obs, budget, cap)?;
-        let limit = self.settings.waypoint_nlp.max_iterations;
-        if first.status != Status::MaxIterations || self.is_feasible(&first) || limit <= cap {
-            return Some(first);
-        }
-        let more = self.run_waypoint_solve(t, obs, rest(), limit - cap)?;
-        Some(nlp::SolveStats {
-            iterations: first.iterations + more.iterations,
-            outer_iterations: first.outer_iterations + more.outer_iterations,
-            evaluations: first.evaluations + more.evaluations,
-            time: first.time + more.time,
-            ..more
+        let cap = warm.then_some(self.settings.warm_iterations);
+        let limit = self.waypoint_iteration_limit();
+        let tol = self.settings.feasibility_tol;
+        warm_solve(cap, limit, tol, budget, rest, |budget, iterations| {
+            self.run_waypoint_solve(t, obs, budget, iterations)
         })
     }
 
@@ -1012,19 +1045,21 @@ impl Controller {
         budget: Option<Duration>,
         max_iterations: usize,
     ) -> Option<nlp::SolveStats> {
+        let iterations = max_iterations.min(self.waypoint_iteration_limit());
         let tpl = &mut self.templates[t];
         tpl.wp.set_inputs(&self.anchor, obs.q, &self.predicted);
-        let iterations = max_iterations.min(if self.started {
-            self.settings.waypoint_nlp.max_iterations
-        } else {
-            self.settings.first_cycle_iterations
-        });
         if budget != tpl.wp_solver.settings().time_budget || iterations != tpl.wp_solver.settings().max_iterations {
             let s =
                 nlp::Settings { time_budget: budget, max_iterations: iterations, ..tpl.wp_solver.settings().clone() };
             let _ = tpl.wp_solver.set_settings(s);
         }
         tpl.wp_solver.solve(&mut tpl.wp, &mut tpl.wp_x).ok()
+    }
+
+    /// The Newton steps a waypoint solve may take: [`Settings::first_cycle_iterations`] in
+    /// the first cycle, `waypoint_nlp.max_iterations` after it.
+    fn waypoint_iteration_limit(&self) -> usize {
+        if self.started { self.settings.waypoint_nlp.max_iterations } else { self.settings.first_cycle_iterations }
     }
 
     /// Whether a waypoint solve ended feasible.
@@ -1324,12 +1359,25 @@ impl Controller {
             objects: &self.objects,
             active_phase: &self.active,
         });
-        if budget != tpl.sp_solver.settings().time_budget {
-            let s = nlp::Settings { time_budget: budget, ..tpl.sp_solver.settings().clone() };
-            let _ = tpl.sp_solver.set_settings(s);
-        }
-        match tpl.sp_solver.solve(&mut tpl.sp, &mut tpl.sp_x) {
-            Ok(stats) if stats.status != Status::NumericalFailure => {
+        let warm = self.short_path_warm == Some(tpl_index);
+        let cap = warm.then_some(self.settings.short_path_warm_iterations);
+        let limit = self.settings.short_path_nlp.max_iterations;
+        let start = Instant::now();
+        let rest = || budget.map(|b| b.saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
+        let solved = warm_solve(cap, limit, self.settings.feasibility_tol, budget, rest, |budget, iterations| {
+            let solver = &mut tpl.sp_solver;
+            if budget != solver.settings().time_budget || iterations != solver.settings().max_iterations {
+                let s = nlp::Settings { time_budget: budget, max_iterations: iterations, ..solver.settings().clone() };
+                let _ = solver.set_settings(s);
+            }
+            solver.solve(&mut tpl.sp, &mut tpl.sp_x).ok()
+        });
+        self.short_path_warm = None;
+        match solved {
+            Some(stats) if stats.status != Status::NumericalFailure => {
+                if stats.status == Status::Converged {
+                    self.short_path_warm = Some(tpl_index);
+                }
                 self.cmd.stats.short_path = Some(stats);
                 self.note_time(SubProblem::ShortPath, &stats);
                 if stats.max_violation > self.settings.feasibility_tol
