@@ -305,6 +305,17 @@ fn iteration_and_time_limits_are_statuses() {
     assert_eq!(stats.status, Status::OutOfTime);
     assert_eq!(stats.iterations, 1);
     assert!(x[0] > 0.0 && x[0] != 10.0, "one step was taken");
+    // The limits change between solves without rebuilding the solver; the other settings
+    // stay, and a zero limit or budget is the smallest there is.
+    solver.set_limits(0, Some(Duration::ZERO));
+    assert_eq!(solver.settings().max_iterations, 1);
+    assert_eq!(solver.settings().time_budget, Some(Duration::from_nanos(1)));
+    solver.set_limits(100, None);
+    assert_eq!(*solver.settings(), Settings { max_iterations: 100, ..Default::default() });
+    let mut x = [10.0];
+    let stats = solver.solve(&mut p, &mut x).expect("valid");
+    assert_eq!(stats.status, Status::Converged);
+    assert_close(std::f64::consts::E, x[0], 0.0, 1e-6, "x = e");
 }
 
 struct Bad {

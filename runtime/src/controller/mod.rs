@@ -198,6 +198,12 @@ fn warm_solve(
     })
 }
 
+/// What is left of `budget` since `start`, at least 1 ns (so a spent budget still allows a
+/// solve's first step); `None` without a budget.
+fn time_left(budget: Option<Duration>, start: Instant) -> Option<Duration> {
+    budget.map(|b| b.saturating_sub(start.elapsed()).max(Duration::from_nanos(1)))
+}
+
 /// The measured state of one cycle.
 #[derive(Debug, Clone, Copy)]
 pub struct Observation<'a> {
@@ -559,7 +565,7 @@ impl Controller {
         // until 50 %, timing until 65 %, the short path until 95 %; the rest is the checks
         // and the command), so one that finishes early leaves its time to the next.
         let budget = self.settings.cycle_budget;
-        let until = |f: f64| budget.map(|b| b.mul_f64(f).saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
+        let until = |f: f64| time_left(budget.map(|b| b.mul_f64(f)), start);
         if self.done {
             self.hold_final(t);
         } else {
@@ -940,7 +946,7 @@ impl Controller {
         let warm = self.started && self.solved_converged && self.solved_kappa == self.kappa;
         self.solved_kappa = self.kappa;
         self.solved_converged = false;
-        let rest = || budget.map(|b| b.saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
+        let rest = || time_left(budget, start);
         let solved = self.solve_plan(t, obs, warm, budget, rest);
         let Some(mut stats) = self.report_waypoints(solved) else { return false };
         if self.intercept && !self.is_feasible(&stats) {
@@ -1048,11 +1054,7 @@ impl Controller {
         let iterations = max_iterations.min(self.waypoint_iteration_limit());
         let tpl = &mut self.templates[t];
         tpl.wp.set_inputs(&self.anchor, obs.q, &self.predicted);
-        if budget != tpl.wp_solver.settings().time_budget || iterations != tpl.wp_solver.settings().max_iterations {
-            let s =
-                nlp::Settings { time_budget: budget, max_iterations: iterations, ..tpl.wp_solver.settings().clone() };
-            let _ = tpl.wp_solver.set_settings(s);
-        }
+        tpl.wp_solver.set_limits(iterations, budget);
         tpl.wp_solver.solve(&mut tpl.wp, &mut tpl.wp_x).ok()
     }
 
@@ -1363,14 +1365,10 @@ impl Controller {
         let cap = warm.then_some(self.settings.short_path_warm_iterations);
         let limit = self.settings.short_path_nlp.max_iterations;
         let start = Instant::now();
-        let rest = || budget.map(|b| b.saturating_sub(start.elapsed()).max(Duration::from_nanos(1)));
+        let rest = || time_left(budget, start);
         let solved = warm_solve(cap, limit, self.settings.feasibility_tol, budget, rest, |budget, iterations| {
-            let solver = &mut tpl.sp_solver;
-            if budget != solver.settings().time_budget || iterations != solver.settings().max_iterations {
-                let s = nlp::Settings { time_budget: budget, max_iterations: iterations, ..solver.settings().clone() };
-                let _ = solver.set_settings(s);
-            }
-            solver.solve(&mut tpl.sp, &mut tpl.sp_x).ok()
+            tpl.sp_solver.set_limits(iterations, budget);
+            tpl.sp_solver.solve(&mut tpl.sp, &mut tpl.sp_x).ok()
         });
         self.short_path_warm = None;
         match solved {

@@ -272,6 +272,17 @@ impl Solver {
         Ok(())
     }
 
+    /// Sets the limits of the next solves, the settings a real-time caller changes every
+    /// cycle: at most `max_iterations` Newton steps (at least 1) within `time_budget` (at
+    /// least 1 ns; `None`: no budget). The other settings are kept.
+    ///
+    /// # Memory
+    /// Allocation-free.
+    pub fn set_limits(&mut self, max_iterations: usize, time_budget: Option<Duration>) {
+        self.settings.max_iterations = max_iterations.max(1);
+        self.settings.time_budget = time_budget.map(|b| b.max(Duration::from_nanos(1)));
+    }
+
     /// Whether the Newton system is solved by the dense path.
     #[must_use]
     pub fn uses_dense(&self) -> bool {

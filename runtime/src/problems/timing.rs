@@ -1062,9 +1062,8 @@ impl TimingSolver {
         }
         self.settings.nlp.time_budget = budget;
         for stage in self.stages.iter_mut().flatten() {
-            let settings = nlp::Settings { time_budget: budget, ..stage.solver.settings().clone() };
-            // The budget is the only change, and any budget is valid.
-            let _ = stage.solver.set_settings(settings);
+            let iterations = stage.solver.settings().max_iterations;
+            stage.solver.set_limits(iterations, budget);
         }
     }
 
