@@ -19,7 +19,9 @@
 //! it, and with `no_self_collision(ur5)` (the UR5's SRDF) added, so their differences are what
 //! the clearance costs (seven hull–box pairs, and the link pairs, per evaluation).
 //!
-//! `cargo bench --bench controller`
+//! `cargo bench --bench controller [-- FILTER]`: with a filter, only the rows whose task names
+//! contain it (`-- "push.seq in the plant"`), e.g. to alternate two builds' binaries quickly or
+//! to count one row's instructions under `valgrind --tool=callgrind`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -145,6 +147,9 @@ fn ur5(clearance: &str) -> Program {
 }
 
 fn main() {
+    // `cargo bench` passes `--bench` to a harness-less bench; the first other argument filters.
+    let filter = std::env::args().skip(1).find(|a| !a.starts_with("--")).unwrap_or_default();
+    let wanted = |name: &str| name.contains(filter.as_str());
     println!("| task | cycles | runs | median | p99 | max | waypoints | timing | short path |");
     println!("|---|---|---|---|---|---|---|---|---|");
     let compile = |file: &str| secmpc::compile_file(file).unwrap_or_else(|e| panic!("{e}"));
@@ -155,15 +160,24 @@ fn main() {
         ("examples/push.seq", 0.03),
         ("examples/gates.seq", 0.1),
     ] {
-        rows.push((format!("{file} @ {cycle} s"), measure_tracking(&compile(file), cycle, 500)));
+        let name = format!("{file} @ {cycle} s");
+        if wanted(&name) {
+            rows.push((name, measure_tracking(&compile(file), cycle, 500)));
+        }
     }
     for file in ["examples/reach.seq", "examples/push.seq", "examples/pick_place.seq"] {
-        rows.push((format!("{file} in the plant"), measure_replay(&compile(file), 500)));
+        let name = format!("{file} in the plant");
+        if wanted(&name) {
+            rows.push((name, measure_replay(&compile(file), 500)));
+        }
     }
     let clear = "running clear(ur5, table, margin: 0.02)";
     let both = format!("{clear}\n  running no_self_collision(ur5, srdf: \"SRDF\")");
     for (name, clearance) in [("", clear), (" without clear", ""), (" + no_self_collision (SRDF)", &both)] {
-        rows.push((format!("examples/ur5_table.seq{name} @ 0.03 s"), measure_tracking(&ur5(clearance), 0.03, 500)));
+        let name = format!("examples/ur5_table.seq{name} @ 0.03 s");
+        if wanted(&name) {
+            rows.push((name, measure_tracking(&ur5(clearance), 0.03, 500)));
+        }
     }
     for (name, Measured { cycles: mut t, runs, solves }) in rows {
         t.sort();
