@@ -241,25 +241,46 @@ fn a_moved_target_changes_the_far_waypoints_at_once() {
 
 #[test]
 fn a_warm_waypoint_solve_takes_its_few_steps_and_goes_on_while_infeasible() {
-    use secmpc::runtime::nlp::Status;
+    use secmpc::runtime::nlp::{SolveStats, Status};
     let settings = Settings { warm_iterations: 1, ..Settings::default() };
+    let tol = settings.feasibility_tol;
     let mut sim = Sim::with_settings(compile("examples/reach.seq"), 0.03, settings);
-    // A solve after a converged one (of the same phase) is warm and takes one step; one after
-    // a solve cut short is a full one.
+    // A solve after one (of the same phase) that left a feasible plan, converged or cut short
+    // at its step limit, is warm and takes one step: the steps carry on from cycle to cycle.
+    let continues =
+        |s: &SolveStats| matches!(s.status, Status::Converged | Status::MaxIterations) && s.max_violation <= tol;
     let mut previous = sim.step().stats.waypoints.expect("a waypoint solve");
     let mut warm = 0;
-    while warm < 5 || previous.status != Status::Converged {
+    while warm < 5 || !continues(&previous) {
         let stats = sim.step().stats.waypoints.expect("a waypoint solve");
-        if previous.status == Status::Converged {
+        if continues(&previous) {
             assert!(stats.iterations <= 1, "a warm solve took {} steps", stats.iterations);
             warm += 1;
         }
         previous = stats;
         assert!(sim.time < 2.0, "{warm} warm solves by {} s", sim.time);
     }
+    // Small moves of the far target: where one step leaves the plan feasible but short of
+    // convergence, the next solve carries on warm with its one step.
+    let t4 = sim.object("t4");
+    let mut after_cut = 0;
+    for mm in 1..=20 {
+        sim.pose(t4).translation[1] += 0.001 * f64::from(mm);
+        let stats = sim.step().stats.waypoints.expect("a waypoint solve");
+        if stats.status == Status::MaxIterations && continues(&stats) {
+            let next = sim.step().stats.waypoints.expect("a waypoint solve");
+            assert!(next.iterations <= 1, "the solve after one cut short took {} steps", next.iterations);
+            // One that stops at its one step again shows the cap (a full solve goes on to 60).
+            after_cut += usize::from(next.status == Status::MaxIterations);
+        }
+    }
+    eprintln!("after cut {after_cut}");
+    assert!(after_cut > 0, "no solve cut short and feasible was carried on warm");
     // A jump of 0.4 m before a warm solve: one Gauss-Newton step of the arm's kinematics leaves
     // the far waypoint off by more than the feasibility tolerance, and the solve goes on.
-    let t4 = sim.object("t4");
+    while !continues(&previous) {
+        previous = sim.step().stats.waypoints.expect("a waypoint solve");
+    }
     sim.pose(t4).translation = [0.45, -0.2, 0.35];
     let after = sim.step();
     assert_eq!(after.phase, 0);
@@ -570,9 +591,14 @@ fn a_warm_short_path_solve_takes_its_few_steps_and_goes_on_while_infeasible() {
     let settings = Settings { short_path_warm_iterations: 1, ..Settings::default() };
     let tol = settings.feasibility_tol;
     let mut sim = Sim::with_settings(compile("examples/obstacle.seq"), 0.03, settings);
-    // Whether the next short-path solve is warm: the last one converged, in this phase.
-    let converged = |c: &Command| c.stats.short_path.is_some_and(|s| s.status == Status::Converged);
-    let warm_after = |c: &Command, next: &Command| c.phase == next.phase && converged(c);
+    // Whether the next short-path solve is warm: the last one, in this phase, left a feasible
+    // path, converged or cut short at its step.
+    let continues = |c: &Command| {
+        c.stats
+            .short_path
+            .is_some_and(|s| matches!(s.status, Status::Converged | Status::MaxIterations) && s.max_violation <= tol)
+    };
+    let warm_after = |c: &Command, next: &Command| c.phase == next.phase && continues(c);
     let mut previous = sim.step();
     let mut warm = 0;
     while warm < 20 {
@@ -589,7 +615,7 @@ fn a_warm_short_path_solve_takes_its_few_steps_and_goes_on_while_infeasible() {
     // where the one step from the shifted path leaves the clearance violated, the solve goes
     // on — a warm solve is never left infeasible after its one step.
     let ball = sim.object("ball");
-    let mut went_on_to_feasible = 0;
+    let (mut went_on_to_feasible, mut after_cut) = (0, 0);
     for cm in 13..=25 {
         sim.pose(ball).translation = [0.0, 0.0, -1.0];
         let mut c = sim.step();
@@ -609,7 +635,7 @@ fn a_warm_short_path_solve_takes_its_few_steps_and_goes_on_while_infeasible() {
             - frame_position(&sim.program, &before, "panda.hand");
         let at = hand + along.normalize() * (0.01 * f64::from(cm));
         sim.pose(ball).translation = [at.x, at.y, at.z];
-        let warm = converged(&c);
+        let warm = continues(&c);
         let placed = sim.step();
         let stats = placed.stats.short_path.expect("a short-path solve");
         if warm && placed.phase == c.phase {
@@ -619,8 +645,17 @@ fn a_warm_short_path_solve_takes_its_few_steps_and_goes_on_while_infeasible() {
             );
             went_on_to_feasible += usize::from(stats.iterations > 1 && stats.max_violation <= tol);
         }
+        // A solve left feasible but short of convergence is carried on warm by the next: one
+        // that stops at its one step again shows it (a full solve would go on to 30).
+        if stats.status == Status::MaxIterations && continues(&placed) {
+            let next = sim.step();
+            let s = next.stats.short_path.expect("a short-path solve");
+            after_cut +=
+                usize::from(next.phase == placed.phase && s.status == Status::MaxIterations && s.iterations == 1);
+        }
     }
     assert!(went_on_to_feasible > 0, "no placement made a warm solve go on");
+    assert!(after_cut > 0, "no solve cut short and feasible was carried on warm");
     sim.pose(ball).translation = [0.0, 0.0, -1.0];
     assert!(sim.run(40.0).last().is_some_and(|c| c.done));
 }

@@ -99,22 +99,24 @@ pub struct Settings {
     /// waypoint at the current configuration). Default 500.
     pub first_cycle_iterations: usize,
     /// Newton steps of a *warm* waypoint solve: one of the same phase as the last cycle's,
-    /// which converged to a feasible plan. Its solution is then a warm start of a problem that
-    /// moved only by a cycle's motion and sensing, and a few steps restore feasibility (a
-    /// real-time iteration). A warm solve that is not feasible after them goes on up to
-    /// `waypoint_nlp.max_iterations`, so infeasibility is judged only on full solves; one
-    /// that stops short of convergence makes the next solve a full one, so the plan is never
-    /// more than one short solve from a converged one. At least 1; default 3.
+    /// which left a feasible plan, converged or at its step limit ([`continues_warm`]). Its
+    /// solution is then a warm start of a problem that moved only by a cycle's motion and
+    /// sensing, and a few steps restore feasibility and carry the optimisation on from where
+    /// the last cycle left it (a real-time iteration: the steps of successive cycles add up
+    /// to one solve that follows the moving problem). A warm solve that is not feasible after
+    /// them goes on up to `waypoint_nlp.max_iterations`, so infeasibility is judged only on
+    /// full solves; after an infeasible, failed or timed-out solve the next one is full. At
+    /// least 1; default 3 (with 2, `push`'s `rand_target_turned` seed 6 took 6–9 backtracks, not
+    /// 3, or failed).
     pub warm_iterations: usize,
     /// Newton steps of a *warm* short-path solve: one of the same template as the last
-    /// cycle's, after one that converged. The path moved on by a cycle and the reference and
-    /// the measurements by a cycle's change, so few Newton steps from the shifted path
-    /// suffice (push.seq: projected gradient 1–3 at the start, 0.02–0.08 after one step,
+    /// cycle's, which left a feasible path, converged or at its step limit
+    /// ([`continues_warm`]). The path moved on by a cycle and the reference and the
+    /// measurements by a cycle's change, so one Newton step from the shifted path carries the
+    /// solve on (push.seq: projected gradient 1–3 at the start, 0.02–0.08 after one step,
     /// ~3·10⁻⁷ after two). As for the waypoints ([`Settings::warm_iterations`]), one still
-    /// above `feasibility_tol` after its steps goes on up to `short_path_nlp.max_iterations`,
-    /// and one cut short makes the next solve a full one. At least 1; default 2: two steps
-    /// converge, so the warm solves follow one another, where one step leaves the solve cut
-    /// short and the next cycle's a full one.
+    /// above `feasibility_tol` after its steps goes on up to `short_path_nlp.max_iterations`.
+    /// At least 1; default 1.
     pub short_path_warm_iterations: usize,
     /// When a phase is stuck, and how often it is retried before the controller holds.
     pub phase_rules: PhaseRules,
@@ -161,7 +163,7 @@ impl Default for Settings {
             max_warnings: 32,
             first_cycle_iterations: 500,
             warm_iterations: 3,
-            short_path_warm_iterations: 2,
+            short_path_warm_iterations: 1,
             phase_rules: PhaseRules::default(),
             prediction: PredictionSettings::default(),
         }
@@ -196,6 +198,14 @@ fn warm_solve(
         time: first.time + more.time,
         ..more
     })
+}
+
+/// Whether a solve leaves an iterate that the next cycle's solve of the same problem carries
+/// on warm, with its few Newton steps ([`warm_solve`]): a feasible one (violation within
+/// `feasibility_tol`) that converged or stopped at its step limit. After an infeasible, failed
+/// or timed-out solve the next one is full.
+fn continues_warm(stats: &nlp::SolveStats, feasibility_tol: f64) -> bool {
+    matches!(stats.status, Status::Converged | Status::MaxIterations) && stats.max_violation <= feasibility_tol
 }
 
 /// What is left of `budget` since `start`, at least 1 ns (so a spent budget still allows a
@@ -303,11 +313,11 @@ pub struct Controller {
     active_template: Option<usize>,
     /// The virtual index of the last waypoint solve.
     solved_kappa: usize,
-    /// Whether the last waypoint solve converged to a plan: the next one of the same virtual
-    /// index is warm (see [`Settings::warm_iterations`]).
-    solved_converged: bool,
-    /// The template whose last short-path solve converged: the next one of it is warm (see
-    /// [`Settings::short_path_warm_iterations`]).
+    /// Whether the last waypoint solve left a feasible plan ([`continues_warm`]): the next one
+    /// of the same virtual index is warm (see [`Settings::warm_iterations`]).
+    solved_continues: bool,
+    /// The template whose last short-path solve left a feasible path ([`continues_warm`]): the
+    /// next one of it is warm (see [`Settings::short_path_warm_iterations`]).
     short_path_warm: Option<usize>,
     dofs: Vec<f64>,
     objects: Vec<Pose>,
@@ -477,7 +487,7 @@ impl Controller {
             passage_objects: program.objects.iter().map(|o| o.initial_pose).collect(),
             active_template: None,
             solved_kappa: 0,
-            solved_converged: false,
+            solved_continues: false,
             short_path_warm: None,
             dofs: vec![0.0; dof_len],
             objects: program.objects.iter().map(|o| o.initial_pose).collect(),
@@ -943,9 +953,9 @@ impl Controller {
             self.warm_start_template(t, offset, obs);
             self.active_template = Some(t);
         }
-        let warm = self.started && self.solved_converged && self.solved_kappa == self.kappa;
+        let warm = self.started && self.solved_continues && self.solved_kappa == self.kappa;
         self.solved_kappa = self.kappa;
-        self.solved_converged = false;
+        self.solved_continues = false;
         let rest = || time_left(budget, start);
         let solved = self.solve_plan(t, obs, warm, budget, rest);
         let Some(mut stats) = self.report_waypoints(solved) else { return false };
@@ -967,7 +977,7 @@ impl Controller {
             self.warn(Warning::WaypointInfeasible { worst, violation: stats.max_violation });
             if numerical { 0 } else { prefix }
         };
-        self.solved_converged = feasible && stats.status == Status::Converged;
+        self.solved_continues = continues_warm(&stats, self.settings.feasibility_tol);
         if planned == 0 {
             return false;
         }
@@ -1373,7 +1383,7 @@ impl Controller {
         self.short_path_warm = None;
         match solved {
             Some(stats) if stats.status != Status::NumericalFailure => {
-                if stats.status == Status::Converged {
+                if continues_warm(&stats, self.settings.feasibility_tol) {
                     self.short_path_warm = Some(tpl_index);
                 }
                 self.cmd.stats.short_path = Some(stats);
