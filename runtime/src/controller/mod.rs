@@ -99,7 +99,7 @@ pub struct Settings {
     /// waypoint at the current configuration). Default 500.
     pub first_cycle_iterations: usize,
     /// Newton steps of a *warm* waypoint solve: one of the same phase as the last cycle's,
-    /// which left a feasible plan, converged or at its step limit ([`continues_warm`]). Its
+    /// which left a feasible plan (within `feasibility_tol`), converged or at its step limit. Its
     /// solution is then a warm start of a problem that moved only by a cycle's motion and
     /// sensing, and a few steps restore feasibility and carry the optimisation on from where
     /// the last cycle left it (a real-time iteration: the steps of successive cycles add up
@@ -110,10 +110,10 @@ pub struct Settings {
     /// 3, or failed).
     pub warm_iterations: usize,
     /// Newton steps of a *warm* short-path solve: one of the same template as the last
-    /// cycle's, which left a feasible path, converged or at its step limit
-    /// ([`continues_warm`]). The path moved on by a cycle and the reference and the
-    /// measurements by a cycle's change, so one Newton step from the shifted path carries the
-    /// solve on (push.seq: projected gradient 1–3 at the start, 0.02–0.08 after one step,
+    /// cycle's, which left a feasible path (within `feasibility_tol`), converged or at its step
+    /// limit. The path moved on by a cycle and the reference and the measurements by a cycle's
+    /// change, so one Newton step from the shifted path carries the solve on (push.seq:
+    /// projected gradient 1–3 at the start, 0.02–0.08 after one step,
     /// ~3·10⁻⁷ after two). As for the waypoints ([`Settings::warm_iterations`]), one still
     /// above `feasibility_tol` after its steps goes on up to `short_path_nlp.max_iterations`.
     /// At least 1; default 1.
