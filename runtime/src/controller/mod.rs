@@ -187,7 +187,7 @@ fn warm_solve(
         return run(budget, limit);
     };
     let first = run(budget, cap)?;
-    if first.status != Status::MaxIterations || first.max_violation <= feasibility_tol {
+    if first.status != Status::MaxIterations || is_feasible(&first, feasibility_tol) {
         return Some(first);
     }
     let more = run(rest(), limit - cap)?;
@@ -200,12 +200,18 @@ fn warm_solve(
     })
 }
 
+/// Whether a solve ended feasible: its violation within `feasibility_tol`, and no numerical
+/// failure.
+fn is_feasible(stats: &nlp::SolveStats, feasibility_tol: f64) -> bool {
+    stats.max_violation <= feasibility_tol && stats.status != Status::NumericalFailure
+}
+
 /// Whether a solve leaves an iterate that the next cycle's solve of the same problem carries
-/// on warm, with its few Newton steps ([`warm_solve`]): a feasible one (violation within
-/// `feasibility_tol`) that converged or stopped at its step limit. After an infeasible, failed
-/// or timed-out solve the next one is full.
+/// on warm, with its few Newton steps ([`warm_solve`]): a feasible one that converged or
+/// stopped at its step limit. After an infeasible, failed or timed-out solve the next one is
+/// full.
 fn continues_warm(stats: &nlp::SolveStats, feasibility_tol: f64) -> bool {
-    matches!(stats.status, Status::Converged | Status::MaxIterations) && stats.max_violation <= feasibility_tol
+    matches!(stats.status, Status::Converged | Status::MaxIterations) && is_feasible(stats, feasibility_tol)
 }
 
 /// What is left of `budget` since `start`, at least 1 ns (so a spent budget still allows a
@@ -1074,9 +1080,9 @@ impl Controller {
         if self.started { self.settings.waypoint_nlp.max_iterations } else { self.settings.first_cycle_iterations }
     }
 
-    /// Whether a waypoint solve ended feasible.
+    /// Whether a waypoint solve ended feasible ([`is_feasible`] at the settings' tolerance).
     fn is_feasible(&self, stats: &nlp::SolveStats) -> bool {
-        stats.max_violation <= self.settings.feasibility_tol && stats.status != Status::NumericalFailure
+        is_feasible(stats, self.settings.feasibility_tol)
     }
 
     /// The poses the waypoint problem plans with: an object that no mode has moved yet (not
@@ -1388,7 +1394,7 @@ impl Controller {
                 }
                 self.cmd.stats.short_path = Some(stats);
                 self.note_time(SubProblem::ShortPath, &stats);
-                if stats.max_violation > self.settings.feasibility_tol
+                if !is_feasible(&stats, self.settings.feasibility_tol)
                     && let Some(constraint) = self.worst_short_path_row(tpl_index)
                 {
                     self.warn(Warning::ShortPathInfeasible { constraint, violation: stats.max_violation });
