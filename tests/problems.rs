@@ -14,14 +14,17 @@ use secmpc::runtime::sequence::Sequence;
 fn check_jacobian<P: Problem>(p: &mut P, x: &[f64], what: &str) {
     let dims = p.dims();
     let structure = p.jacobian_structure();
+    // The varying entries from `eval`, then the constant ones.
+    let varying = structure.len() - p.constant_jacobian().len();
     let (mut f, mut j) = (vec![0.0; dims.rows()], vec![0.0; structure.len()]);
-    p.eval(x, &mut f, &mut j).unwrap_or_else(|e| panic!("{what}: {e}"));
+    j[varying..].copy_from_slice(p.constant_jacobian());
+    p.eval(x, &mut f, &mut j[..varying]).unwrap_or_else(|e| panic!("{what}: {e}"));
     let mut dense = vec![0.0; dims.rows() * dims.vars];
     for (k, &(r, c)) in structure.iter().enumerate() {
         dense[r * dims.vars + c] = j[k];
     }
     let h = 1e-6;
-    let (mut fp, mut fm, mut jj) = (vec![0.0; dims.rows()], vec![0.0; dims.rows()], vec![0.0; structure.len()]);
+    let (mut fp, mut fm, mut jj) = (vec![0.0; dims.rows()], vec![0.0; dims.rows()], vec![0.0; varying]);
     for c in 0..dims.vars {
         let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
         xp[c] += h;

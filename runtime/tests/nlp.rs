@@ -193,6 +193,93 @@ fn dense_and_sparse_paths_agree_and_satisfy_kkt() {
     }
 }
 
+/// An [`Affine`] problem that declares its inequality rows' Jacobian entries (the last ones
+/// of its structure) constant, and checks that its evaluations are handed only the others.
+struct ConstantInequalities {
+    inner: Affine,
+    constant: Vec<f64>,
+    scratch: Vec<f64>,
+}
+
+impl ConstantInequalities {
+    fn new(inner: Affine) -> Self {
+        let entries = inner.jacobian_structure().len();
+        let constant_entries = inner.inequalities.iter().flat_map(|(a, _)| a).filter(|&&a| a != 0.0).count();
+        let (mut values, mut jac) = (vec![0.0; inner.dims().rows()], vec![0.0; entries]);
+        let mut probe = inner.clone();
+        probe.eval(&vec![0.0; inner.n], &mut values, &mut jac).expect("affine");
+        let constant = jac[entries - constant_entries..].to_vec();
+        Self { inner, constant, scratch: jac }
+    }
+}
+
+impl Problem for ConstantInequalities {
+    fn dims(&self) -> Dims {
+        self.inner.dims()
+    }
+    fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+        self.inner.jacobian_structure()
+    }
+    fn constant_jacobian(&self) -> &[f64] {
+        &self.constant
+    }
+    fn linear_cost(&self, c: &mut [f64]) {
+        self.inner.linear_cost(c);
+    }
+    fn bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        self.inner.bounds(lower, upper);
+    }
+    fn eval(&mut self, x: &[f64], values: &mut [f64], jac: &mut [f64]) -> Result<(), EvalError> {
+        assert_eq!(jac.len(), self.scratch.len() - self.constant.len(), "only the varying entries");
+        self.inner.eval(x, values, &mut self.scratch)?;
+        jac.copy_from_slice(&self.scratch[..jac.len()]);
+        Ok(())
+    }
+}
+
+/// A solve with the inequality rows' Jacobian declared constant is the solve without: the
+/// same iterates, bit for bit, on random problems with active and inactive inequalities.
+#[test]
+fn a_constant_jacobian_tail_solves_as_if_evaluated() {
+    let mut r = rng(77);
+    for trial in 0..20 {
+        let n = r.random_range(2..12);
+        let mut p = Affine::new(n);
+        let row = |r: &mut rand::rngs::StdRng, b: f64| {
+            let a: Vec<f64> =
+                (0..n).map(|_| if r.random_bool(0.6) { r.random_range(-1.0..=1.0) } else { 0.0 }).collect();
+            (a, b)
+        };
+        p.residuals = (0..n + 2).map(|_| row(&mut r, 1.0)).collect();
+        p.equalities = (0..r.random_range(0..2)).map(|_| row(&mut r, 0.2)).collect();
+        p.inequalities = (0..r.random_range(1..8)).map(|_| row(&mut r, -0.3)).collect();
+        let mut declared = ConstantInequalities::new(p.clone());
+        assert!(!declared.constant.is_empty() || p.inequalities.iter().all(|(a, _)| a.iter().all(|&v| v == 0.0)));
+        let x0: Vec<f64> = (0..n).map(|_| r.random_range(-1.0..=1.0)).collect();
+        let (mut x, mut y) = (x0.clone(), x0);
+        let (plain, _) = solve(&mut p, &mut x, Settings::default());
+        let mut solver = Solver::new(&declared, Settings::default()).expect("valid");
+        let constant = solver.solve(&mut declared, &mut y).expect("valid");
+        assert_eq!(x, y, "trial {trial}: the iterates differ");
+        assert_eq!((plain.status, plain.iterations), (constant.status, constant.iterations), "trial {trial}");
+    }
+    // A constant part longer than the structure, or not finite, is refused when the solver is
+    // built.
+    let mut p = Affine::new(2);
+    p.inequalities.push((vec![1.0, 1.0], 1.0));
+    let mut declared = ConstantInequalities::new(p);
+    declared.constant = vec![1.0; 3];
+    assert!(matches!(
+        Solver::new(&declared, Settings::default()),
+        Err(NlpError::ConstantJacobianTooLong { constant: 3, entries: 2 })
+    ));
+    declared.constant = vec![f64::NAN];
+    assert!(matches!(
+        Solver::new(&declared, Settings::default()),
+        Err(NlpError::NotFinite { what: "constant Jacobian", index: 0 })
+    ));
+}
+
 /// The root of `x³ − 2x − 2` by bisection.
 fn cubic_root() -> f64 {
     let (mut a, mut b) = (1.0_f64, 2.0_f64);

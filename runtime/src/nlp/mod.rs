@@ -82,6 +82,14 @@ pub enum NlpError {
         /// Column.
         col: usize,
     },
+    /// [`Problem::constant_jacobian`] has more entries than the Jacobian structure.
+    #[error("the constant Jacobian has {constant} entries, more than the structure's {entries}")]
+    ConstantJacobianTooLong {
+        /// Its length.
+        constant: usize,
+        /// Entries of the Jacobian structure.
+        entries: usize,
+    },
     /// A Hessian structure entry lies outside the `n×n` Hessian.
     #[error("Hessian structure entry {index} = ({row}, {col}) lies outside the {n}×{n} Hessian")]
     HessianEntryOutOfRange {

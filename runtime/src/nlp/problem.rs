@@ -77,7 +77,8 @@ pub enum Evaluated {
 /// A problem the NLP core can solve. See the [module documentation](self) for the form.
 ///
 /// # Contract
-/// - [`dims`](Problem::dims), [`jacobian_structure`](Problem::jacobian_structure) and
+/// - [`dims`](Problem::dims), [`jacobian_structure`](Problem::jacobian_structure),
+///   [`constant_jacobian`](Problem::constant_jacobian) and
 ///   [`hessian_structure`](Problem::hessian_structure) are read once, when a
 ///   [`Solver`](super::Solver) is built, and must not change while that solver is used with
 ///   the problem ([`dims`](Problem::dims) is re-checked on every solve).
@@ -125,6 +126,16 @@ pub trait Problem {
     /// in which [`eval`](Problem::eval) writes their values. No duplicates.
     fn jacobian_structure(&self) -> Vec<(usize, usize)>;
 
+    /// The values of the last entries of [`jacobian_structure`](Problem::jacobian_structure)
+    /// if they never change (the rows of linear constraints, such as the short path's speed
+    /// and acceleration limits). A solver reads them once, when it is built, and keeps them in
+    /// its Jacobian buffers; [`eval`](Problem::eval) and [`eval_values`](Problem::eval_values)
+    /// then get only the entries before them, a `jacobian` of length
+    /// `jacobian_structure().len() − constant_jacobian().len()`. Default: none.
+    fn constant_jacobian(&self) -> &[f64] {
+        &[]
+    }
+
     /// The entries `(a, b)` of the Hessian that [`add_hessian`](Problem::add_hessian) writes,
     /// in its order. `(a, b)` and `(b, a)` denote the same symmetric entry; give each once
     /// (a repeated entry is summed). Empty (the default): the solver uses Gauss-Newton only.
@@ -145,7 +156,7 @@ pub trait Problem {
 
     /// Evaluates `f(x) = (r, h, g)` into `values` (length [`Dims::rows`]) and the Jacobian
     /// entries, in [`jacobian_structure`](Problem::jacobian_structure) order, into
-    /// `jacobian`.
+    /// `jacobian` (all of them but the [constant](Problem::constant_jacobian) ones).
     ///
     /// # Errors
     /// An [`EvalError`] for a numerical fault. (The solver also rejects non-finite outputs.)

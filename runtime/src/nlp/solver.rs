@@ -149,7 +149,11 @@ pub struct Solver {
     lower: Vec<f64>,
     upper: Vec<f64>,
     values: Vec<f64>,
+    /// The Jacobian values in structure order: `jac[..varying]` written by every evaluation,
+    /// the rest the problem's [constant](Problem::constant_jacobian) entries, written once
+    /// (as in `jac_trial`, so that the two can be swapped).
     jac: Vec<f64>,
+    varying: usize,
     x_trial: Vec<f64>,
     values_trial: Vec<f64>,
     jac_trial: Vec<f64>,
@@ -194,7 +198,8 @@ impl Solver {
     ///
     /// # Errors
     /// Invalid settings, an invalid structure (out of range, duplicate entries, no
-    /// variables), or a failed sparse symbolic analysis.
+    /// variables), a constant Jacobian longer than the structure or not finite, or a failed
+    /// sparse symbolic analysis.
     pub fn new<P: Problem + ?Sized>(problem: &P, settings: Settings) -> Result<Self, NlpError> {
         settings.validate()?;
         let structure = Structure::new(problem)?;
@@ -204,6 +209,16 @@ impl Solver {
         let (nnz_j, nnz_k) = (structure.jacobian_nnz(), structure.pattern().nnz());
         let mu_init = settings.mu_init;
         let secant = Secant::new(&structure, settings.secant);
+        let constant = problem.constant_jacobian();
+        if constant.len() > nnz_j {
+            return Err(NlpError::ConstantJacobianTooLong { constant: constant.len(), entries: nnz_j });
+        }
+        if let Some(index) = constant.iter().position(|v| !v.is_finite()) {
+            return Err(NlpError::NotFinite { what: "constant Jacobian", index });
+        }
+        let varying = nnz_j - constant.len();
+        let mut jac = vec![0.0; nnz_j];
+        jac[varying..].copy_from_slice(constant);
         Ok(Self {
             settings,
             cholesky,
@@ -211,10 +226,11 @@ impl Solver {
             lower: vec![0.0; n],
             upper: vec![0.0; n],
             values: vec![0.0; rows],
-            jac: vec![0.0; nnz_j],
+            jac_trial: jac.clone(),
+            jac,
+            varying,
             x_trial: vec![0.0; n],
             values_trial: vec![0.0; rows],
-            jac_trial: vec![0.0; nnz_j],
             weight: vec![0.0; rows],
             kappa: vec![0.0; rows],
             grad: vec![0.0; n],
@@ -360,7 +376,7 @@ impl Solver {
             outer: 0,
             evaluations: 1,
         };
-        if evaluate(problem, x, &mut self.values, &mut self.jac).is_err() {
+        if evaluate(problem, x, &mut self.values, &mut self.jac[..self.varying]).is_err() {
             self.reset_multipliers();
             return Ok(SolveStats {
                 status: Status::NumericalFailure,
@@ -679,11 +695,11 @@ impl Solver {
             run.evaluations += 1;
             // The full step is usually accepted (three times in four on push.seq's short path),
             // so it is evaluated with its Jacobian; a backtracking trial first for its values.
+            let jac_trial = &mut self.jac_trial[..self.varying];
             let evaluated = if trial == full {
-                evaluate(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial)
-                    .map(|()| Evaluated::WithJacobian)
+                evaluate(problem, &self.x_trial, &mut self.values_trial, jac_trial).map(|()| Evaluated::WithJacobian)
             } else {
-                evaluate_values(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial)
+                evaluate_values(problem, &self.x_trial, &mut self.values_trial, jac_trial)
             };
             if let Ok(evaluated) = evaluated {
                 let m = self.merit(&self.x_trial, &self.values_trial, run.mu);
@@ -695,7 +711,8 @@ impl Solver {
                 let candidate = (decrease || (m - merit).abs() <= noise)
                     && (evaluated == Evaluated::WithJacobian || {
                         run.evaluations += 1;
-                        evaluate(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial).is_ok()
+                        evaluate(problem, &self.x_trial, &mut self.values_trial, &mut self.jac_trial[..self.varying])
+                            .is_ok()
                     });
                 let accept = candidate && (decrease || self.trial_gradient_norm(run.mu) < pg);
                 if accept {
@@ -771,12 +788,13 @@ impl Solver {
     /// `λ_eq ← λ + 2μh`, `λ_ineq ← max(0, λ + 2μg)` at the current point.
     fn update_multipliers(&mut self, mu: f64) {
         let dims = self.dims();
-        let constraints = &self.values[dims.residuals..];
-        for (k, (l, &v)) in self.multipliers.iter_mut().zip(constraints).enumerate() {
-            *l += 2.0 * mu * v;
-            if k >= dims.equalities {
-                *l = l.max(0.0);
-            }
+        let (eq, ineq) = self.values[dims.residuals..].split_at(dims.equalities);
+        let (l_eq, l_in) = self.multipliers.split_at_mut(dims.equalities);
+        for (l, &h) in l_eq.iter_mut().zip(eq) {
+            *l += 2.0 * mu * h;
+        }
+        for (l, &g) in l_in.iter_mut().zip(ineq) {
+            *l = (*l + 2.0 * mu * g).max(0.0);
         }
     }
 
@@ -824,19 +842,30 @@ impl Solver {
 /// residuals; `λ + 2μh`, `2μ` for equalities; `max(0, λ + 2μg)` and `2μ` or 0 for
 /// inequalities).
 fn row_weights(dims: Dims, values: &[f64], multipliers: &[f64], mu: f64, weight: &mut [f64], kappa: &mut [f64]) {
-    let r = dims.residuals;
-    let mut rows = values.iter().zip(weight.iter_mut()).zip(kappa.iter_mut());
-    for ((&v, w), kk) in rows.by_ref().take(r) {
+    let (r, e) = (dims.residuals, dims.equalities);
+    let (l_eq, l_in) = multipliers.split_at(e);
+    let (v_res, v) = values.split_at(r);
+    let (v_eq, v_in) = v.split_at(e);
+    let (w_res, w) = weight.split_at_mut(r);
+    let (w_eq, w_in) = w.split_at_mut(e);
+    let (k_res, k) = kappa.split_at_mut(r);
+    let (k_eq, k_in) = k.split_at_mut(e);
+    for ((w, kk), &v) in w_res.iter_mut().zip(k_res).zip(v_res) {
         (*w, *kk) = (2.0 * v, 2.0);
     }
-    for (k, (((&v, w), kk), &l)) in rows.zip(multipliers).enumerate() {
+    // An equality's weight is `t = λ + 2μh` whatever its sign; an inequality's only where
+    // active. (One loop per kind: a single loop testing each row's kind took 27 % more
+    // instructions on reach.seq.)
+    for (((w, kk), &v), &l) in w_eq.iter_mut().zip(k_eq).zip(v_eq).zip(l_eq) {
+        (*w, *kk) = (l + 2.0 * mu * v, 2.0 * mu);
+    }
+    for (((w, kk), &v), &l) in w_in.iter_mut().zip(k_in).zip(v_in).zip(l_in) {
         let t = l + 2.0 * mu * v;
-        // An equality's weight is `t` whatever its sign; an inequality's only where active.
-        (*w, *kk) = if k < dims.equalities || t > 0.0 { (t, 2.0 * mu) } else { (0.0, 0.0) };
+        (*w, *kk) = if t > 0.0 { (t, 2.0 * mu) } else { (0.0, 0.0) };
     }
 }
 
-/// Evaluates `problem` and rejects non-finite output.
+/// Evaluates `problem` (`jac`: its varying Jacobian entries) and rejects non-finite output.
 fn evaluate<P: Problem + ?Sized>(
     problem: &mut P,
     x: &[f64],

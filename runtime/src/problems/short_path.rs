@@ -132,20 +132,30 @@ impl Linear {
     }
 }
 
+/// The most terms of one speed or acceleration row: an end acceleration of piece `t` depends on
+/// `q_{t−1} … q_{t+2}`.
+const LIMIT_TERMS: usize = 4;
+
 /// The speed and acceleration rows: for every bounded expression `e = Σ_k c_k x_k + b`
 /// (scaled by `1/((1 − m)·limit)`) the pair `e − 1 ≤ 0`, `−e − 1 ≤ 0`, rows `2i` and `2i + 1`.
-/// Expression `i`'s columns are `columns[start[i]..start[i + 1]]`; the Jacobian entries of its
-/// two rows, in that order, are `jacobian[2·start[i]..2·start[i + 1]]` (`c`, then `−c`), a
-/// constant block copied whole into each Jacobian. Its constant `b = c_q q_{0,j} + c_v v_{0,j}`
-/// is set per solve from the start state. The rows stay in units of the limit: scaled to unit
-/// largest coefficient (joint-position units, like the tracking rows) the fast reach took 2.8
-/// instead of 3.6 short-path iterations per cycle, but a solve that stops early enforces them
-/// less — `push` under `box_knocked` commanded 1.012 of an acceleration limit.
+/// Expression `i`'s terms are the next `lengths[i]` entries of `columns`, with the coefficients
+/// `c` in the first half of `jacobian`. Those are the Jacobian entries of the rows `2i`, in
+/// expression order; the second half, `−c`, those of the rows `2i + 1`. The whole block is
+/// constant, the problem's [`Problem::constant_jacobian`]. For the values, every expression's
+/// terms are also kept padded to [`LIMIT_TERMS`] with zero coefficients: a loop of fixed
+/// length per expression takes about 9 k instead of 19 k instructions per evaluation of
+/// reach.seq's short path (280 expressions). Its constant `b = c_q q_{0,j} +
+/// c_v v_{0,j}` is set per solve from the start state. The rows stay in units of the limit:
+/// scaled to unit largest coefficient (joint-position units, like the tracking rows) the fast
+/// reach took 2.8 instead of 3.6 short-path iterations per cycle, but a solve that stops early
+/// enforces them less — `push` under `box_knocked` commanded 1.012 of an acceleration limit.
 #[derive(Debug, Clone, Default)]
 struct LimitRows {
     columns: Vec<usize>,
-    start: Vec<usize>,
+    lengths: Vec<usize>,
     jacobian: Vec<f64>,
+    /// Per expression: its terms `(column, c)`, padded with `(0, 0.0)`.
+    padded: Vec<[(usize, f64); LIMIT_TERMS]>,
     /// Per expression: its joint and the scaled coefficients `c_q`, `c_v` of its start state.
     start_state: Vec<(usize, f64, f64)>,
     constant: Vec<f64>,
@@ -157,34 +167,50 @@ impl LimitRows {
         2 * self.constant.len()
     }
 
-    /// Adds the row pair `±scale·expr − 1 ≤ 0`.
+    /// Adds the row pair `±scale·expr − 1 ≤ 0`; [`LimitRows::finish`] completes the Jacobian.
+    ///
+    /// # Panics
+    /// If `expr` has more than [`LIMIT_TERMS`] terms (a bug in [`limit_rows`]).
     fn push(&mut self, expr: &Linear, joint: usize, scale: f64) {
-        if self.start.is_empty() {
-            self.start.push(0);
+        assert!(expr.terms.len() <= LIMIT_TERMS, "a limit row of {} terms", expr.terms.len());
+        let mut padded = [(0, 0.0); LIMIT_TERMS];
+        for (slot, &(k, a)) in padded.iter_mut().zip(&expr.terms) {
+            *slot = (k, scale * a);
         }
+        self.padded.push(padded);
         self.columns.extend(expr.terms.iter().map(|&(k, _)| k));
+        self.lengths.push(expr.terms.len());
         self.jacobian.extend(expr.terms.iter().map(|&(_, a)| scale * a));
-        self.jacobian.extend(expr.terms.iter().map(|&(_, a)| -scale * a));
-        self.start.push(self.columns.len());
         self.start_state.push((joint, scale * expr.q0, scale * expr.v0));
         self.constant.push(0.0);
     }
 
-    /// The Jacobian structure of the rows, numbered from `first`.
-    fn structure(&self, first: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
-        self.start.windows(2).enumerate().flat_map(move |(i, w)| {
-            let columns = &self.columns[w[0]..w[1]];
-            let row = first + 2 * i;
-            columns.iter().map(move |&k| (row, k)).chain(columns.iter().map(move |&k| (row + 1, k)))
-        })
+    /// Appends the entries of the rows `2i + 1`, `−c`, after the pushes.
+    fn finish(mut self) -> Self {
+        self.jacobian.extend_from_within(..);
+        let coefficients = self.columns.len();
+        self.jacobian[coefficients..].iter_mut().for_each(|c| *c = -*c);
+        self
+    }
+
+    /// The Jacobian structure of the rows, numbered from `first`: every row `2i`'s entries,
+    /// then every row `2i + 1`'s.
+    fn structure(&self, first: usize) -> Vec<(usize, usize)> {
+        let mut structure = Vec::with_capacity(2 * self.columns.len());
+        for sign in 0..2 {
+            let mut columns = self.columns.iter();
+            for (i, &len) in self.lengths.iter().enumerate() {
+                structure.extend(columns.by_ref().take(len).map(|&k| (first + 2 * i + sign, k)));
+            }
+        }
+        structure
     }
 
     /// The rows' values at `x` into `values` (length [`LimitRows::len`]).
     fn values(&self, x: &[f64], values: &mut [f64]) {
-        for ((pair, w), &b) in values.chunks_exact_mut(2).zip(self.start.windows(2)).zip(&self.constant) {
-            // The first row's Jacobian entries are the expression's coefficients.
-            let terms = self.columns[w[0]..w[1]].iter().zip(&self.jacobian[2 * w[0]..w[0] + w[1]]);
-            let e = terms.fold(b, |e, (&k, &c)| e + c * x[k]);
+        for ((pair, &b), terms) in values.chunks_exact_mut(2).zip(&self.constant).zip(&self.padded) {
+            // The padding adds `0 · x_0`: exactly nothing, `x` being finite.
+            let e = terms.iter().fold(b, |e, &(k, c)| e + c * x[k]);
             pair[0] = e - 1.0;
             pair[1] = -e - 1.0;
         }
@@ -233,7 +259,7 @@ fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> LimitRows {
             }
         }
     }
-    rows
+    rows.finish()
 }
 
 struct Deps<'a> {
@@ -468,31 +494,34 @@ impl Problem for ShortPathProblem {
         upper.copy_from_slice(&self.upper);
     }
 
+    fn constant_jacobian(&self) -> &[f64] {
+        &self.limits.jacobian
+    }
+
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
-        self.evaluate(x, values, Some(jacobian))
+        self.evaluate(x, values, Some(jacobian));
+        Ok(())
     }
 
     fn eval_values(&mut self, x: &[f64], values: &mut [f64], _: &mut [f64]) -> Result<Evaluated, EvalError> {
-        self.evaluate(x, values, None).map(|()| Evaluated::Values)
+        self.evaluate(x, values, None);
+        Ok(Evaluated::Values)
     }
 }
 
 impl ShortPathProblem {
     /// [`Problem::eval`], or only the values when `jacobian` is `None` (the frames' poses
     /// without their Jacobians, unless a graph reads a velocity: its value needs them).
-    fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) -> Result<(), EvalError> {
+    /// Non-finite values are left to the solver to reject.
+    fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) {
         self.assembly.eval_linear(x, values, jacobian.as_deref_mut());
-        // The limit rows are linear: constant Jacobian entries, a sparse product for the values.
+        // The limit rows are linear: their Jacobian entries are the problem's constant ones
+        // (`Problem::constant_jacobian`), their values a sparse product.
         let (values, limit_values) = values.split_at_mut(self.assembly.dims().rows());
-        let limits = &self.limits;
-        if let Some(jacobian) = jacobian.as_deref_mut() {
-            let first_entry = jacobian.len() - limits.jacobian.len();
-            jacobian[first_entry..].copy_from_slice(&limits.jacobian);
-        }
-        limits.values(x, limit_values);
+        self.limits.values(x, limit_values);
         if self.assembly.instances.is_empty() {
             // No running constraints: the problem is the tracking and smoothness costs alone.
-            return Ok(());
+            return;
         }
         let n = self.n;
         for t in 0..self.steps {
@@ -525,11 +554,6 @@ impl ShortPathProblem {
                 shapes: &self.shapes,
             };
             self.assembly.eval_context(t, &ctx, values, jacobian.as_deref_mut());
-        }
-        if values.iter().chain(jacobian.iter().flat_map(|j| j.iter())).all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(EvalError("a running constraint is not finite"))
         }
     }
 }

@@ -682,18 +682,21 @@ impl Problem for WaypointProblem {
     }
 
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
-        self.evaluate(x, values, Some(jacobian))
+        self.evaluate(x, values, Some(jacobian));
+        Ok(())
     }
 
     fn eval_values(&mut self, x: &[f64], values: &mut [f64], _: &mut [f64]) -> Result<Evaluated, EvalError> {
-        self.evaluate(x, values, None).map(|()| Evaluated::Values)
+        self.evaluate(x, values, None);
+        Ok(Evaluated::Values)
     }
 }
 
 impl WaypointProblem {
     /// [`Problem::eval`], or only the values when `jacobian` is `None` (the frames' poses
     /// without their Jacobians).
-    fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) -> Result<(), EvalError> {
+    /// Non-finite values are left to the solver to reject.
+    fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) {
         self.assembly.eval_linear(x, values, jacobian.as_deref_mut());
         let (n, w) = (self.n, self.phases.len());
         for i in 0..w {
@@ -714,11 +717,6 @@ impl WaypointProblem {
                 shapes: &self.shapes,
             };
             self.assembly.eval_context(i, &ctx, values, jacobian.as_deref_mut());
-        }
-        if values.iter().chain(jacobian.iter().flat_map(|j| j.iter())).all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(EvalError("a constraint is not finite"))
         }
     }
 }
