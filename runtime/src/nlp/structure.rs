@@ -160,14 +160,15 @@ impl Structure {
                 continue;
             }
             let entries = &self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]];
-            let mut slots = self.pair_slot[self.pair_ptr[k]..self.pair_ptr[k + 1]].iter();
+            // The slots of the pairs (p, p..) follow one another: m − p of them.
+            let mut slots = &self.pair_slot[self.pair_ptr[k]..self.pair_ptr[k + 1]];
             for (p, &ep) in entries.iter().enumerate() {
                 let a = kk * jac[ep];
-                for &eq in &entries[p..] {
-                    if let Some(&s) = slots.next() {
-                        h[s] += a * jac[eq];
-                    }
+                let (row_slots, rest) = slots.split_at(entries.len() - p);
+                for (&s, &eq) in row_slots.iter().zip(&entries[p..]) {
+                    h[s] += a * jac[eq];
                 }
+                slots = rest;
             }
         }
     }
@@ -229,15 +230,18 @@ impl Secant {
                 s[p] = x_new[col] - x[col];
                 r[p] = jac_new[e] - jac[e];
             }
-            // r = y − B s over the symmetric B stored as its upper triangle, row by row.
-            let mut slot = 0;
+            // r = y − B s over the symmetric B stored as its upper triangle, row by row: the
+            // diagonal entry, then each (p, q > p) for both r_p and r_q.
+            let mut b_rows = &bk[..];
             for p in 0..m {
-                for q in p..m {
-                    r[p] -= bk[slot] * s[q];
-                    if q != p {
-                        r[q] -= bk[slot] * s[p];
-                    }
-                    slot += 1;
+                let (b_row, rest) = b_rows.split_at(m - p);
+                b_rows = rest;
+                let (head, tail) = r.split_at_mut(p + 1);
+                let (rp, sp) = (&mut head[p], s[p]);
+                *rp -= b_row[0] * sp;
+                for ((&b, rq), &sq) in b_row[1..].iter().zip(tail).zip(&s[p + 1..]) {
+                    *rp -= b * sq;
+                    *rq -= b * sp;
                 }
             }
             let rs: f64 = r.iter().zip(s.iter()).map(|(a, b)| a * b).sum();
@@ -246,12 +250,13 @@ impl Secant {
                 continue;
             }
             self.updated[k] = true;
-            let mut slot = 0;
+            let mut b_rows = &mut bk[..];
             for p in 0..m {
                 let a = r[p] / rs;
-                for q in p..m {
-                    bk[slot] += a * r[q];
-                    slot += 1;
+                let (b_row, rest) = std::mem::take(&mut b_rows).split_at_mut(m - p);
+                b_rows = rest;
+                for (b, &rq) in b_row.iter_mut().zip(&r[p..]) {
+                    *b += a * rq;
                 }
             }
         }
