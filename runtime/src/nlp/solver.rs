@@ -105,6 +105,20 @@ struct Run {
     iterations: usize,
     outer: usize,
     evaluations: usize,
+    /// The violation at the current point, when the outer loop computed it there last
+    /// (`stats` reuses it).
+    violation: Option<f64>,
+}
+
+/// A line search's accepted step.
+#[derive(Debug, Clone, Copy)]
+struct Accepted {
+    /// Its length (max-norm).
+    length: f64,
+    /// Whether it was the first trial (the full step).
+    full_step: bool,
+    /// The merit at the accepted point.
+    merit: f64,
 }
 
 /// Which second-order term the Newton matrix of one iteration gets.
@@ -375,6 +389,7 @@ impl Solver {
             iterations: 0,
             outer: 0,
             evaluations: 1,
+            violation: None,
         };
         if evaluate(problem, x, &mut self.values, &mut self.jac[..self.varying]).is_err() {
             self.reset_multipliers();
@@ -435,6 +450,7 @@ impl Solver {
         let mut violation_prev = f64::INFINITY;
         let mut stalled = 0;
         loop {
+            run.violation = None;
             let inner = self.minimise(problem, x, run);
             match inner {
                 Inner::MaxIterations => return Status::MaxIterations,
@@ -446,6 +462,8 @@ impl Solver {
                 return if inner == Inner::Converged { Status::Converged } else { Status::NumericalFailure };
             }
             let violation = self.violation();
+            // The point does not move before a return below.
+            run.violation = Some(violation);
             self.update_multipliers(run.mu);
             run.outer += 1;
             if inner == Inner::Converged && violation <= self.settings.constraint_tolerance {
@@ -474,11 +492,14 @@ impl Solver {
         let use_second_order = self.settings.use_second_order && !self.h_so.is_empty();
         let use_secant = !use_second_order && self.secant.is_on();
         let mut iteration_start: Option<Instant> = None;
+        // The merit at `x` when the line search has just computed it there.
+        let mut merit_known: Option<f64> = None;
         loop {
             if let Some(t0) = iteration_start.take() {
                 self.iteration_time = t0.elapsed().max(self.iteration_time.mul_f64(0.9));
             }
-            let merit = self.merit_weights(x, run.mu);
+            self.set_row_weights(run.mu);
+            let merit = merit_known.take().unwrap_or_else(|| self.merit(x, &self.values, run.mu));
             self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
             self.grad_current = true;
             let pg = projected_norm(x, &self.grad, &self.lower, &self.upper);
@@ -516,8 +537,9 @@ impl Solver {
                 return Inner::NumericalFailure;
             };
             match self.line_search(problem, x, merit, pg, second, run) {
-                Some((length, first_trial)) => {
-                    run.damping = if first_trial {
+                Some(Accepted { length, full_step, merit }) => {
+                    merit_known = Some(merit);
+                    run.damping = if full_step {
                         (run.damping * self.settings.damping_decrease).max(self.settings.damping_min)
                     } else {
                         (run.damping * self.settings.damping_increase).min(self.settings.damping_max)
@@ -672,8 +694,7 @@ impl Solver {
     /// gradient norm at `x`), the step first limited to [`Settings::max_step`]. A rejected
     /// full step is refined once ([`Solver::refine_step`], with the second-order term
     /// `second` of its system) and the search starts again from the refined full step. On
-    /// success `x`, `values` and `jac` hold the accepted point; returns `(length of the
-    /// accepted step (max-norm), accepted at a full step)`.
+    /// success `x`, `values` and `jac` hold the accepted point.
     fn line_search<P: Problem + ?Sized>(
         &mut self,
         problem: &mut P,
@@ -682,7 +703,7 @@ impl Solver {
         pg: f64,
         second: SecondOrder,
         run: &mut Run,
-    ) -> Option<(f64, bool)> {
+    ) -> Option<Accepted> {
         let noise = MERIT_NOISE * merit.abs().max(1.0);
         let mut length = self.limit_step();
         let mut alpha = 1.0;
@@ -723,7 +744,7 @@ impl Solver {
                     self.grad_current = false;
                     std::mem::swap(&mut self.values, &mut self.values_trial);
                     std::mem::swap(&mut self.jac, &mut self.jac_trial);
-                    return Some((alpha * length, trial == full));
+                    return Some(Accepted { length: alpha * length, full_step: trial == full, merit: m });
                 }
                 if trial == full && refinable {
                     refinable = false;
@@ -764,10 +785,9 @@ impl Solver {
         self.objective(x, values) + equalities + inequalities / (4.0 * mu)
     }
 
-    /// Computes the merit at the current point and the row weights `w = φ'`, `κ = φ''`.
-    fn merit_weights(&mut self, x: &[f64], mu: f64) -> f64 {
+    /// The row weights `w = φ'`, `κ = φ''` at the current point.
+    fn set_row_weights(&mut self, mu: f64) {
         row_weights(self.structure.dims(), &self.values, &self.multipliers, mu, &mut self.weight, &mut self.kappa);
-        self.merit(x, &self.values, mu)
     }
 
     /// The projected merit gradient at the line-search trial point (the current point's row
@@ -831,7 +851,7 @@ impl Solver {
             outer_iterations: run.outer,
             evaluations: run.evaluations,
             cost: self.objective(x, &self.values),
-            max_violation: self.violation(),
+            max_violation: run.violation.unwrap_or_else(|| self.violation()),
             gradient_norm: projected_norm(x, &self.grad, &self.lower, &self.upper),
             time: run.start.elapsed(),
         }

@@ -17,11 +17,12 @@ use super::{Dims, NlpError, Problem};
 #[derive(Debug, Clone)]
 pub(crate) struct Structure {
     dims: Dims,
-    /// Column of each Jacobian structure entry.
-    jac_col: Vec<usize>,
-    /// `row_entries[row_ptr[k]..row_ptr[k+1]]`: the structure entries of row `k`, by column.
+    /// `row_entries[row_ptr[k]..row_ptr[k+1]]`: the structure entries of row `k`, by column,
+    /// and `row_cols[..]` the same positions' columns (kept beside them: the gradient reads
+    /// both for every entry of every active row).
     row_ptr: Vec<usize>,
     row_entries: Vec<usize>,
+    row_cols: Vec<usize>,
     /// `pair_slot[pair_ptr[k]..pair_ptr[k+1]]`: the Newton-matrix slot of every pair
     /// `(p, q)`, `p ≤ q`, of row `k`'s entries, in the order `p = 0.., q = p..`.
     pair_ptr: Vec<usize>,
@@ -109,7 +110,8 @@ impl Structure {
         }
         let hess_slot = hess.iter().map(|&(a, b)| slot_of(&pattern, a, b)).collect::<Result<Vec<_>, _>>()?;
         let max_row_len = row_ptr.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
-        Ok(Self { dims, jac_col, row_ptr, row_entries, pair_ptr, pair_slot, hess_slot, max_row_len, pattern })
+        let row_cols = row_entries.iter().map(|&e| jac_col[e]).collect();
+        Ok(Self { dims, row_ptr, row_entries, row_cols, pair_ptr, pair_slot, hess_slot, max_row_len, pattern })
     }
 
     /// The problem sizes this structure was built for.
@@ -119,7 +121,7 @@ impl Structure {
 
     /// Number of Jacobian structure entries.
     pub(crate) fn jacobian_nnz(&self) -> usize {
-        self.jac_col.len()
+        self.row_entries.len()
     }
 
     /// Number of declared Hessian entries.
@@ -141,15 +143,17 @@ impl Structure {
             if wk == 0.0 {
                 continue;
             }
-            for &e in &self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]] {
-                grad[self.jac_col[e]] += wk * jac[e];
+            let range = self.row_ptr[k]..self.row_ptr[k + 1];
+            for (&e, &col) in self.row_entries[range.clone()].iter().zip(&self.row_cols[range]) {
+                grad[col] += wk * jac[e];
             }
         }
     }
 
     /// `J_k · v`: row `k` of the Jacobian times `v`.
     pub(crate) fn row_times(&self, k: usize, jac: &[f64], v: &[f64]) -> f64 {
-        self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]].iter().map(|&e| jac[e] * v[self.jac_col[e]]).sum()
+        let range = self.row_ptr[k]..self.row_ptr[k + 1];
+        self.row_entries[range.clone()].iter().zip(&self.row_cols[range]).map(|(&e, &col)| jac[e] * v[col]).sum()
     }
 
     /// `h = Jᵀ diag(κ) J` in pattern order (rows with `κ_k = 0` are skipped).
@@ -218,15 +222,15 @@ impl Secant {
     /// or `r = 0` (a linear row stays exactly 0, and is passed over as soon as its `y` is 0).
     pub(crate) fn update(&mut self, st: &Structure, x: &[f64], x_new: &[f64], jac: &[f64], jac_new: &[f64]) {
         for k in 0..st.dims.rows() {
-            let entries = &st.row_entries[st.row_ptr[k]..st.row_ptr[k + 1]];
+            let range = st.row_ptr[k]..st.row_ptr[k + 1];
+            let entries = &st.row_entries[range.clone()];
             if !self.updated[k] && entries.iter().all(|&e| jac_new[e] == jac[e]) {
                 continue;
             }
             let bk = &mut self.b[st.pair_ptr[k]..st.pair_ptr[k + 1]];
             let m = entries.len();
             let (r, s) = (&mut self.r[..m], &mut self.s[..m]);
-            for (p, &e) in entries.iter().enumerate() {
-                let col = st.jac_col[e];
+            for (p, (&e, &col)) in entries.iter().zip(&st.row_cols[range]).enumerate() {
                 s[p] = x_new[col] - x[col];
                 r[p] = jac_new[e] - jac[e];
             }
