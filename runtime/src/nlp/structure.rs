@@ -168,7 +168,7 @@ impl Structure {
             let mut slots = &self.pair_slot[self.pair_ptr[k]..self.pair_ptr[k + 1]];
             for (p, &ep) in entries.iter().enumerate() {
                 let a = kk * jac[ep];
-                let (row_slots, rest) = slots.split_at(entries.len() - p);
+                let Some((row_slots, rest)) = slots.split_at_checked(entries.len() - p) else { break };
                 for (&s, &eq) in row_slots.iter().zip(&entries[p..]) {
                     h[s] += a * jac[eq];
                 }
@@ -238,7 +238,7 @@ impl Secant {
             // diagonal entry, then each (p, q > p) for both r_p and r_q.
             let mut b_rows = &bk[..];
             for p in 0..m {
-                let (b_row, rest) = b_rows.split_at(m - p);
+                let Some((b_row, rest)) = b_rows.split_at_checked(m - p) else { break };
                 b_rows = rest;
                 let (head, tail) = r.split_at_mut(p + 1);
                 let (rp, sp) = (&mut head[p], s[p]);
@@ -257,7 +257,7 @@ impl Secant {
             let mut b_rows = &mut bk[..];
             for p in 0..m {
                 let a = r[p] / rs;
-                let (b_row, rest) = std::mem::take(&mut b_rows).split_at_mut(m - p);
+                let Some((b_row, rest)) = std::mem::take(&mut b_rows).split_at_mut_checked(m - p) else { break };
                 b_rows = rest;
                 for (b, &rq) in b_row.iter_mut().zip(&r[p..]) {
                     *b += a * rq;

@@ -138,27 +138,37 @@ const LIMIT_TERMS: usize = 4;
 
 /// The speed and acceleration rows: for every bounded expression `e = Σ_k c_k x_k + b`
 /// (scaled by `1/((1 − m)·limit)`) the pair `e − 1 ≤ 0`, `−e − 1 ≤ 0`, rows `2i` and `2i + 1`.
-/// Expression `i`'s terms are the next `lengths[i]` entries of `columns`, with the coefficients
-/// `c` in the first half of `jacobian`. Those are the Jacobian entries of the rows `2i`, in
-/// expression order; the second half, `−c`, those of the rows `2i + 1`. The whole block is
-/// constant, the problem's [`Problem::constant_jacobian`]. For the values, every expression's
-/// terms are also kept padded to [`LIMIT_TERMS`] with zero coefficients: a loop of fixed
-/// length per expression takes about 9 k instead of 19 k instructions per evaluation of
-/// reach.seq's short path (280 expressions). Its constant `b = c_q q_{0,j} +
-/// c_v v_{0,j}` is set per solve from the start state. The rows stay in units of the limit:
-/// scaled to unit largest coefficient (joint-position units, like the tracking rows) the fast
-/// reach took 2.8 instead of 3.6 short-path iterations per cycle, but a solve that stops early
-/// enforces them less — `push` under `box_knocked` commanded 1.012 of an acceleration limit.
+/// Expression `i`'s terms are `terms[i]`, padded to [`LIMIT_TERMS`] with zero coefficients: a
+/// loop of fixed length per expression takes about 9 k instead of 19 k instructions per
+/// evaluation of reach.seq's short path (280 expressions). The Jacobian entries, derived from
+/// them once ([`LimitRows::finish`]), are those of every row `2i` (`c`), in expression order,
+/// then those of every row `2i + 1` (`−c`): a constant block, the problem's
+/// [`Problem::constant_jacobian`]. Its constant `b = c_q q_{0,j} + c_v v_{0,j}` is set per
+/// solve from the start state. The rows stay in units of the limit: scaled to unit largest
+/// coefficient (joint-position units, like the tracking rows) the fast reach took 2.8 instead
+/// of 3.6 short-path iterations per cycle, but a solve that stops early enforces them less —
+/// `push` under `box_knocked` commanded 1.012 of an acceleration limit.
 #[derive(Debug, Clone, Default)]
 struct LimitRows {
-    columns: Vec<usize>,
-    lengths: Vec<usize>,
+    terms: Vec<LimitTerms>,
     jacobian: Vec<f64>,
-    /// Per expression: its terms `(column, c)`, padded with `(0, 0.0)`.
-    padded: Vec<[(usize, f64); LIMIT_TERMS]>,
     /// Per expression: its joint and the scaled coefficients `c_q`, `c_v` of its start state.
     start_state: Vec<(usize, f64, f64)>,
     constant: Vec<f64>,
+}
+
+/// One expression's terms `(column, c)`: the first `len`, then `(0, 0.0)`.
+#[derive(Debug, Clone, Copy)]
+struct LimitTerms {
+    padded: [(usize, f64); LIMIT_TERMS],
+    len: usize,
+}
+
+impl LimitTerms {
+    /// The expression's own terms, without the padding.
+    fn own(&self) -> &[(usize, f64)] {
+        &self.padded[..self.len]
+    }
 }
 
 impl LimitRows {
@@ -177,40 +187,36 @@ impl LimitRows {
         for (slot, &(k, a)) in padded.iter_mut().zip(&expr.terms) {
             *slot = (k, scale * a);
         }
-        self.padded.push(padded);
-        self.columns.extend(expr.terms.iter().map(|&(k, _)| k));
-        self.lengths.push(expr.terms.len());
-        self.jacobian.extend(expr.terms.iter().map(|&(_, a)| scale * a));
+        self.terms.push(LimitTerms { padded, len: expr.terms.len() });
         self.start_state.push((joint, scale * expr.q0, scale * expr.v0));
         self.constant.push(0.0);
     }
 
-    /// Appends the entries of the rows `2i + 1`, `−c`, after the pushes.
+    /// Derives the Jacobian entries from the terms, after the pushes.
     fn finish(mut self) -> Self {
-        self.jacobian.extend_from_within(..);
-        let coefficients = self.columns.len();
-        self.jacobian[coefficients..].iter_mut().for_each(|c| *c = -*c);
+        let coefficients = || self.terms.iter().flat_map(|t| t.own().iter().map(|&(_, c)| c));
+        self.jacobian = coefficients().chain(coefficients().map(|c| -c)).collect();
         self
     }
 
     /// The Jacobian structure of the rows, numbered from `first`: every row `2i`'s entries,
     /// then every row `2i + 1`'s.
     fn structure(&self, first: usize) -> Vec<(usize, usize)> {
-        let mut structure = Vec::with_capacity(2 * self.columns.len());
-        for sign in 0..2 {
-            let mut columns = self.columns.iter();
-            for (i, &len) in self.lengths.iter().enumerate() {
-                structure.extend(columns.by_ref().take(len).map(|&k| (first + 2 * i + sign, k)));
-            }
-        }
-        structure
+        (0..2)
+            .flat_map(|sign| {
+                self.terms
+                    .iter()
+                    .enumerate()
+                    .flat_map(move |(i, t)| t.own().iter().map(move |&(k, _)| (first + 2 * i + sign, k)))
+            })
+            .collect()
     }
 
     /// The rows' values at `x` into `values` (length [`LimitRows::len`]).
     fn values(&self, x: &[f64], values: &mut [f64]) {
-        for ((pair, &b), terms) in values.chunks_exact_mut(2).zip(&self.constant).zip(&self.padded) {
+        for ((pair, &b), terms) in values.chunks_exact_mut(2).zip(&self.constant).zip(&self.terms) {
             // The padding adds `0 · x_0`: exactly nothing, `x` being finite.
-            let e = terms.iter().fold(b, |e, &(k, c)| e + c * x[k]);
+            let e = terms.padded.iter().fold(b, |e, &(k, c)| e + c * x[k]);
             pair[0] = e - 1.0;
             pair[1] = -e - 1.0;
         }
