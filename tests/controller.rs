@@ -352,6 +352,9 @@ fn bad_observations_are_rejected_and_change_nothing() {
         let r = sim.controller_mut().cycle(obs);
         assert!(r.is_err(), "{what} was accepted");
         assert_eq!(format!("{:?}", sim.controller()), snapshot, "{what} changed the controller");
+        let r = sim.controller_mut().observe(obs);
+        assert!(r.is_err(), "{what} was accepted between cycles");
+        assert_eq!(format!("{:?}", sim.controller()), snapshot, "{what} between cycles changed the controller");
     }
     assert!(matches!(sim.controller_mut().cycle(&cases[6].0), Err(CycleError::TimeWentBackwards { .. })));
     // And the controller carries on.
@@ -534,9 +537,83 @@ fn a_waypoint_passed_between_two_cycles_counts() {
     assert!((last.time - first).abs() <= 0.1 + 1e-9, "done at {} s, planned {first} s", last.time);
     // Checking the observations alone misses it.
     let settings = Settings { passage_samples: 0, ..Settings::default() };
-    let mut sim = Sim::with_settings(compile("examples/point2d.seq"), 0.1, settings);
+    let mut sim = Sim::with_settings(compile("examples/point2d.seq"), 0.1, settings.clone());
     let commands = sim.run(20.0);
     assert!(commands.iter().map(|c| c.retargets).sum::<usize>() >= 1, "no re-target without the passage check");
+    // A host that shows the controller every 1 ms state in between needs no passage check:
+    // the pass is met on a state it observed, and the task ends when the first plan said.
+    let mut host = PerfectTracking::new(&compile("examples/point2d.seq"), settings).expect("controller");
+    let (mut retargets, mut planned) = (0, None);
+    while host.time < 20.0 {
+        let c = host.cycle().expect("cycle");
+        retargets += c.retargets;
+        let (first, done, time) = (*planned.get_or_insert(c.time_to_go), c.done, c.time);
+        if done {
+            assert_eq!(retargets, 0, "re-targeted although the pass was observed");
+            assert!((time - first).abs() <= 0.1 + 1e-9, "done at {time} s, planned {first} s");
+            return;
+        }
+        host.follow_observed(0.1, 100, |_, _| {}).expect("observation");
+    }
+    panic!("not done after 20 s");
+}
+
+/// Two waypoints on objects, for the between-cycle check: `goal`, then `last`.
+const TWO_TARGETS: &str = r#"
+robot bot = point(3) home (0, 0, 0)
+object goal shape sphere(0.02) at (0.6, 0, 0)
+object last shape sphere(0.02) at (0.6, 0.6, 0)
+skeleton {
+  phase reach {
+    waypoint pos(bot.body) == pos(goal)
+  }
+  phase onward {
+    waypoint pos(bot.body) == pos(last)
+  }
+}
+"#;
+
+/// Runs [`TWO_TARGETS`] at 0.1 s cycles with a 1 ms plant, moving `goal` 10 cm away at the
+/// first plant step at or after `move_at` [s] (`None`: as soon as the controller reports it
+/// met on an observed state, which needs `observe`). Returns when it moved and the first cycle
+/// after it.
+fn goal_moved_away(observe: bool, move_at: Option<f64>) -> (f64, Command) {
+    let program = compile_text("two.seq", TWO_TARGETS);
+    let settings = Settings { passage_samples: 0, ..Settings::default() };
+    let mut host = PerfectTracking::new(&program, settings).expect("controller");
+    let mut moved = None;
+    while host.time < 10.0 {
+        let cmd = host.cycle().expect("cycle").clone();
+        if let Some(at) = moved {
+            return (at, cmd);
+        }
+        for _ in 0..100 {
+            host.follow(0.001, 1, |_, _, _| {});
+            let (q, qdot, objects) = (host.q.clone(), host.qdot.clone(), host.objects.clone());
+            let obs = Observation { time: host.time, q: &q, qdot: &qdot, objects: &objects };
+            let met = observe && host.controller_mut().observe(&obs).expect("observation");
+            if moved.is_none() && move_at.map_or(met, |at| host.time >= at - 1e-9) {
+                host.objects[0].as_mut().expect("seen").translation[1] -= 0.1;
+                moved = Some(host.time);
+            }
+        }
+    }
+    panic!("the goal was never moved");
+}
+
+#[test]
+fn a_waypoint_met_between_cycles_progresses_though_it_moves_away_before_the_next() {
+    // The host observes every 1 ms; the moment the controller reports the goal met, the goal
+    // jumps 10 cm away. The next cycle sees the robot 10 cm from it, yet progresses: the
+    // waypoint was met on a measured state (the authors' hunting loop checks every 1 ms).
+    let (at, cmd) = goal_moved_away(true, None);
+    assert_eq!((cmd.progressed, cmd.retargets, cmd.phase), (1, 0, 1), "at {at} s: {cmd:?}");
+    assert!(at > 0.5 && at < cmd.time, "moved at {at} s, cycle at {} s", cmd.time);
+    // The same jump at the same time, with the controller seeing the cycles only: it is not
+    // reached then.
+    let (again, cmd) = goal_moved_away(false, Some(at));
+    assert!((again - at).abs() < 1e-9);
+    assert_eq!((cmd.progressed, cmd.phase), (0, 0), "progressed without the observation: {cmd:?}");
 }
 
 #[test]

@@ -1,6 +1,7 @@
-//! No heap allocation inside `Controller::cycle` after the first call: a counting global
-//! allocator over hundreds of cycles with moving objects, phase progressions, backtracking
-//! and re-targeting (this file is its own test binary, so the allocator affects only it).
+//! No heap allocation inside `Controller::cycle` after the first call, nor in
+//! `Controller::observe` between cycles: a counting global allocator over hundreds of cycles
+//! with moving objects, phase progressions, backtracking and re-targeting (this file is its
+//! own test binary, so the allocator affects only it).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -79,12 +80,16 @@ fn run_program(
         }
         ALLOCATIONS.store(0, Ordering::Relaxed);
         COUNTING.store(k > 0, Ordering::Relaxed);
-        let cmd = host.step(0.03).expect("cycle");
+        let cmd = host.cycle().expect("cycle");
+        let counts = (cmd.progressed, cmd.backtracks, cmd.retargets);
+        // ... and the states in between, as a host that measures at 1 kHz shows them.
+        let observed = host.follow_observed(0.03, 30, |_, _| {});
         COUNTING.store(false, Ordering::Relaxed);
+        observed.expect("observations");
         allocations += ALLOCATIONS.load(Ordering::Relaxed);
-        progressed += cmd.progressed;
-        backtracks += cmd.backtracks;
-        retargets += cmd.retargets;
+        progressed += counts.0;
+        backtracks += counts.1;
+        retargets += counts.2;
     }
     (allocations, progressed, backtracks, retargets)
 }

@@ -28,7 +28,8 @@ use crate::arrays::{self, OutputError};
 use crate::program::{ArrayPair, Program};
 
 /// The SECMPC controller of one program: call `cycle` once per control period with the
-/// measured state; it returns the `Command` to execute.
+/// measured state; it returns the `Command` to execute. A host that measures faster than it
+/// cycles passes the states in between to `observe`.
 ///
 /// `Controller(program, cycle_budget=None, **settings)`: `cycle_budget` is an optional
 /// wall-time budget of one cycle [s]; the other settings are those of the runtime's
@@ -166,6 +167,25 @@ fn cycle_error(e: CycleError, program: &RtProgram) -> PyErr {
 }
 
 impl Controller {
+    /// Copies the caller's observation into the buffers and runs `step` on it with the GIL
+    /// released.
+    fn run<R: Send>(
+        &mut self,
+        py: Python<'_>,
+        time: f64,
+        q: &Bound<'_, PyAny>,
+        qdot: &Bound<'_, PyAny>,
+        objects: Option<&Bound<'_, PyDict>>,
+        step: impl FnOnce(&mut RtController, &Observation<'_>) -> Result<R, CycleError> + Send,
+    ) -> PyResult<R> {
+        fill(&mut self.q, q)?;
+        fill(&mut self.qdot, qdot)?;
+        self.read_objects(objects)?;
+        let Self { inner, q, qdot, objects, program, .. } = self;
+        let obs = Observation { time, q, qdot, objects };
+        py.detach(|| step(inner, &obs)).map_err(|e| cycle_error(e, program))
+    }
+
     /// Reads the caller's `{name: (position, quaternion) | None}` into `self.objects`; a
     /// missing name is "not seen", an unknown one an error.
     fn read_objects(&mut self, objects: Option<&Bound<'_, PyDict>>) -> PyResult<()> {
@@ -256,14 +276,8 @@ impl Controller {
         qdot: &Bound<'_, PyAny>,
         objects: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Command> {
-        let py = slf.py();
         let mut this = slf.try_borrow_mut()?;
-        fill(&mut this.q, q)?;
-        fill(&mut this.qdot, qdot)?;
-        this.read_objects(objects)?;
-        let Self { inner, q, qdot, objects, .. } = &mut *this;
-        let obs = Observation { time, q, qdot, objects };
-        py.detach(|| inner.cycle(&obs).map(|_| ())).map_err(|e| cycle_error(e, &this.program))?;
+        this.run(slf.py(), time, q, qdot, objects, |c, obs| c.cycle(obs).map(|_| ()))?;
         this.generation += 1;
         let cmd = this.inner.command();
         Ok(Command {
@@ -280,6 +294,24 @@ impl Controller {
             events: cmd.events.clone(),
             warnings: cmd.warnings.clone(),
         })
+    }
+
+    /// Shows the controller a state measured between two cycles (a host that measures faster
+    /// than it cycles calls this at its own rate, e.g. every plant step): if the current
+    /// phase's waypoint holds on it where the phase logic allows a check, the next cycle
+    /// progresses even if the waypoint has moved on by then. The arguments are those of
+    /// `cycle`; `time` must not be older than the last cycle. Returns whether the waypoint has
+    /// been met since the last cycle. Raises `ValueError` as `cycle` does; the controller is
+    /// then unchanged.
+    #[pyo3(signature = (time, q, qdot, objects=None))]
+    fn observe(
+        slf: &Bound<'_, Self>,
+        time: f64,
+        q: &Bound<'_, PyAny>,
+        qdot: &Bound<'_, PyAny>,
+        objects: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<bool> {
+        slf.try_borrow_mut()?.run(slf.py(), time, q, qdot, objects, RtController::observe)
     }
 
     /// The program this controller runs.

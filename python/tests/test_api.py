@@ -191,6 +191,28 @@ def test_inputs_may_be_lists_and_objects_may_be_left_out(reach):
     assert len(cmd.warnings) == 4
 
 
+def test_states_observed_between_cycles_progress_the_next_cycle(reach, tracker):
+    """A host sampling at 1 kHz shows the controller every state between its 0.1 s cycles:
+    `observe` reports a waypoint met, and the next cycle progresses."""
+    robot = tracker(reach)
+    assert robot.ctrl.observe(0.0, robot.q, robot.qdot, robot.objects) is False, "no cycle yet"
+    met, phase, confirmed = False, 0, 0
+    while robot.time < 20:
+        cmd = robot.ctrl.cycle(robot.time, robot.q, robot.qdot, robot.objects)
+        if met:
+            assert cmd.done or cmd.phase_index > phase, "met between cycles, but no progress"
+            confirmed += 1
+        if cmd.done:
+            break
+        phase, met = cmd.phase_index, False
+        for k in range(1, 101):
+            t = robot.time + 0.001 * k
+            cmd.sample(t, robot.q, robot.qdot)
+            met = robot.ctrl.observe(t, robot.q, robot.qdot, robot.objects) or met
+        robot.time += 0.1
+    assert cmd.done and confirmed >= 1, (cmd.done, confirmed)
+
+
 def test_reaching_the_grasp_emits_close(pick_place, tracker):
     """Events name their frames. (Without forward kinematics this host cannot carry the box,
     so it stops at the grasp; the MuJoCo example runs the whole task.)"""

@@ -72,6 +72,9 @@ def test_bad_observation_raises_and_leaves_the_controller_unchanged(reach, case)
     with pytest.raises(exception) as e:
         ctrl.cycle(args["time"], args["q"], args["qdot"], args["objects"])
     assert message in str(e.value)
+    with pytest.raises(exception) as e:
+        ctrl.observe(args["time"], args["q"], args["qdot"], args["objects"])
+    assert message in str(e.value)
     after = ctrl.cycle(0.15, reach.home, np.zeros(7), reach.initial_poses)
     expected = fresh.cycle(0.15, reach.home, np.zeros(7), reach.initial_poses)
     assert snapshot(after) == snapshot(expected)

@@ -100,6 +100,13 @@ impl Pose {
         Pose { translation, rotation }
     }
 
+    /// The same pose with its rotation quaternion scaled to unit length (a sensed pose need
+    /// not be normalised; the controller rejects one with a zero or non-finite quaternion).
+    pub fn normalised(&self) -> Pose {
+        let n = self.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
+        Pose { translation: self.translation, rotation: self.rotation.map(|v| v / n) }
+    }
+
     /// A pure translation.
     pub fn from_translation(t: [f64; 3]) -> Pose {
         Pose { translation: t, rotation: [1.0, 0.0, 0.0, 0.0] }

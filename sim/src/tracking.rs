@@ -65,13 +65,48 @@ impl PerfectTracking {
     /// Follows the last command for `duration` [s] in `substeps` equal steps, calling
     /// `each(t, q, qdot)` after every step; the time ends at `time + duration`.
     pub fn follow(&mut self, duration: f64, substeps: usize, mut each: impl FnMut(f64, &[f64], &[f64])) {
+        let Ok(()) = self.advance::<std::convert::Infallible>(duration, substeps, |host, t| {
+            each(t, &host.q, &host.qdot);
+            Ok(())
+        });
+    }
+
+    /// Follows the last command like [`Self::follow`], but after every step lets
+    /// `perturb(t, objects)` move the objects and shows the controller the state
+    /// ([`Controller::observe`]), as a host that measures at the plant's rate does.
+    ///
+    /// # Errors
+    /// The controller rejects an observation; the time then stays at the last step's.
+    pub fn follow_observed(
+        &mut self,
+        duration: f64,
+        substeps: usize,
+        mut perturb: impl FnMut(f64, &mut [Option<Pose>]),
+    ) -> Result<(), CycleError> {
+        self.advance(duration, substeps, |host, t| {
+            perturb(t, &mut host.objects);
+            let obs = Observation { time: t, q: &host.q, qdot: &host.qdot, objects: &host.objects };
+            host.controller.observe(&obs).map(|_| ())
+        })
+    }
+
+    /// Samples the last command at `substeps` equal steps over `duration` [s], calling
+    /// `step(self, t)` after each (and stopping at its first error).
+    fn advance<E>(
+        &mut self,
+        duration: f64,
+        substeps: usize,
+        mut step: impl FnMut(&mut Self, f64) -> Result<(), E>,
+    ) -> Result<(), E> {
         let (start, steps) = (self.time, substeps.max(1));
         for i in 1..=steps {
             let t = start + duration * i as f64 / steps as f64;
             self.controller.command().sample(t, &mut self.q, &mut self.qdot);
-            each(t, &self.q, &self.qdot);
+            self.time = t;
+            step(self, t)?;
         }
         self.time = start + duration;
+        Ok(())
     }
 
     /// One cycle, then following its command for `duration` [s].

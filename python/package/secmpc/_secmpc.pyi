@@ -80,7 +80,8 @@ class Program:
 
 @final
 class Controller:
-    """The SECMPC controller of one program; call ``cycle`` once per control period.
+    """The SECMPC controller of one program; call ``cycle`` once per control period
+    (and ``observe`` with the states measured in between, if the host measures faster).
 
     ``cycle_budget``: optional wall-time budget of one cycle [s]. Other settings by name:
     ``feasibility_tol``, ``stall_cycles``, ``stall_factor``, ``passage_samples``,
@@ -108,6 +109,19 @@ class Controller:
         Raises ``ValueError`` with the runtime's message for a wrong length, a non-finite
         value, an unknown object or a time that goes backwards; the controller is then
         unchanged. Releases the GIL while the controller runs."""
+    def observe(
+        self,
+        time: float,
+        q: _ArrayLike,
+        qdot: _ArrayLike,
+        objects: Optional[Mapping[str, Optional[_Pose]]] = None,
+    ) -> bool:
+        """Shows the controller a state measured between two cycles (call it at the host's
+        own rate, e.g. every plant step): if the current phase's waypoint holds on it where the
+        phase logic allows a check, the next cycle progresses even if the waypoint has moved on
+        by then. Arguments as for ``cycle``; ``time`` must not be older than the last cycle.
+        Returns whether the waypoint has been met since the last cycle. Raises ``ValueError``
+        as ``cycle`` does; the controller is then unchanged."""
 
 @final
 class Command:

@@ -611,6 +611,41 @@ impl Controller {
         Ok(&self.cmd)
     }
 
+    /// Shows the controller a state measured between two cycles (a host that measures faster
+    /// than it cycles, e.g. at every plant step). If the current phase's waypoint may be checked
+    /// at the observation's time (once it is due, or at any time while the phase chases a moving
+    /// waypoint, is overdue or stalled; see [`phases`]) and its constraints hold within θ̂ on
+    /// this state and the sensed objects, the next cycle progresses — unless the next phase's
+    /// running constraints are broken then — even if the waypoint has moved on by then: it was
+    /// met. Nothing else is taken from the observation; objects not seen count at their last
+    /// pose. Returns whether the waypoint has been met since the last cycle.
+    ///
+    /// # Errors
+    /// A bad observation (see [`CycleError`]), including one older than the last cycle; the
+    /// controller's state is then unchanged.
+    ///
+    /// # Real-time
+    /// No allocation; one forward kinematics and the phase's waypoint features.
+    pub fn observe(&mut self, obs: &Observation<'_>) -> Result<bool, CycleError> {
+        self.validate(obs)?;
+        if !self.started || self.done {
+            return Ok(false);
+        }
+        let remaining = self.timing.tau().first().map(|tau| tau - (obs.time - self.last_time));
+        if phases::check_between(&self.phase_state, remaining, obs.time) {
+            for (slot, (pose, last)) in self.passage_objects.iter_mut().zip(obs.objects.iter().zip(&self.objects)) {
+                *slot = pose.as_ref().map_or(*last, Pose::normalised);
+            }
+            let state = State { q: obs.q, qdot: obs.qdot, dofs: &self.dofs, objects: &self.passage_objects };
+            let p = self.seq.phase(self.kappa);
+            let v = worst_violation(&mut self.checks, &self.program, &state, p, Kind::Waypoint).relative;
+            if v <= 1.0 {
+                self.phase_state.met_between = Some(v);
+            }
+        }
+        Ok(self.phase_state.met_between.is_some())
+    }
+
     /// Rejects a bad observation without touching any state.
     fn validate(&self, obs: &Observation<'_>) -> Result<(), CycleError> {
         if !obs.time.is_finite() {
@@ -671,8 +706,7 @@ impl Controller {
         for (o, pose) in obs.objects.iter().enumerate() {
             match pose {
                 Some(p) => {
-                    let n = p.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
-                    self.objects[o] = Pose { translation: p.translation, rotation: p.rotation.map(|v| v / n) };
+                    self.objects[o] = p.normalised();
                     if self.seen[o] {
                         self.motion.observe(o, &self.last_objects[o], &self.objects[o], delta);
                     }
@@ -783,10 +817,14 @@ impl Controller {
         let slipped = final_violation.is_some_and(|v| v.relative > 1.0);
         let since = self.phase_state.slipped_since;
         self.phase_state.slipped_since = slipped.then(|| since.unwrap_or(obs.time));
-        let waypoint = (checks.waypoint && !self.done).then(|| {
+        let checked = (checks.waypoint && !self.done).then(|| {
             let v = self.violation(obs, p, Kind::Waypoint).relative;
             if v > 1.0 && checks.passage { v.min(self.passage_violation(obs, p, delta)) } else { v }
         });
+        let waypoint = match (checked, self.phase_state.met_between.take()) {
+            (Some(v), Some(m)) => Some(v.min(m)),
+            (v, m) => v.or(m),
+        };
         let running = if self.done { Violation::default() } else { self.violation(obs, p, Kind::Running) };
         let mut recovery_target = None;
         if running.relative > 1.0 {

@@ -17,7 +17,10 @@
 //!    arrival (`τ_κ ≤ δ/2`), and every cycle once the phase is *chasing* (its waypoint has
 //!    moved since the phase was timed: a moving target is caught whenever the robot is on it,
 //!    not only when a re-timed arrival happens to fall due), *overdue* (older than its planned
-//!    duration) or *committed* (stalled);
+//!    duration) or *committed* (stalled). A host that measures faster than it cycles shows the
+//!    controller its states in between (`Controller::observe`): those are checked by the same
+//!    rule at their own time ([`check_between`]), and a waypoint met on one of them progresses
+//!    at the next cycle even if it has moved on since;
 //! 4. *backtrack*: a running constraint broken beyond θ̄ goes back along the restart chain to
 //!    the first phase whose running constraints hold (else to the chain's first phase, where
 //!    the new plan mends them). Progress needs the next phase's running constraints; and a
@@ -132,6 +135,10 @@ pub struct PhaseState {
     pub given_up: Option<StuckCause>,
     /// Done, since when the final waypoint has been violated beyond θ̂ [s].
     pub slipped_since: Option<f64>,
+    /// The smallest relative waypoint violation (≤ 1) found on a state observed between the
+    /// last cycle and the next ([`check_between`]); the next cycle takes it as its waypoint
+    /// fact and clears it.
+    pub met_between: Option<f64>,
 }
 
 impl PhaseState {
@@ -146,12 +153,19 @@ impl PhaseState {
             infeasible_since: None,
             given_up: None,
             slipped_since: None,
+            met_between: None,
         }
     }
 
     /// Whether the attempt is older than its planned duration at `time`.
     pub fn overdue(&self, time: f64) -> bool {
         self.planned.is_some_and(|p| time - self.entered > p)
+    }
+
+    /// Whether the waypoint is checked on every observation, not only near its planned
+    /// arrival: the phase is committed (stalled), chasing a waypoint that moved, or overdue.
+    fn checked_always(&self, time: f64) -> bool {
+        self.committed || self.chasing || self.overdue(time)
     }
 }
 
@@ -265,8 +279,19 @@ pub fn checks(state: &PhaseState, remaining: Option<f64>, time: f64, delta: f64)
     }
     let due = remaining.is_some_and(|r| r <= 0.0);
     let near = remaining.is_some_and(|r| r <= 0.5 * delta);
-    let every_cycle = state.committed || state.chasing || state.overdue(time);
+    let every_cycle = state.checked_always(time);
     Checks { waypoint: near || every_cycle, passage: due || every_cycle }
+}
+
+/// Whether the waypoint is checked on a state observed between cycles, `remaining` seconds
+/// before its planned arrival (rule 3 at the observation's own time): once it is due, or at
+/// any time when it is checked every cycle. A state observed at the plant's rate needs no
+/// half-cycle anticipation, and none is checked once the waypoint has been met or the phase
+/// given up.
+pub fn check_between(state: &PhaseState, remaining: Option<f64>, time: f64) -> bool {
+    state.met_between.is_none()
+        && state.given_up.is_none()
+        && (remaining.is_some_and(|r| r <= 0.0) || state.checked_always(time))
 }
 
 /// The transition for the current phase (see the module docs for the rules).
@@ -346,6 +371,7 @@ mod tests {
             infeasible_since: rng.random_bool(0.3).then(|| rng.random_range(0.0..10.0)),
             given_up: None,
             slipped_since: None,
+            met_between: None,
         }
     }
 
@@ -418,6 +444,28 @@ mod tests {
         assert!(c.waypoint && c.passage);
         let f = Facts { remaining: Some(0.8), waypoint: Some(0.9), ..facts(0.5) };
         assert_eq!(decide(&state, &f, &PhaseRules::default()), Transition::Progress { early: 0.0 });
+    }
+
+    #[test]
+    fn between_cycles_the_waypoint_is_checked_once_due_or_when_checked_every_cycle() {
+        let mut rng = StdRng::seed_from_u64(11);
+        for _ in 0..2000 {
+            let mut state = random_state(&mut rng);
+            let time = rng.random_range(0.0..10.0);
+            let remaining = rng.random_bool(0.9).then(|| rng.random_range(-0.5..2.0));
+            let always = state.committed || state.chasing || state.overdue(time);
+            let due = remaining.is_some_and(|r| r <= 0.0);
+            assert_eq!(check_between(&state, remaining, time), due || always, "{state:?} {remaining:?} {time}");
+            // Never before it is due, unless checked every cycle; never once met or given up.
+            if !always {
+                assert!(!check_between(&state, Some(1e-9), time));
+            }
+            state.met_between = Some(0.5);
+            assert!(!check_between(&state, remaining, time));
+            state.met_between = None;
+            state.given_up = Some(StuckCause::NoProgress);
+            assert!(!check_between(&state, remaining, time));
+        }
     }
 
     #[test]
