@@ -56,6 +56,10 @@ pub struct PaperArgs {
     /// of the paper text's [−1, 1]³.
     #[arg(long)]
     pub authors_box: bool,
+    /// hunting: show the controller the robot's state only at its cycles, not at every 1 ms
+    /// plant step in between.
+    #[arg(long)]
+    pub cycles_only: bool,
 }
 
 /// Runs `secmpc paper`.
@@ -80,7 +84,14 @@ fn report(args: &PaperArgs) -> Result<String, PaperError> {
         StudyName::Fig5c => Box::new(Fig5c::run(1.0)?),
         StudyName::Hunting => {
             let trials = usize::try_from(args.trials).map_err(|_| PaperError::Invalid("too many trials"))?;
-            let params = Params { trials, seed: args.seed, cycle: args.cycle, sigma: args.sigma, ..Params::default() };
+            let params = Params {
+                trials,
+                seed: args.seed,
+                cycle: args.cycle,
+                sigma: args.sigma,
+                observe_steps: !args.cycles_only,
+                ..Params::default()
+            };
             Box::new(Hunting::run(&if args.authors_box { params.authors_box() } else { params })?)
         }
     };

@@ -23,14 +23,19 @@
 //! Differences to the authors' `ex_hunting`: they re-planned only the timing (no waypoint or
 //! short-path problem, no cutoff) every 0.1 s from the spline state and progressed as soon as
 //! the point was within 0.02 of the waypoint, checked every 1 ms. Here the whole controller
-//! runs every cycle and decides progression itself (paper Algorithm 1): it checks the waypoint
-//! on the measured state from the cycle nearest the planned arrival on (at most half a cycle
-//! from it), once the planned time has passed also along the measured motion since the last
-//! cycle, and re-targets it (`τ ← τ_init`) if neither holds. Below the cutoff the timing is
-//! frozen only while the waypoint has not moved; a waypoint that jumps is re-timed. A waypoint
-//! that jumps in the last cycle before it is due, after the last observation, is still missed:
-//! the robot arrives where it was. This makes transitions coarser than the authors', more so
-//! at long cycles.
+//! runs every cycle and decides progression itself (paper Algorithm 1). Like the authors'
+//! loop, the host shows it the state of every 1 ms plant step in between
+//! ([`Params::observe_steps`]), and a waypoint met on one of them progresses at the next cycle
+//! (checked from its planned arrival on, and at every step once it has moved). At the cycles
+//! it checks the waypoint on the measured state from the cycle nearest the planned arrival on
+//! (at most half a cycle from it), once the planned time has passed also along the measured
+//! motion since the last cycle, and re-targets it (`τ ← τ_init`) if none of these holds.
+//! Below the cutoff the timing is frozen only while the waypoint has not moved; a waypoint
+//! that jumps is re-timed. A jump is seen at once by the progression check but by the plan
+//! only at the next cycle: the robot goes on towards where the waypoint was for up to a cycle.
+//!
+//! Each trial also runs the full sequence through the same waypoints without perturbation,
+//! so the study reports what the perturbation costs ([`Hunting::perturbation_cost`]).
 //!
 //! Trial `i` uses seed `seed + i`: its generator draws the waypoints and then the seed of the
 //! noise stream, which both variants replay from the start (common random numbers: the same
@@ -75,6 +80,10 @@ pub struct Params {
     pub cutoff: f64,
     /// A variant that has not finished after this long is an error [s] (120).
     pub time_limit: f64,
+    /// The controller also sees the state of every plant step between its cycles
+    /// ([`Controller::observe`](secmpc_runtime::controller::Controller::observe)) and checks
+    /// the waypoint on it, as the authors checked theirs every 1 ms (true).
+    pub observe_steps: bool,
 }
 
 impl Params {
@@ -101,6 +110,7 @@ impl Default for Params {
             tolerance: 0.02,
             cutoff: 0.1,
             time_limit: 120.0,
+            observe_steps: true,
         }
     }
 }
@@ -132,6 +142,9 @@ pub struct Trial {
     pub full: Run,
     /// The five one-phase approaches.
     pub one_phase: Run,
+    /// The full sequence through the same waypoints without perturbation (the run's own
+    /// baseline: what the perturbation costs).
+    pub unperturbed: Run,
 }
 
 /// Mean, standard deviation and standard error, as the authors' `ex_huntingStats` computes
@@ -243,14 +256,24 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
             }
             let current = stage.first + phase;
             let probability = params.rate * DT;
-            plant.follow(substeps as f64 * DT, substeps, |_, _, _| {
+            // Perturbs the current waypoint and updates its object in `objects` (if listed).
+            let mut perturb = |objects: &mut [Option<Pose>]| {
                 if noise.random::<f64>() < probability {
                     for c in &mut waypoints[current] {
                         *c += normal.sample(&mut noise);
                     }
                     run.perturbations += 1;
+                    for (slot, _) in objects.iter_mut().zip(&stage.objects).filter(|(_, i)| **i == current) {
+                        *slot = Some(Pose::from_translation(waypoints[current]));
+                    }
                 }
-            });
+            };
+            let duration = substeps as f64 * DT;
+            if params.observe_steps {
+                plant.follow_observed(duration, substeps, |_, objects| perturb(objects))?;
+            } else {
+                plant.follow(duration, substeps, |_, _, _| perturb(&mut []));
+            }
         }
         q.clone_from(&plant.q);
         qdot.clone_from(&plant.qdot);
@@ -292,10 +315,12 @@ impl Hunting {
                 let k = params.waypoints;
                 let full = [Stage::new(params, &waypoints, 0..k)?];
                 let single = (0..k).map(|i| Stage::new(params, &waypoints, i..i + 1)).collect::<Result<Vec<_>, _>>()?;
+                let still = Params { sigma: 0.0, ..params.clone() };
                 Ok(Trial {
                     seed,
                     full: run_stages(params, &full, &waypoints, StdRng::seed_from_u64(noise))?,
                     one_phase: run_stages(params, &single, &waypoints, StdRng::seed_from_u64(noise))?,
+                    unperturbed: run_stages(&still, &full, &waypoints, StdRng::seed_from_u64(noise))?,
                     waypoints,
                 })
             })
@@ -313,6 +338,19 @@ impl Hunting {
     #[must_use]
     pub fn one_phase(&self) -> MeanStd {
         MeanStd::of(&self.trials.iter().map(|t| t.one_phase.time).collect::<Vec<_>>())
+    }
+
+    /// Statistics of the full sequence's total times without perturbation.
+    #[must_use]
+    pub fn unperturbed(&self) -> MeanStd {
+        MeanStd::of(&self.trials.iter().map(|t| t.unperturbed.time).collect::<Vec<_>>())
+    }
+
+    /// What the perturbation costs the full sequence: its mean time over the mean time
+    /// without perturbation, minus 1.
+    #[must_use]
+    pub fn perturbation_cost(&self) -> f64 {
+        self.full().mean / self.unperturbed().mean - 1.0
     }
 
     /// Mean one-phase time over mean full-sequence time.
@@ -411,6 +449,7 @@ impl Study for Hunting {
             "seed",
             "full_time",
             "one_phase_time",
+            "unperturbed_time",
             "full_perturbations",
             "one_phase_perturbations",
             "full_retargets",
@@ -422,6 +461,7 @@ impl Study for Hunting {
                 trial.seed as f64,
                 trial.full.time,
                 trial.one_phase.time,
+                trial.unperturbed.time,
                 trial.full.perturbations as f64,
                 trial.one_phase.perturbations as f64,
                 trial.full.retargets as f64,
@@ -443,6 +483,7 @@ impl Study for Hunting {
                     "seed": t.seed,
                     "full": t.full.time,
                     "one_phase": t.one_phase.time,
+                    "unperturbed": t.unperturbed.time,
                     "planned": [t.full.planned, t.one_phase.planned],
                     "perturbations": [t.full.perturbations, t.one_phase.perturbations],
                     "retargets": [t.full.retargets, t.one_phase.retargets],
@@ -453,13 +494,15 @@ impl Study for Hunting {
             "full": stats(full),
             "one_phase": stats(one),
             "ratio": self.ratio(),
+            "unperturbed": stats(self.unperturbed()),
+            "perturbation_cost": self.perturbation_cost(),
             "trials": self.trials.len(),
             "full_wins": self.full_wins(),
             "paper": {"full": {"mean": 11.2, "pm": 0.6}, "one_phase": {"mean": 14.1, "pm": 0.6}, "ratio": 14.1 / 11.2},
             "params": {
                 "seed": p.seed, "waypoints": p.waypoints, "half_width": p.half_width, "center": p.center,
                 "sigma": p.sigma, "rate_hz": p.rate, "cycle": p.cycle, "alpha": p.alpha,
-                "tolerance": p.tolerance, "cutoff": p.cutoff,
+                "tolerance": p.tolerance, "cutoff": p.cutoff, "observe_steps": p.observe_steps,
             },
             "per_trial": per_trial,
         })
@@ -472,7 +515,8 @@ impl Study for Hunting {
             "Five perturbed waypoints in {}, {} trials (seeds {}), σ = {} m at {} Hz, {} s cycles, α = {}, θ̂ = {}, ε = {} s\n  \
              full sequence:        {:.2} ± {:.2} s (std; standard error {:.2})   paper 11.2 ± 0.6 s\n  \
              one-phase approaches: {:.2} ± {:.2} s (std; standard error {:.2})   paper 14.1 ± 0.6 s\n  \
-             ratio {:.3} (paper {:.3}); the full sequence is faster in {} of {} trials\n",
+             ratio {:.3} (paper {:.3}); the full sequence is faster in {} of {} trials\n  \
+             without perturbation the full sequence takes {:.2} ± {:.2} s: the perturbation costs it {:+.1} %{}\n",
             self.domain(),
             self.trials.len(),
             self.seeds(),
@@ -492,6 +536,10 @@ impl Study for Hunting {
             14.1 / 11.2,
             self.full_wins(),
             self.trials.len(),
+            self.unperturbed().mean,
+            self.unperturbed().std,
+            100.0 * self.perturbation_cost(),
+            if p.observe_steps { "" } else { " (observed at the cycles only)" },
         )
     }
 }
