@@ -573,19 +573,30 @@ skeleton {
 }
 "#;
 
-/// Runs [`TWO_TARGETS`] at 0.1 s cycles with a 1 ms plant, moving `goal` 10 cm away at the
-/// first plant step at or after `move_at` [s] (`None`: as soon as the controller reports it
-/// met on an observed state, which needs `observe`). Returns when it moved and the first cycle
-/// after it.
-fn goal_moved_away(observe: bool, move_at: Option<f64>) -> (f64, Command) {
-    let program = compile_text("two.seq", TWO_TARGETS);
+/// One waypoint on the object `goal`.
+const ONE_TARGET: &str = r#"
+robot bot = point(3) home (0, 0, 0)
+object goal shape sphere(0.02) at (0.6, 0, 0)
+skeleton {
+  phase reach {
+    waypoint pos(bot.body) == pos(goal)
+  }
+}
+"#;
+
+/// Runs `text` (whose first object is `goal`) at 0.1 s cycles with a 1 ms plant, moving `goal`
+/// by `jump` [m] along −y at the first plant step at or after `move_at` [s] (`None`: as soon
+/// as the controller reports it met on an observed state, which needs `observe`). Returns when
+/// it moved, the first cycle after it and the controller.
+fn goal_moved_away(text: &str, jump: f64, observe: bool, move_at: Option<f64>) -> (f64, Command, PerfectTracking) {
+    let program = compile_text("goal.seq", text);
     let settings = Settings { passage_samples: 0, ..Settings::default() };
     let mut host = PerfectTracking::new(&program, settings).expect("controller");
     let mut moved = None;
     while host.time < 10.0 {
         let cmd = host.cycle().expect("cycle").clone();
         if let Some(at) = moved {
-            return (at, cmd);
+            return (at, cmd, host);
         }
         for _ in 0..100 {
             host.follow(0.001, 1, |_, _, _| {});
@@ -593,7 +604,7 @@ fn goal_moved_away(observe: bool, move_at: Option<f64>) -> (f64, Command) {
             let obs = Observation { time: host.time, q: &q, qdot: &qdot, objects: &objects };
             let met = observe && host.controller_mut().observe(&obs).expect("observation");
             if moved.is_none() && move_at.map_or(met, |at| host.time >= at - 1e-9) {
-                host.objects[0].as_mut().expect("seen").translation[1] -= 0.1;
+                host.objects[0].as_mut().expect("seen").translation[1] -= jump;
                 moved = Some(host.time);
             }
         }
@@ -606,14 +617,29 @@ fn a_waypoint_met_between_cycles_progresses_though_it_moves_away_before_the_next
     // The host observes every 1 ms; the moment the controller reports the goal met, the goal
     // jumps 10 cm away. The next cycle sees the robot 10 cm from it, yet progresses: the
     // waypoint was met on a measured state (the authors' hunting loop checks every 1 ms).
-    let (at, cmd) = goal_moved_away(true, None);
+    let (at, cmd, _) = goal_moved_away(TWO_TARGETS, 0.1, true, None);
     assert_eq!((cmd.progressed, cmd.retargets, cmd.phase), (1, 0, 1), "at {at} s: {cmd:?}");
     assert!(at > 0.5 && at < cmd.time, "moved at {at} s, cycle at {} s", cmd.time);
     // The same jump at the same time, with the controller seeing the cycles only: it is not
     // reached then.
-    let (again, cmd) = goal_moved_away(false, Some(at));
+    let (again, cmd, _) = goal_moved_away(TWO_TARGETS, 0.1, false, Some(at));
     assert!((again - at).abs() < 1e-9);
     assert_eq!((cmd.progressed, cmd.phase), (0, 0), "progressed without the observation: {cmd:?}");
+}
+
+#[test]
+fn a_final_waypoint_met_between_cycles_is_done_and_held_like_one_met_at_a_cycle() {
+    // Met on an observed step, then moved 3 cm (beyond θ̂ = 2 cm, within θ̄ = 5 cm): the next
+    // cycle is done; the done task re-opens only once it has been off for `reopen_after`.
+    let (at, cmd, mut host) = goal_moved_away(ONE_TARGET, 0.03, true, None);
+    assert!(cmd.done && cmd.progressed == 1, "moved at {at} s: {cmd:?}");
+    let obs_q = (host.q.clone(), host.qdot.clone(), host.objects.clone());
+    let obs = Observation { time: host.time, q: &obs_q.0, qdot: &obs_q.1, objects: &obs_q.2 };
+    assert!(!host.controller_mut().observe(&obs).expect("observation"), "nothing to check once done");
+    // Moved 10 cm, beyond θ̄: the task is done in that cycle and re-opened at once (the
+    // progress and its events are reported, the final phase is current again).
+    let (at, cmd, _) = goal_moved_away(ONE_TARGET, 0.1, true, None);
+    assert!(!cmd.done && cmd.progressed == 1 && cmd.phase == 0, "moved at {at} s: {cmd:?}");
 }
 
 #[test]

@@ -54,12 +54,13 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 /// Runs a program for `cycles` cycles under a perfect plant with scripted disturbances, and
-/// returns (allocations during cycles 2.., phases progressed, backtracks, re-targets).
+/// returns (allocations during cycles 2.., phases progressed, backtracks, re-targets, cycles
+/// after which the waypoint had been met on an observed state in between).
 fn run(
     path: &str,
     cycles: usize,
     disturb: impl Fn(usize, &mut Vec<f64>, &mut Vec<Pose>),
-) -> (usize, usize, usize, usize) {
+) -> (usize, usize, usize, usize, usize) {
     run_program(&secmpc::compile_file(path).unwrap_or_else(|e| panic!("{e}")), cycles, disturb)
 }
 
@@ -68,11 +69,11 @@ fn run_program(
     program: &secmpc::runtime::program::Program,
     cycles: usize,
     disturb: impl Fn(usize, &mut Vec<f64>, &mut Vec<Pose>),
-) -> (usize, usize, usize, usize) {
+) -> (usize, usize, usize, usize, usize) {
     let mut host = PerfectTracking::new(program, Settings::default()).expect("controller");
     let mut poses: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
     let (mut progressed, mut backtracks, mut retargets) = (0, 0, 0);
-    let mut allocations = 0;
+    let (mut allocations, mut met_between) = (0, 0);
     for k in 0..cycles {
         disturb(k, &mut host.q, &mut poses);
         for (slot, p) in host.objects.iter_mut().zip(&poses) {
@@ -85,13 +86,13 @@ fn run_program(
         // ... and the states in between, as a host that measures at 1 kHz shows them.
         let observed = host.follow_observed(0.03, 30, |_, _| {});
         COUNTING.store(false, Ordering::Relaxed);
-        observed.expect("observations");
+        met_between += usize::from(observed.expect("observations"));
         allocations += ALLOCATIONS.load(Ordering::Relaxed);
         progressed += counts.0;
         backtracks += counts.1;
         retargets += counts.2;
     }
-    (allocations, progressed, backtracks, retargets)
+    (allocations, progressed, backtracks, retargets, met_between)
 }
 
 #[test]
@@ -103,7 +104,7 @@ fn cycles_do_not_allocate() {
     COUNTING.store(false, Ordering::Relaxed);
     assert!(ALLOCATIONS.load(Ordering::Relaxed) >= 1 && v.len() == 64);
     // reach: the targets wander and one jumps; the robot is knocked off its path once.
-    let (allocations, progressed, _, retargets) = run("examples/reach.seq", 400, |k, q, poses| {
+    let (allocations, progressed, _, retargets, met_between) = run("examples/reach.seq", 400, |k, q, poses| {
         let s = (k as f64 * 0.05).sin() * 0.002;
         for p in poses.iter_mut() {
             p.translation[1] += s;
@@ -117,9 +118,10 @@ fn cycles_do_not_allocate() {
     });
     assert_eq!(allocations, 0, "allocations during reach cycles");
     assert!(progressed >= 3, "progressed {progressed}");
+    assert!(met_between >= 1, "no waypoint met on an observed state: observe's check never ran");
     let _ = retargets;
     // push: the target moves, which breaks the running constraints: backtracking.
-    let (allocations, progressed, backtracks, _) = run("examples/push.seq", 300, |k, _, poses| {
+    let (allocations, progressed, backtracks, _, _) = run("examples/push.seq", 300, |k, _, poses| {
         if k == 50 {
             poses[1].translation[1] -= 0.15;
         }
@@ -136,7 +138,7 @@ fn cycles_do_not_allocate() {
     let c = secmpc::compiler::compile(std::path::Path::new("examples/ur5_table.seq"), &loader);
     assert!(!c.has_errors(), "{:?}", c.diagnostics);
     let program = c.program.expect("program");
-    let (allocations, progressed, _, _) = run_program(&program, 300, |_, _, _| {});
+    let (allocations, progressed, _, _, _) = run_program(&program, 300, |_, _, _| {});
     assert_eq!(allocations, 0, "allocations during ur5_table cycles");
     assert!(progressed >= 2, "progressed {progressed}");
 }

@@ -342,7 +342,7 @@ fn rest_to_rest(waypoints: &[[f64; 3]]) -> f64 {
 fn hunting_full_sequence_is_faster_on_average_through_perturbed_waypoints() {
     // The paper's claim: over 20 random trials with perturbed waypoints, the mean total time
     // of the full sequence is lower. Tested as a paired one-sided t-test at 5 % (t₀.₉₅(19) =
-    // 1.73). Per trial it is faster in about 3 of 4 (74 of 100 seeds) and most of the rest
+    // 1.73). Per trial it is faster in about 3 of 4 (69 of 100 seeds) and most of the rest
     // tie (both end chasing the same last waypoint); at these 20 seeds 18 faster, 1 tied,
     // 1 slower, asserted as at least 14 faster and at most 4 slower.
     let study = Hunting::run(&Params::default()).expect("hunting");
@@ -367,17 +367,12 @@ fn hunting_full_sequence_is_faster_on_average_through_perturbed_waypoints() {
         let bound = rest_to_rest(&t.waypoints);
         assert!(t.one_phase.time > 0.8 * bound, "seed {}: {} s vs rest-to-rest {bound} s", t.seed, t.one_phase.time);
     }
-    // The baseline is the full sequence without perturbation, trial by trial; the
-    // perturbation costs the full sequence at most the 10 % at these seeds (13.43
-    // against 12.21 s: +10.0 %; +13.6 % over 100 seeds).
-    let still = Hunting::run(&Params { sigma: 0.0, ..Params::default() }).expect("hunting");
-    for (t, s) in study.trials.iter().zip(&still.trials) {
-        assert_eq!(t.unperturbed, s.full, "seed {}", t.seed);
-    }
+    // What the perturbation costs the full sequence against its own unperturbed runs: at most
+    // the 10 % at these seeds (13.28 against 12.21 s: +8.7 %; +13.2 % over 100 seeds).
     let cost = study.perturbation_cost();
     assert!(cost > 0.0 && cost <= 0.10, "the perturbation costs {:.1} %", 100.0 * cost);
     // Checking at the cycles only, it costs more: a waypoint passed just before it jumps is
-    // not met (+13.0 %).
+    // not met (+12.6 %).
     let cycles_only = Hunting::run(&Params { observe_steps: false, ..Params::default() }).expect("hunting");
     assert!(
         cycles_only.perturbation_cost() > cost + 0.02,

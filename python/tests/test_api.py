@@ -191,26 +191,35 @@ def test_inputs_may_be_lists_and_objects_may_be_left_out(reach):
     assert len(cmd.warnings) == 4
 
 
-def test_states_observed_between_cycles_progress_the_next_cycle(reach, tracker):
-    """A host sampling at 1 kHz shows the controller every state between its 0.1 s cycles:
-    `observe` reports a waypoint met, and the next cycle progresses."""
-    robot = tracker(reach)
-    assert robot.ctrl.observe(0.0, robot.q, robot.qdot, robot.objects) is False, "no cycle yet"
-    met, phase, confirmed = False, 0, 0
-    while robot.time < 20:
-        cmd = robot.ctrl.cycle(robot.time, robot.q, robot.qdot, robot.objects)
-        if met:
-            assert cmd.done or cmd.phase_index > phase, "met between cycles, but no progress"
-            confirmed += 1
+def point2d_done_at(observe: bool):
+    """point2d at 0.1 s cycles, with the passage check off: (the first plan's time to go, the
+    time done is reported, re-targets). With `observe`, the host shows the controller every
+    1 ms state in between."""
+    program = secmpc.compile(example("point2d.seq"))
+    ctrl = secmpc.Controller(program, passage_samples=0)
+    q, qdot, t, planned, retargets = program.home.copy(), np.zeros(2), 0.0, None, 0
+    while t < 20:
+        cmd = ctrl.cycle(t, q, qdot)
+        planned = cmd.time_to_go if planned is None else planned
+        retargets += sum("re-targeting" in w for w in cmd.warnings)
         if cmd.done:
-            break
-        phase, met = cmd.phase_index, False
+            return planned, t, retargets
         for k in range(1, 101):
-            t = robot.time + 0.001 * k
-            cmd.sample(t, robot.q, robot.qdot)
-            met = robot.ctrl.observe(t, robot.q, robot.qdot, robot.objects) or met
-        robot.time += 0.1
-    assert cmd.done and confirmed >= 1, (cmd.done, confirmed)
+            cmd.sample(t + 0.001 * k, q, qdot)
+            if observe:
+                ctrl.observe(t + 0.001 * k, q, qdot)
+        t = round(t + 0.1, 9)
+    raise AssertionError("not done after 20 s")
+
+
+def test_states_observed_between_cycles_progress_the_next_cycle():
+    """point2d passes its first waypoint at about 0.9 m/s, between two 0.1 s cycles. Seen at
+    the cycles only (no passage check), it is missed and re-targeted; shown every 1 ms state,
+    `observe` meets it and the task ends when the first plan said."""
+    planned, done, retargets = point2d_done_at(observe=True)
+    assert retargets == 0 and abs(done - planned) <= 0.1 + 1e-9, (planned, done, retargets)
+    planned, done, retargets = point2d_done_at(observe=False)
+    assert retargets >= 1 and done > planned + 0.1, (planned, done, retargets)
 
 
 def test_reaching_the_grasp_emits_close(pick_place, tracker):

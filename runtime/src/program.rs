@@ -103,8 +103,13 @@ impl Pose {
     /// The same pose with its rotation quaternion scaled to unit length (a sensed pose need
     /// not be normalised; the controller rejects one with a zero or non-finite quaternion).
     pub fn normalised(&self) -> Pose {
-        let n = self.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let n = self.rotation_norm();
         Pose { translation: self.translation, rotation: self.rotation.map(|v| v / n) }
+    }
+
+    /// The Euclidean norm of the rotation quaternion (1 for a normalised pose).
+    pub fn rotation_norm(&self) -> f64 {
+        self.rotation.iter().map(|v| v * v).sum::<f64>().sqrt()
     }
 
     /// A pure translation.

@@ -8,8 +8,9 @@ use secmpc_runtime::program::{Pose, Program};
 /// The controller and the state of a perfectly tracking robot.
 ///
 /// # Real-time
-/// [`PerfectTracking::cycle`] and [`PerfectTracking::follow`] allocate nothing themselves, so
-/// an allocation-counting test sees only the controller's.
+/// [`PerfectTracking::cycle`], [`PerfectTracking::follow`] and
+/// [`PerfectTracking::follow_observed`] allocate nothing themselves, so an allocation-counting
+/// test sees only the controller's.
 #[derive(Debug)]
 pub struct PerfectTracking {
     controller: Controller,
@@ -73,7 +74,8 @@ impl PerfectTracking {
 
     /// Follows the last command like [`Self::follow`], but after every step lets
     /// `perturb(t, objects)` move the objects and shows the controller the state
-    /// ([`Controller::observe`]), as a host that measures at the plant's rate does.
+    /// ([`Controller::observe`]), as a host that measures at the plant's rate does. Returns
+    /// whether the current waypoint has been met since the last cycle.
     ///
     /// # Errors
     /// The controller rejects an observation; the time then stays at the last step's.
@@ -82,12 +84,15 @@ impl PerfectTracking {
         duration: f64,
         substeps: usize,
         mut perturb: impl FnMut(f64, &mut [Option<Pose>]),
-    ) -> Result<(), CycleError> {
+    ) -> Result<bool, CycleError> {
+        let mut met = false;
         self.advance(duration, substeps, |host, t| {
             perturb(t, &mut host.objects);
             let obs = Observation { time: t, q: &host.q, qdot: &host.qdot, objects: &host.objects };
-            host.controller.observe(&obs).map(|_| ())
-        })
+            met = host.controller.observe(&obs)?;
+            Ok(())
+        })?;
+        Ok(met)
     }
 
     /// Samples the last command at `substeps` equal steps over `duration` [s], calling

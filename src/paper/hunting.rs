@@ -16,9 +16,10 @@
 //! `waypoint_tol = 0.02` (the authors' `maxDiff < .02`: the largest coordinate error), the
 //! cutoff `ε = 0.1 s` (the paper's), and a perfect-tracking plant that follows the command
 //! at 1 ms. Every 1 ms step, with probability `rate · 1 ms` (about `rate` [Hz]), the waypoint
-//! of the current phase gets Gaussian noise `N(0, σ²)` per coordinate (a random walk); the
-//! controller sees it at its next cycle. The total time is the time of the cycle that reports
-//! the last waypoint reached.
+//! of the current phase gets Gaussian noise `N(0, σ²)` per coordinate (a random walk); from
+//! the step it is met on (see below), the next waypoint does. The total time is the time of
+//! the cycle that reports the last waypoint reached (done, or re-opened at once because the
+//! final waypoint, met between cycles, has jumped beyond θ̄ since).
 //!
 //! Differences to the authors' `ex_hunting`: they re-planned only the timing (no waypoint or
 //! short-path problem, no cutoff) every 0.1 s from the spline state and progressed as soon as
@@ -236,28 +237,31 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
     let (mut q, mut qdot) = (vec![0.0; 3], vec![0.0; 3]);
     for stage in stages {
         let mut plant = PerfectTracking::at(&stage.program, Settings::default(), &q, &qdot, run.time)?;
-        let mut first = true;
+        let last_phase = stage.objects.len() - 1;
+        let (mut first, mut phase) = (true, 0);
         loop {
             for (slot, &i) in plant.objects.iter_mut().zip(&stage.objects) {
                 *slot = Some(Pose::from_translation(waypoints[i]));
             }
             let cmd = plant.cycle()?;
-            let (done, phase) = (cmd.done, cmd.phase);
             run.retargets += cmd.retargets;
             if first {
                 run.planned += cmd.time_to_go;
                 first = false;
             }
-            if done {
+            // The stage ends in the cycle that reports its last waypoint reached (done, or
+            // re-opened at once because the waypoint was met between cycles and has jumped
+            // away since).
+            if cmd.done || (cmd.progressed > 0 && phase == last_phase) {
                 break;
             }
+            phase = cmd.phase;
             if plant.time > params.time_limit {
                 return Err(PaperError::DidNotFinish { time: params.time_limit });
             }
-            let current = stage.first + phase;
-            let probability = params.rate * DT;
-            // Perturbs the current waypoint and updates its object in `objects` (if listed).
-            let mut perturb = |objects: &mut [Option<Pose>]| {
+            let (probability, count) = (params.rate * DT, waypoints.len());
+            // Perturbs waypoint `current` and updates its object in `objects` (if listed).
+            let mut perturb = |current: usize, objects: &mut [Option<Pose>]| {
                 if noise.random::<f64>() < probability {
                     for c in &mut waypoints[current] {
                         *c += normal.sample(&mut noise);
@@ -268,11 +272,22 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
                     }
                 }
             };
-            let duration = substeps as f64 * DT;
-            if params.observe_steps {
-                plant.follow_observed(duration, substeps, |_, objects| perturb(objects))?;
-            } else {
-                plant.follow(duration, substeps, |_, _, _| perturb(&mut []));
+            let current = stage.first + phase;
+            if !params.observe_steps {
+                plant.follow(substeps as f64 * DT, substeps, |_, _, _| perturb(current, &mut []));
+                continue;
+            }
+            // The current waypoint until it is met on an observed step; then, as in the
+            // authors' loop, the next one (if any).
+            let mut perturbed = Some(current);
+            for _ in 0..substeps {
+                let met = match perturbed {
+                    Some(w) => plant.follow_observed(DT, 1, |_, objects| perturb(w, objects))?,
+                    None => plant.follow_observed(DT, 1, |_, _| {})?,
+                };
+                if met && perturbed == Some(current) {
+                    perturbed = Some(current + 1).filter(|&next| next < count);
+                }
             }
         }
         q.clone_from(&plant.q);
@@ -315,12 +330,18 @@ impl Hunting {
                 let k = params.waypoints;
                 let full = [Stage::new(params, &waypoints, 0..k)?];
                 let single = (0..k).map(|i| Stage::new(params, &waypoints, i..i + 1)).collect::<Result<Vec<_>, _>>()?;
-                let still = Params { sigma: 0.0, ..params.clone() };
+                let perturbed = run_stages(params, &full, &waypoints, StdRng::seed_from_u64(noise))?;
+                let unperturbed = if params.sigma == 0.0 {
+                    perturbed
+                } else {
+                    let still = Params { sigma: 0.0, ..params.clone() };
+                    run_stages(&still, &full, &waypoints, StdRng::seed_from_u64(noise))?
+                };
                 Ok(Trial {
                     seed,
-                    full: run_stages(params, &full, &waypoints, StdRng::seed_from_u64(noise))?,
+                    full: perturbed,
                     one_phase: run_stages(params, &single, &waypoints, StdRng::seed_from_u64(noise))?,
-                    unperturbed: run_stages(&still, &full, &waypoints, StdRng::seed_from_u64(noise))?,
+                    unperturbed,
                     waypoints,
                 })
             })
@@ -449,11 +470,11 @@ impl Study for Hunting {
             "seed",
             "full_time",
             "one_phase_time",
-            "unperturbed_time",
             "full_perturbations",
             "one_phase_perturbations",
             "full_retargets",
             "one_phase_retargets",
+            "unperturbed_time",
         ]);
         for (i, trial) in self.trials.iter().enumerate() {
             t.push(vec![
@@ -461,11 +482,11 @@ impl Study for Hunting {
                 trial.seed as f64,
                 trial.full.time,
                 trial.one_phase.time,
-                trial.unperturbed.time,
                 trial.full.perturbations as f64,
                 trial.one_phase.perturbations as f64,
                 trial.full.retargets as f64,
                 trial.one_phase.retargets as f64,
+                trial.unperturbed.time,
             ]);
         }
         vec![("hunting".into(), t)]

@@ -617,8 +617,11 @@ impl Controller {
     /// waypoint, is overdue or stalled; see [`phases`]) and its constraints hold within θ̂ on
     /// this state and the sensed objects, the next cycle progresses — unless the next phase's
     /// running constraints are broken then — even if the waypoint has moved on by then: it was
-    /// met. Nothing else is taken from the observation; objects not seen count at their last
-    /// pose. Returns whether the waypoint has been met since the last cycle.
+    /// met. (The final waypoint is then done, and re-opened in that same cycle if it has moved
+    /// beyond θ̄, as a done task always is.) Nothing else is taken from the observation;
+    /// objects not seen count at their last pose. The first state on which the waypoint holds
+    /// counts; later ones are not checked. Returns whether the waypoint has been met since the
+    /// last cycle.
     ///
     /// # Errors
     /// A bad observation (see [`CycleError`]), including one older than the last cycle; the
@@ -638,9 +641,12 @@ impl Controller {
             }
             let state = State { q: obs.q, qdot: obs.qdot, dofs: &self.dofs, objects: &self.passage_objects };
             let p = self.seq.phase(self.kappa);
-            let v = worst_violation(&mut self.checks, &self.program, &state, p, Kind::Waypoint).relative;
-            if v <= 1.0 {
-                self.phase_state.met_between = Some(v);
+            // A state the evaluator rejects is not a state on which the waypoint holds.
+            if self.checks.set_phase_state(&state, p).is_ok() {
+                let v = self.checks.worst_violation(&self.program, p, Kind::Waypoint).relative;
+                if v <= 1.0 {
+                    self.phase_state.met_between = Some(v);
+                }
             }
         }
         Ok(self.phase_state.met_between.is_some())
@@ -671,8 +677,7 @@ impl Controller {
         }
         for (object, pose) in obs.objects.iter().enumerate() {
             if let Some(p) = pose {
-                let qn = p.rotation.iter().map(|v| v * v).sum::<f64>().sqrt();
-                if p.translation.iter().chain(&p.rotation).any(|v| !v.is_finite()) || !(qn > 1e-9) {
+                if p.translation.iter().chain(&p.rotation).any(|v| !v.is_finite()) || !(p.rotation_norm() > 1e-9) {
                     return Err(CycleError::NotFinite { what: "object poses" });
                 }
             } else if !self.seen[object] && !self.started {
@@ -821,7 +826,10 @@ impl Controller {
             let v = self.violation(obs, p, Kind::Waypoint).relative;
             if v > 1.0 && checks.passage { v.min(self.passage_violation(obs, p, delta)) } else { v }
         });
-        let waypoint = match (checked, self.phase_state.met_between.take()) {
+        // A waypoint met between cycles counts once time has moved on since the last cycle
+        // (as the cycle's own checks do).
+        let met_between = self.phase_state.met_between.take().filter(|_| delta > 0.0);
+        let waypoint = match (checked, met_between) {
             (Some(v), Some(m)) => Some(v.min(m)),
             (v, m) => v.or(m),
         };

@@ -18,9 +18,10 @@
 //!    moved since the phase was timed: a moving target is caught whenever the robot is on it,
 //!    not only when a re-timed arrival happens to fall due), *overdue* (older than its planned
 //!    duration) or *committed* (stalled). A host that measures faster than it cycles shows the
-//!    controller its states in between (`Controller::observe`): those are checked by the same
-//!    rule at their own time ([`check_between`]), and a waypoint met on one of them progresses
-//!    at the next cycle even if it has moved on since;
+//!    controller its states in between (`Controller::observe`): those are checked once the
+//!    waypoint is due at their own time, or always where the cycles check every cycle
+//!    ([`check_between`]: no half-cycle anticipation), and a waypoint met on one of them
+//!    progresses at the next cycle even if it has moved on since;
 //! 4. *backtrack*: a running constraint broken beyond θ̄ goes back along the restart chain to
 //!    the first phase whose running constraints hold (else to the chain's first phase, where
 //!    the new plan mends them). Progress needs the next phase's running constraints; and a
@@ -116,7 +117,8 @@ impl StuckCause {
 }
 
 /// One attempt at the current phase: what the decision remembers between cycles. Every field
-/// is reset when a new attempt begins (progress, re-target, backtrack, re-open).
+/// is reset when a new attempt begins (progress, backtrack, re-open, resume); a re-target
+/// goes on with the attempt and clears only its commitment and stall count.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhaseState {
     /// When this attempt began [s].
@@ -135,9 +137,9 @@ pub struct PhaseState {
     pub given_up: Option<StuckCause>,
     /// Done, since when the final waypoint has been violated beyond θ̂ [s].
     pub slipped_since: Option<f64>,
-    /// The smallest relative waypoint violation (≤ 1) found on a state observed between the
-    /// last cycle and the next ([`check_between`]); the next cycle takes it as its waypoint
-    /// fact and clears it.
+    /// The relative waypoint violation (≤ 1) on the first state observed between the last
+    /// cycle and the next on which the waypoint held ([`check_between`]); the next cycle takes
+    /// it as its waypoint fact and clears it.
     pub met_between: Option<f64>,
 }
 
