@@ -628,6 +628,28 @@ fn a_waypoint_met_between_cycles_progresses_though_it_moves_away_before_the_next
 }
 
 #[test]
+fn observations_between_cycles_keep_to_time_order() {
+    let mut sim = Sim::new(compile("examples/reach.seq"), 0.03);
+    sim.step();
+    let (q, qdot, objects) = (sim.q.clone(), sim.qdot.clone(), sim.objects.clone());
+    let at = |time| Observation { time, q: &q, qdot: &qdot, objects: &objects };
+    let t = sim.time;
+    assert!(sim.controller_mut().observe(&at(t + 0.01)).is_ok());
+    let snapshot = format!("{:?}", sim.controller());
+    // An observation in between may not be older than the latest one, nor than the cycle.
+    let back = sim.controller_mut().observe(&at(t + 0.005));
+    assert!(matches!(back, Err(CycleError::TimeWentBackwards { last, .. }) if last == t + 0.01), "{back:?}");
+    let cycle = sim.controller().command().time;
+    let back = sim.controller_mut().observe(&at(cycle - 0.001));
+    assert!(matches!(back, Err(CycleError::TimeWentBackwards { last, .. }) if last == cycle), "{back:?}");
+    assert_eq!(format!("{:?}", sim.controller()), snapshot, "a rejected observation changed the controller");
+    assert!(sim.controller_mut().observe(&at(t + 0.01)).is_ok() && sim.controller_mut().cycle(&at(t + 0.02)).is_ok());
+    // After a cycle, only that cycle's time counts.
+    assert!(sim.controller_mut().observe(&at(t + 0.02)).is_ok());
+    assert!(matches!(sim.controller_mut().observe(&at(t + 0.015)), Err(CycleError::TimeWentBackwards { .. })));
+}
+
+#[test]
 fn a_final_waypoint_met_between_cycles_is_done_and_held_like_one_met_at_a_cycle() {
     // Met on an observed step, then moved 3 cm (beyond θ̂ = 2 cm, within θ̄ = 5 cm): the next
     // cycle is done; the done task re-opens only once it has been off for `reopen_after`.

@@ -105,7 +105,9 @@ impl PerfectTracking {
     ) -> Result<(), E> {
         let (start, steps) = (self.time, substeps.max(1));
         for i in 1..=steps {
-            let t = start + duration * i as f64 / steps as f64;
+            // The last step is exactly at the end (the next cycle's time), so an observation
+            // there is never later than that cycle.
+            let t = if i == steps { start + duration } else { start + duration * i as f64 / steps as f64 };
             self.controller.command().sample(t, &mut self.q, &mut self.qdot);
             self.time = t;
             step(self, t)?;

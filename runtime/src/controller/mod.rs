@@ -305,7 +305,13 @@ pub struct Controller {
     kappa: usize,
     done: bool,
     started: bool,
+    /// Time of the last cycle [s].
     last_time: f64,
+    /// Time of the latest observation since the last cycle, its own or one in between
+    /// ([`Controller::observe`]) [s]; no later one in between may be older. (A cycle only
+    /// has to be no older than the last cycle, so a host whose clock rounds differently for
+    /// the two calls is not refused.)
+    last_observed: f64,
     /// The first waypoint as the timing last saw it.
     timed_first: Vec<f64>,
     /// The last cycle's measured joints and velocities (for the passage check).
@@ -484,6 +490,7 @@ impl Controller {
             done: false,
             started: false,
             last_time: f64::NEG_INFINITY,
+            last_observed: f64::NEG_INFINITY,
             timed_first: Vec::with_capacity(n),
             last_q: vec![0.0; n],
             last_qdot: vec![0.0; n],
@@ -605,6 +612,7 @@ impl Controller {
         self.fill_command(t);
         self.started = true;
         self.last_time = t;
+        self.last_observed = t;
         self.last_q.copy_from_slice(obs.q);
         self.last_qdot.copy_from_slice(obs.qdot);
         self.cmd.stats.time = start.elapsed();
@@ -624,14 +632,21 @@ impl Controller {
     /// last cycle.
     ///
     /// # Errors
-    /// A bad observation (see [`CycleError`]), including one older than the last cycle; the
-    /// controller's state is then unchanged.
+    /// A bad observation (see [`CycleError`]), including one older than the last cycle or
+    /// than the latest observation since; the controller's state is then unchanged.
     ///
     /// # Real-time
     /// No allocation; one forward kinematics and the phase's waypoint features.
     pub fn observe(&mut self, obs: &Observation<'_>) -> Result<bool, CycleError> {
         self.validate(obs)?;
-        if !self.started || self.done {
+        if !self.started {
+            return Ok(false);
+        }
+        if obs.time < self.last_observed {
+            return Err(CycleError::TimeWentBackwards { time: obs.time, last: self.last_observed });
+        }
+        self.last_observed = obs.time;
+        if self.done {
             return Ok(false);
         }
         let remaining = self.timing.tau().first().map(|tau| tau - (obs.time - self.last_time));
