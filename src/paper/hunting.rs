@@ -260,8 +260,10 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
                 return Err(PaperError::DidNotFinish { time: params.time_limit });
             }
             let (probability, count) = (params.rate * DT, waypoints.len());
-            // Perturbs waypoint `current` and updates its object in `objects` (if listed).
-            let mut perturb = |current: usize, objects: &mut [Option<Pose>]| {
+            // Perturbs waypoint `current` (if any) and updates its object in `objects` (if
+            // listed).
+            let mut perturb = |current: Option<usize>, objects: &mut [Option<Pose>]| {
+                let Some(current) = current else { return };
                 if noise.random::<f64>() < probability {
                     for c in &mut waypoints[current] {
                         *c += normal.sample(&mut noise);
@@ -274,17 +276,14 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
             };
             let current = stage.first + phase;
             if !params.observe_steps {
-                plant.follow(substeps as f64 * DT, substeps, |_, _, _| perturb(current, &mut []));
+                plant.follow(substeps as f64 * DT, substeps, |_, _, _| perturb(Some(current), &mut []));
                 continue;
             }
             // The current waypoint until it is met on an observed step; then, as in the
             // authors' loop, the next one (if any).
             let mut perturbed = Some(current);
             for _ in 0..substeps {
-                let met = match perturbed {
-                    Some(w) => plant.follow_observed(DT, 1, |_, objects| perturb(w, objects))?,
-                    None => plant.follow_observed(DT, 1, |_, _| {})?,
-                };
+                let met = plant.follow_observed(DT, 1, |_, objects| perturb(perturbed, objects))?;
                 if met && perturbed == Some(current) {
                     perturbed = Some(current + 1).filter(|&next| next < count);
                 }
