@@ -627,6 +627,63 @@ fn a_waypoint_met_between_cycles_progresses_though_it_moves_away_before_the_next
     assert_eq!((cmd.progressed, cmd.phase), (0, 0), "progressed without the observation: {cmd:?}");
 }
 
+/// Follows the command for `steps` plant steps of 1 ms, observing each; returns whether the
+/// plan went stale on one of them.
+fn observe_steps(host: &mut PerfectTracking, steps: usize) -> bool {
+    let mut stale = false;
+    for _ in 0..steps {
+        host.follow(0.001, 1, |_, _, _| {});
+        let (q, qdot, objects) = (host.q.clone(), host.qdot.clone(), host.objects.clone());
+        let obs = Observation { time: host.time, q: &q, qdot: &qdot, objects: &objects };
+        host.controller_mut().observe(&obs).expect("observation");
+        stale |= host.controller().plan_stale();
+    }
+    stale
+}
+
+/// Moves `object` of the host's world by `dy` [m] along y.
+fn shift_y(host: &mut PerfectTracking, object: usize, dy: f64) {
+    host.objects[object].as_mut().expect("seen").translation[1] += dy;
+}
+
+#[test]
+fn a_target_that_jumps_between_cycles_makes_the_plan_stale_and_an_early_cycle_turns_to_it() {
+    let program = compile_text("goal.seq", TWO_TARGETS);
+    // Two hosts at 0.1 s cycles observing every 1 ms step: one cycles at once when the plan
+    // is stale, the other waits for its next tick. Before the jump: sensing noise well within
+    // θ̂ (2 cm), and a jump of the next phase's waypoint, leave the plan as it is.
+    let start = || {
+        let mut host = PerfectTracking::new(&program, Settings::default()).expect("controller");
+        for _ in 0..5 {
+            host.cycle().expect("cycle");
+            assert!(!observe_steps(&mut host, 100), "nothing moved");
+        }
+        host.cycle().expect("cycle");
+        assert!(!observe_steps(&mut host, 40), "nothing moved");
+        shift_y(&mut host, 0, 0.001);
+        shift_y(&mut host, 1, 0.1);
+        assert!(!observe_steps(&mut host, 5), "1 mm of noise or a later waypoint made the plan stale");
+        host
+    };
+    let (mut early, mut late) = (start(), start());
+    // The current waypoint jumps 10 cm: stale at once, in both.
+    shift_y(&mut early, 0, -0.1);
+    shift_y(&mut late, 0, -0.1);
+    assert!(observe_steps(&mut early, 1) && observe_steps(&mut late, 1));
+    // The early cycle re-plans towards the goal where it is now, and is not stale after it.
+    let cmd = early.cycle().expect("cycle").clone();
+    assert!((cmd.waypoints[1] - (-0.099)).abs() < 0.005, "first waypoint {:?}", &cmd.waypoints[..3]);
+    assert!(!early.controller().plan_stale(), "a cycle resets it");
+    assert!(!observe_steps(&mut early, 5), "stale again without a move");
+    // By the other host's next tick (at 0.6 s), the early one has turned towards the goal
+    // (10 cm along −y); the other has gone on towards where it was.
+    let remaining = ((0.6 - late.time) / 0.001).round() as usize;
+    observe_steps(&mut early, remaining - 5);
+    observe_steps(&mut late, remaining);
+    assert!((early.time - late.time).abs() < 1e-9, "{} against {}", early.time, late.time);
+    assert!(early.qdot[1] < late.qdot[1] - 0.01, "ẏ {} (early) against {} (late)", early.qdot[1], late.qdot[1]);
+}
+
 #[test]
 fn observations_between_cycles_keep_to_time_order() {
     let mut sim = Sim::new(compile("examples/reach.seq"), 0.03);

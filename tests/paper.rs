@@ -6,7 +6,7 @@
 use std::process::{Command, Output};
 
 use secmpc::paper::approach::{self, ALPHA, Regulator};
-use secmpc::paper::hunting::{Hunting, Params};
+use secmpc::paper::hunting::{HostLoop, Hunting, Params};
 use secmpc::paper::needle::{self, Fig5a};
 
 /// `τ + α ψ` of one 1-D piece from `(x0, v0)` to rest at 0 (paper eq. 13, written out here).
@@ -342,9 +342,9 @@ fn rest_to_rest(waypoints: &[[f64; 3]]) -> f64 {
 fn hunting_full_sequence_is_faster_on_average_through_perturbed_waypoints() {
     // The paper's claim: over 20 random trials with perturbed waypoints, the mean total time
     // of the full sequence is lower. Tested as a paired one-sided t-test at 5 % (t₀.₉₅(19) =
-    // 1.73). Per trial it is faster in about 3 of 4 (69 of 100 seeds) and most of the rest
-    // tie (both end chasing the same last waypoint); at these 20 seeds 18 faster, 1 tied,
-    // 1 slower, asserted as at least 14 faster and at most 4 slower.
+    // 1.73). Per trial it is faster in about 4 of 5 (83 of 100 seeds) and most of the rest
+    // tie (both end chasing the same last waypoint); at these 20 seeds 19 faster, 1 slower,
+    // asserted as at least 14 faster and at most 4 slower.
     let study = Hunting::run(&Params::default()).expect("hunting");
     assert_eq!(study.trials.len(), 20);
     let diffs: Vec<f64> = study.trials.iter().map(|t| t.one_phase.time - t.full.time).collect();
@@ -368,17 +368,43 @@ fn hunting_full_sequence_is_faster_on_average_through_perturbed_waypoints() {
         assert!(t.one_phase.time > 0.8 * bound, "seed {}: {} s vs rest-to-rest {bound} s", t.seed, t.one_phase.time);
     }
     // What the perturbation costs the full sequence against its own unperturbed runs: at most
-    // the 10 % at these seeds (13.28 against 12.21 s: +8.7 %; +13.2 % over 100 seeds).
+    // the 10 % at these seeds (12.96 against 12.21 s: +6.1 %; +9.6 % over seeds
+    // 1–100, +11.5 % over 101–200).
     let cost = study.perturbation_cost();
     assert!(cost > 0.0 && cost <= 0.10, "the perturbation costs {:.1} %", 100.0 * cost);
-    // Checking at the cycles only, it costs more: a waypoint passed just before it jumps is
-    // not met (+12.6 %).
-    let cycles_only = Hunting::run(&Params { observe_steps: false, ..Params::default() }).expect("hunting");
+    // Each part of the host loop counts: cycling at the fixed period only, the plan turns to
+    // a jumped waypoint up to a cycle late (+8.6 %); checking at the cycles only, a waypoint
+    // passed just before it jumps is not met either (+12.6 %).
+    let fixed_rate = Hunting::run(&Params { host: HostLoop::FixedRate, ..Params::default() }).expect("hunting");
+    let cycles_only = Hunting::run(&Params { host: HostLoop::CyclesOnly, ..Params::default() }).expect("hunting");
+    let (fixed_rate, cycles_only) = (fixed_rate.perturbation_cost(), cycles_only.perturbation_cost());
     assert!(
-        cycles_only.perturbation_cost() > cost + 0.02,
-        "{:.1} % at the cycles only",
-        100.0 * cycles_only.perturbation_cost()
+        fixed_rate > cost + 0.015 && cycles_only > fixed_rate + 0.02,
+        "{:.1} % with early cycles, {:.1} % at the fixed rate, {:.1} % at the cycles only",
+        100.0 * cost,
+        100.0 * fixed_rate,
+        100.0 * cycles_only
     );
+    assert!(study.trials.iter().all(|t| t.unperturbed.early_cycles == 0), "an early cycle without a perturbation");
+    assert!(study.trials.iter().all(|t| t.full.early_cycles > 0), "a trial without an early cycle");
+}
+
+#[test]
+fn hunting_completes_at_one_millisecond_cycles() {
+    // A host that cycles at the plant's 1 kHz. These seeds once never finished: a timing
+    // frozen by a stall kept its first duration at `tau_min` = 10 ms, so it never fell due at
+    // 1 ms steps; and ten growing 1-ms cycles (a re-timing after a jump) counted as a stall.
+    for seed in [16, 27] {
+        let params = Params { trials: 1, seed, cycle: 0.001, ..Params::default() };
+        let study = Hunting::run(&params).expect("hunting finishes");
+        let t = &study.trials[0];
+        assert!(
+            t.full.time < 1.2 * t.unperturbed.time,
+            "seed {seed}: {} s against {} s unperturbed",
+            t.full.time,
+            t.unperturbed.time
+        );
+    }
 }
 
 #[test]
@@ -439,19 +465,27 @@ fn cli_writes_figures_and_data_and_reports_errors() {
     }
     assert!(json["ratio"].is_f64() && json["trials"] == 2, "{json}");
     assert!(json["unperturbed"]["mean"].as_f64().is_some_and(|m| m > 0.0), "{json}");
-    assert!(json["perturbation_cost"].is_f64() && json["params"]["observe_steps"] == true, "{json}");
-    let o = secmpc(&[
-        "paper",
-        "hunting",
-        "--trials",
-        "1",
-        "--cycles-only",
-        "--json",
-        "--out",
-        out.to_str().expect("utf-8"),
-    ]);
-    let json: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
-    assert_eq!(json["params"]["observe_steps"], false, "{json}");
+    assert!(json["perturbation_cost"].is_f64() && json["params"]["host"] == "early-cycles", "{json}");
+    assert!(json["per_trial"][0]["early_cycles"][0].as_u64().is_some_and(|n| n > 0), "{json}");
+    for host in ["fixed-rate", "cycles-only"] {
+        let o = secmpc(&[
+            "paper",
+            "hunting",
+            "--trials",
+            "1",
+            "--host",
+            host,
+            "--json",
+            "--out",
+            out.to_str().expect("utf-8"),
+        ]);
+        let json: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        assert_eq!(json["params"]["host"], host, "{json}");
+        assert_eq!(json["per_trial"][0]["early_cycles"], serde_json::json!([0, 0]), "{json}");
+    }
+    let o = secmpc(&["paper", "hunting", "--host", "sometimes"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("early-cycles, fixed-rate, cycles-only"));
 
     // A directory that cannot be created: below a regular file.
     std::fs::write(dir.join("file"), b"").expect("file");

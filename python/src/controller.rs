@@ -33,7 +33,7 @@ use crate::program::{ArrayPair, Program};
 ///
 /// `Controller(program, cycle_budget=None, **settings)`: `cycle_budget` is an optional
 /// wall-time budget of one cycle [s]; the other settings are those of the runtime's
-/// `Settings` by name: `feasibility_tol`, `stall_cycles`, `stall_factor`, `passage_samples`,
+/// `Settings` by name: `feasibility_tol`, `stall_time`, `stall_factor`, `passage_samples`,
 /// `max_warnings`, `first_cycle_iterations`, `warm_iterations`, `waypoint_max_iterations`,
 /// `short_path_max_iterations`, `short_path_warm_iterations`, and the phase rules `stuck_factor`, `stuck_min` [s],
 /// `infeasible_patience` [s], `hold_after` [s], `max_attempts`, `reopen_after` [s]. Raises `ValueError` for an invalid setting or program,
@@ -56,7 +56,7 @@ pub struct Controller {
 /// The settings a `Controller` accepts as keyword arguments, besides `cycle_budget`.
 const SETTINGS: [&str; 16] = [
     "feasibility_tol",
-    "stall_cycles",
+    "stall_time",
     "stall_factor",
     "passage_samples",
     "max_warnings",
@@ -88,7 +88,7 @@ fn settings(cycle_budget: Option<f64>, overrides: Option<&Bound<'_, PyDict>>) ->
         let name: String = name.extract()?;
         match name.as_str() {
             "feasibility_tol" => s.feasibility_tol = value.extract()?,
-            "stall_cycles" => s.stall_cycles = value.extract()?,
+            "stall_time" => s.stall_time = value.extract()?,
             "stall_factor" => s.stall_factor = value.extract()?,
             "passage_samples" => s.passage_samples = value.extract()?,
             "max_warnings" => s.max_warnings = value.extract()?,
@@ -312,6 +312,16 @@ impl Controller {
         objects: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<bool> {
         slf.try_borrow_mut()?.run(slf.py(), time, q, qdot, objects, RtController::observe)
+    }
+
+    /// Whether a state observed since the last cycle (`observe`) has shown the plan missing
+    /// the current waypoint: its objects have moved so that the configuration the plan goes to
+    /// violates the waypoint by more than its tolerance beyond what it did at the last cycle
+    /// (a target that jumped). A host may cycle at once then instead of at its next tick; the
+    /// next cycle resets it.
+    #[getter]
+    fn plan_stale(&self) -> bool {
+        self.inner.plan_stale()
     }
 
     /// The program this controller runs.

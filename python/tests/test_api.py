@@ -85,7 +85,7 @@ def test_a_missing_file_is_a_diagnostic_and_a_compile_error(tmp_path):
 
 
 def test_controller_settings_are_keywords(reach):
-    secmpc.Controller(reach, cycle_budget=0.05, stall_cycles=5, passage_samples=0, waypoint_max_iterations=10)
+    secmpc.Controller(reach, cycle_budget=0.05, stall_time=0.15, passage_samples=0, waypoint_max_iterations=10)
     with pytest.raises(TypeError, match="unexpected keyword argument `stal_cycles`"):
         secmpc.Controller(reach, stal_cycles=5)
     with pytest.raises(ValueError, match="feasibility_tol"):
@@ -220,6 +220,28 @@ def test_states_observed_between_cycles_progress_the_next_cycle():
     assert retargets == 0 and abs(done - planned) <= 0.1 + 1e-9, (planned, done, retargets)
     planned, done, retargets = point2d_done_at(observe=False)
     assert retargets >= 1 and done > planned + 0.1, (planned, done, retargets)
+
+
+def test_a_jumped_target_makes_the_plan_stale_until_the_next_cycle(reach):
+    """`plan_stale` tells a host that observes between cycles when to cycle early: the
+    current target has jumped beyond the tolerance; 1 mm of noise on it, or a later target
+    moved, does not count, and a cycle resets it."""
+    ctrl = secmpc.Controller(reach)
+    q, qdot = reach.home.copy(), np.zeros(7)
+    poses = {n: (p.copy(), r.copy()) for n, (p, r) in reach.initial_poses.items()}
+    ctrl.cycle(0.0, q, qdot, poses)
+    assert not ctrl.plan_stale
+    poses["t1"][0][0] += 0.001
+    poses["t4"][0][2] += 0.1
+    ctrl.observe(0.01, q, qdot, poses)
+    assert not ctrl.plan_stale
+    poses["t1"][0][1] -= 0.1
+    ctrl.observe(0.02, q, qdot, poses)
+    assert ctrl.plan_stale
+    ctrl.cycle(0.03, q, qdot, poses)
+    assert not ctrl.plan_stale
+    ctrl.observe(0.04, q, qdot, poses)
+    assert not ctrl.plan_stale
 
 
 def test_reaching_the_grasp_emits_close(pick_place, tracker):

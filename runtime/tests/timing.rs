@@ -257,6 +257,31 @@ fn time_shift_and_resolve_reproduces_the_remaining_plan() {
 }
 
 #[test]
+fn the_time_left_falls_through_tau_min_however_short_the_steps() {
+    // Shifted in 1 ms steps (shorter than tau_min = 10 ms), the first waypoint still falls due
+    // τ_1 after the solve, and overdue goes negative; the stored duration, the warm start,
+    // stays at tau_min.
+    let mut r = rng(3);
+    let inst = random_instance(&mut r, 3, 2, 0.5);
+    let mut t = solver(2, inst.alpha);
+    t.solve(&inst.x0, &inst.v0, &inst.waypoints).expect("solve");
+    let tau = t.tau().to_vec();
+    let steps = (tau[0] / 0.001).floor() as usize;
+    let mut remaining = tau[0];
+    for _ in 0..steps + 5 {
+        remaining = t.shift_time(0.001).expect("solution stored");
+    }
+    assert_close(tau[0] - 0.001 * (steps + 5) as f64, remaining, 0.0, 1e-12, "time left");
+    assert!(remaining < -0.004, "not overdue: {remaining}");
+    assert!(t.first_remaining().is_some_and(|r| (r - remaining).abs() < 1e-15), "{:?}", t.first_remaining());
+    assert_eq!(t.tau()[0], t.settings().tau_min);
+    assert_eq!(&t.tau()[1..], &tau[1..], "later durations untouched");
+    // A new solution starts the count afresh.
+    t.solve(&inst.x0, &inst.v0, &inst.waypoints).expect("solve");
+    assert_eq!(t.first_remaining(), Some(t.tau()[0]));
+}
+
+#[test]
 fn dropping_a_reached_segment_keeps_the_plan() {
     let mut r = rng(5);
     let inst = random_instance(&mut r, 4, 2, 0.5);

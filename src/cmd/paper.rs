@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use secmpc::paper::approach::{Fig5b, Fig5c};
-use secmpc::paper::hunting::{Hunting, Params};
+use secmpc::paper::hunting::{HostLoop, Hunting, Params};
 use secmpc::paper::needle::Fig5a;
 use secmpc::paper::{self, PaperError, Study};
 use serde_json::Value;
@@ -56,10 +56,19 @@ pub struct PaperArgs {
     /// of the paper text's [−1, 1]³.
     #[arg(long)]
     pub authors_box: bool,
-    /// hunting: show the controller the robot's state only at its cycles, not at every 1 ms
-    /// plant step in between.
-    #[arg(long)]
-    pub cycles_only: bool,
+    /// hunting: how the host runs the controller: `early-cycles` observes every 1 ms plant
+    /// step and cycles at once on one that shows the plan stale; `fixed-rate` observes every
+    /// step but cycles only at the period; `cycles-only` shows the state only at the cycles.
+    #[arg(long, value_name = "LOOP", default_value = "early-cycles", value_parser = host_loop)]
+    pub host: HostLoop,
+}
+
+/// Parses `--host` by the names of [`HostLoop::ALL`].
+fn host_loop(name: &str) -> Result<HostLoop, String> {
+    HostLoop::ALL.into_iter().find(|h| h.name() == name).ok_or_else(|| {
+        let names: Vec<&str> = HostLoop::ALL.iter().map(|h| h.name()).collect();
+        format!("expected one of: {}", names.join(", "))
+    })
 }
 
 /// Runs `secmpc paper`.
@@ -89,7 +98,7 @@ fn report(args: &PaperArgs) -> Result<String, PaperError> {
                 seed: args.seed,
                 cycle: args.cycle,
                 sigma: args.sigma,
-                observe_steps: !args.cycles_only,
+                host: args.host,
                 ..Params::default()
             };
             Box::new(Hunting::run(&if args.authors_box { params.authors_box() } else { params })?)

@@ -26,14 +26,18 @@
 //! the point was within 0.02 of the waypoint, checked every 1 ms. Here the whole controller
 //! runs every cycle and decides progression itself (paper Algorithm 1). Like the authors'
 //! loop, the host shows it the state of every 1 ms plant step in between
-//! ([`Params::observe_steps`]), and a waypoint met on one of them progresses at the next cycle
-//! (checked from its planned arrival on, and at every step once it has moved). At the cycles
+//! ([`Params::host`]), and a waypoint met on one of them progresses at the next cycle
+//! (checked from its planned arrival on, and at every step once it has moved). Unlike the
+//! authors' fixed 0.1 s re-planning, the host cycles at once on a step that shows the plan
+//! missing the current waypoint ([`Controller::plan_stale`](secmpc_runtime::controller::Controller::plan_stale):
+//! it has jumped), so the plan turns towards it then rather than up to a cycle later. At the cycles
 //! it checks the waypoint on the measured state from the cycle nearest the planned arrival on
 //! (at most half a cycle from it), once the planned time has passed also along the measured
 //! motion since the last cycle, and re-targets it (`τ ← τ_init`) if none of these holds.
 //! Below the cutoff the timing is frozen only while the waypoint has not moved; a waypoint
-//! that jumps is re-timed. A jump is seen at once by the progression check but by the plan
-//! only at the next cycle: the robot goes on towards where the waypoint was for up to a cycle.
+//! that jumps is re-timed. With [`HostLoop::FixedRate`] a jump is seen at once by the
+//! progression check but by the plan only at the next cycle: the robot goes on towards where
+//! the waypoint was for up to a cycle.
 //!
 //! Each trial also runs the full sequence through the same waypoints without perturbation,
 //! so the study reports what the perturbation costs ([`Hunting::perturbation_cost`]).
@@ -81,10 +85,38 @@ pub struct Params {
     pub cutoff: f64,
     /// A variant that has not finished after this long is an error [s] (120).
     pub time_limit: f64,
-    /// The controller also sees the state of every plant step between its cycles
-    /// ([`Controller::observe`](secmpc_runtime::controller::Controller::observe)) and checks
-    /// the waypoint on it, as the authors checked theirs every 1 ms (true).
-    pub observe_steps: bool,
+    /// What the host shows the controller, and when it cycles ([`HostLoop::EarlyCycles`]).
+    pub host: HostLoop,
+}
+
+/// How the study's host runs the controller between its periodic cycles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HostLoop {
+    /// Every plant step is observed
+    /// ([`Controller::observe`](secmpc_runtime::controller::Controller::observe)), as the
+    /// authors checked their waypoint every 1 ms, and a step that shows the plan stale
+    /// ([`Controller::plan_stale`](secmpc_runtime::controller::Controller::plan_stale)) is
+    /// cycled at once; the period restarts there.
+    EarlyCycles,
+    /// Every plant step is observed; cycles only at the fixed period (the authors' re-planning).
+    FixedRate,
+    /// The controller sees the robot's state only at its cycles.
+    CyclesOnly,
+}
+
+impl HostLoop {
+    /// Every host loop.
+    pub const ALL: [Self; 3] = [Self::EarlyCycles, Self::FixedRate, Self::CyclesOnly];
+
+    /// The name used on the command line and in the JSON summary.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::EarlyCycles => "early-cycles",
+            Self::FixedRate => "fixed-rate",
+            Self::CyclesOnly => "cycles-only",
+        }
+    }
 }
 
 impl Params {
@@ -111,7 +143,7 @@ impl Default for Params {
             tolerance: 0.02,
             cutoff: 0.1,
             time_limit: 120.0,
-            observe_steps: true,
+            host: HostLoop::EarlyCycles,
         }
     }
 }
@@ -128,6 +160,9 @@ pub struct Run {
     pub perturbations: usize,
     /// Waypoints missed and re-targeted.
     pub retargets: usize,
+    /// Cycles the host ran before the period because the plan was stale
+    /// ([`HostLoop::EarlyCycles`]).
+    pub early_cycles: usize,
     /// The time to go planned in the first cycle of each program, summed [s].
     pub planned: f64,
 }
@@ -233,7 +268,7 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
     let normal = Normal::new(0.0, params.sigma).map_err(|_| PaperError::Invalid("sigma must be finite and ≥ 0"))?;
     let substeps = (params.cycle / DT).round().max(1.0) as usize;
     let mut waypoints = initial.to_vec();
-    let mut run = Run { time: 0.0, perturbations: 0, retargets: 0, planned: 0.0 };
+    let mut run = Run { time: 0.0, perturbations: 0, retargets: 0, early_cycles: 0, planned: 0.0 };
     let (mut q, mut qdot) = (vec![0.0; 3], vec![0.0; 3]);
     for stage in stages {
         let mut plant = PerfectTracking::at(&stage.program, Settings::default(), &q, &qdot, run.time)?;
@@ -275,7 +310,7 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
                 }
             };
             let current = stage.first + phase;
-            if !params.observe_steps {
+            if params.host == HostLoop::CyclesOnly {
                 plant.follow(substeps as f64 * DT, substeps, |_, _, _| perturb(Some(current), &mut []));
                 continue;
             }
@@ -286,6 +321,10 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
                 let met = plant.follow_observed(DT, 1, |_, objects| perturb(perturbed, objects))?;
                 if met && perturbed == Some(current) {
                     perturbed = Some(current + 1).filter(|&next| next < count);
+                }
+                if params.host == HostLoop::EarlyCycles && plant.controller().plan_stale() {
+                    run.early_cycles += 1;
+                    break;
                 }
             }
         }
@@ -474,6 +513,8 @@ impl Study for Hunting {
             "full_retargets",
             "one_phase_retargets",
             "unperturbed_time",
+            "full_early_cycles",
+            "one_phase_early_cycles",
         ]);
         for (i, trial) in self.trials.iter().enumerate() {
             t.push(vec![
@@ -486,6 +527,8 @@ impl Study for Hunting {
                 trial.full.retargets as f64,
                 trial.one_phase.retargets as f64,
                 trial.unperturbed.time,
+                trial.full.early_cycles as f64,
+                trial.one_phase.early_cycles as f64,
             ]);
         }
         vec![("hunting".into(), t)]
@@ -507,6 +550,7 @@ impl Study for Hunting {
                     "planned": [t.full.planned, t.one_phase.planned],
                     "perturbations": [t.full.perturbations, t.one_phase.perturbations],
                     "retargets": [t.full.retargets, t.one_phase.retargets],
+                    "early_cycles": [t.full.early_cycles, t.one_phase.early_cycles],
                 })
             })
             .collect();
@@ -522,7 +566,7 @@ impl Study for Hunting {
             "params": {
                 "seed": p.seed, "waypoints": p.waypoints, "half_width": p.half_width, "center": p.center,
                 "sigma": p.sigma, "rate_hz": p.rate, "cycle": p.cycle, "alpha": p.alpha,
-                "tolerance": p.tolerance, "cutoff": p.cutoff, "observe_steps": p.observe_steps,
+                "tolerance": p.tolerance, "cutoff": p.cutoff, "host": p.host.name(),
             },
             "per_trial": per_trial,
         })
@@ -559,7 +603,11 @@ impl Study for Hunting {
             self.unperturbed().mean,
             self.unperturbed().std,
             100.0 * self.perturbation_cost(),
-            if p.observe_steps { "" } else { " (observed at the cycles only)" },
+            match p.host {
+                HostLoop::EarlyCycles => "",
+                HostLoop::FixedRate => " (cycles at the fixed period only)",
+                HostLoop::CyclesOnly => " (observed at the cycles only)",
+            },
         )
     }
 }

@@ -84,7 +84,7 @@ class Controller:
     (and ``observe`` with the states measured in between, if the host measures faster).
 
     ``cycle_budget``: optional wall-time budget of one cycle [s]. Other settings by name:
-    ``feasibility_tol``, ``stall_cycles``, ``stall_factor``, ``passage_samples``,
+    ``feasibility_tol``, ``stall_time``, ``stall_factor``, ``passage_samples``,
     ``max_warnings``, ``first_cycle_iterations``, ``warm_iterations``, ``waypoint_max_iterations``,
     ``short_path_max_iterations``, ``short_path_warm_iterations``, and the phase rules ``stuck_factor``, ``stuck_min``,
     ``infeasible_patience``, ``hold_after``, ``max_attempts``, ``reopen_after``. ``ValueError`` for an invalid setting or program,
@@ -94,6 +94,13 @@ class Controller:
     @property
     def program(self) -> Program:
         """The program this controller runs."""
+    @property
+    def plan_stale(self) -> bool:
+        """Whether a state observed since the last cycle (``observe``) has shown the plan
+        missing the current waypoint: its objects have moved so that the configuration the
+        plan goes to violates the waypoint by more than its tolerance beyond what it did at the
+        last cycle (a target that jumped). A host may cycle at once then instead of at its next
+        tick; the next cycle resets it."""
     def cycle(
         self,
         time: float,

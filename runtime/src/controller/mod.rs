@@ -23,7 +23,7 @@
 //!    waypoints; a redundant arm would otherwise drift in its null space as it moves), while
 //!    the current state enters through the timing and the short path;
 //! 6. the *timing problem* unless `τ_κ ≤ ε` (the cutoff) or the phase stalls: when τ_κ grew
-//!    instead of shrinking for several cycles (the waypoint runs away as fast as it is
+//!    instead of shrinking for [`Settings::stall_time`] in a row (the waypoint runs away as fast as it is
 //!    approached), the timing is frozen so the robot commits to an arrival time, and the
 //!    waypoint is checked every cycle from then on — the phase completes as soon as it holds,
 //!    and is re-targeted if it still does not hold when the committed time runs out;
@@ -77,9 +77,10 @@ pub struct Settings {
     /// A waypoint solution counts as feasible when its largest constraint violation (scaled
     /// units) is at most this. Default 1e-3.
     pub feasibility_tol: f64,
-    /// Cycles in a row with a growing time to the waypoint before the timing is frozen.
-    /// Default 10.
-    pub stall_cycles: usize,
+    /// How long the time to the waypoint grows in a row before the timing is frozen [s].
+    /// Default 0.3 (ten cycles at `secmpc run`'s 30 ms), in time so that it means the same
+    /// at any cycle rate.
+    pub stall_time: f64,
     /// A cycle "grows" the time to the waypoint when the re-optimised τ_κ exceeds its
     /// shifted value by more than this fraction of the elapsed time (the reference's 0.8).
     pub stall_factor: f64,
@@ -156,7 +157,7 @@ impl Default for Settings {
             },
             timing: TimingSettings::default(),
             feasibility_tol: 1e-3,
-            stall_cycles: 10,
+            stall_time: 0.3,
             stall_factor: 0.8,
             passage_samples: 8,
             cycle_budget: None,
@@ -312,6 +313,13 @@ pub struct Controller {
     /// has to be no older than the last cycle, so a host whose clock rounds differently for
     /// the two calls is not refused.)
     last_observed: f64,
+    /// The current waypoint's violation at the configuration the timing goes to
+    /// (`timed_first`), on the objects of the last cycle (relative); computed by the first
+    /// observation in between that sees an object moved, and reset by every cycle.
+    planned_violation: Option<f64>,
+    /// An observation since the last cycle has shown the plan missing the current waypoint
+    /// ([`Controller::plan_stale`]).
+    plan_stale: bool,
     /// The first waypoint as the timing last saw it.
     timed_first: Vec<f64>,
     /// The last cycle's measured joints and velocities (for the passage check).
@@ -398,12 +406,13 @@ impl Controller {
         }
         if !(settings.feasibility_tol > 0.0)
             || !(settings.stall_factor >= 0.0)
+            || !(settings.stall_time > 0.0)
             || settings.max_warnings == 0
             || settings.warm_iterations == 0
             || settings.short_path_warm_iterations == 0
         {
             return Err(SetupError::Setting(
-                "feasibility_tol > 0, stall_factor ≥ 0, max_warnings ≥ 1, warm_iterations ≥ 1, \
+                "feasibility_tol > 0, stall_factor ≥ 0, stall_time > 0, max_warnings ≥ 1, warm_iterations ≥ 1, \
                  short_path_warm_iterations ≥ 1",
             ));
         }
@@ -491,6 +500,8 @@ impl Controller {
             started: false,
             last_time: f64::NEG_INFINITY,
             last_observed: f64::NEG_INFINITY,
+            planned_violation: None,
+            plan_stale: false,
             timed_first: Vec::with_capacity(n),
             last_q: vec![0.0; n],
             last_qdot: vec![0.0; n],
@@ -613,6 +624,8 @@ impl Controller {
         self.started = true;
         self.last_time = t;
         self.last_observed = t;
+        self.planned_violation = None;
+        self.plan_stale = false;
         self.last_q.copy_from_slice(obs.q);
         self.last_qdot.copy_from_slice(obs.qdot);
         self.cmd.stats.time = start.elapsed();
@@ -629,14 +642,17 @@ impl Controller {
     /// beyond θ̄, as a done task always is.) Nothing else is taken from the observation;
     /// objects not seen count at their last pose. The first state on which the waypoint holds
     /// counts; later ones are not checked. Returns whether the waypoint has been met since the
-    /// last cycle.
+    /// last cycle. An observation whose objects show the plan missing the waypoint makes
+    /// [`Controller::plan_stale`] true.
     ///
     /// # Errors
     /// A bad observation (see [`CycleError`]), including one older than the last cycle or
     /// than the latest observation since; the controller's state is then unchanged.
     ///
     /// # Real-time
-    /// No allocation; one forward kinematics and the phase's waypoint features.
+    /// No allocation; one forward kinematics and the phase's waypoint features, and, while an
+    /// object differs from its pose at the last cycle and the plan is not yet stale, as much
+    /// again at the planned waypoint (twice for the first such observation).
     pub fn observe(&mut self, obs: &Observation<'_>) -> Result<bool, CycleError> {
         self.validate(obs)?;
         if !self.started {
@@ -649,7 +665,7 @@ impl Controller {
         if self.done {
             return Ok(false);
         }
-        let remaining = self.timing.tau().first().map(|tau| tau - (obs.time - self.last_time));
+        let remaining = self.timing.first_remaining().map(|r| r - (obs.time - self.last_time));
         if phases::check_between(&self.phase_state, remaining, obs.time) {
             for (slot, (pose, last)) in self.passage_objects.iter_mut().zip(obs.objects.iter().zip(&self.objects)) {
                 *slot = pose.as_ref().map_or(*last, Pose::normalised);
@@ -664,7 +680,49 @@ impl Controller {
                 }
             }
         }
+        if !self.plan_stale
+            && obs.objects.iter().zip(&self.objects).any(|(o, last)| o.is_some_and(|p| p.normalised() != *last))
+        {
+            self.plan_stale = self.plan_misses(obs);
+        }
         Ok(self.phase_state.met_between.is_some())
+    }
+
+    /// Whether an observation since the last cycle ([`Controller::observe`]) has shown the
+    /// plan missing the current phase's waypoint: at the configuration the timing goes to, the
+    /// waypoint's constraints are violated by more than θ̂ beyond what they were on the objects
+    /// of the last cycle (`v_observed > v_planned + 1`, relative to their tolerances). A target
+    /// that has jumped makes it true; sensing noise well within θ̂, or a target that moves as
+    /// the plan predicted, does not. A host that observes between its cycles may cycle at once
+    /// then rather than at its next tick, so the plan turns towards the target a cycle earlier;
+    /// the next cycle resets it.
+    #[must_use]
+    pub fn plan_stale(&self) -> bool {
+        self.plan_stale
+    }
+
+    /// [`Controller::plan_stale`] on one observation (the objects not seen at their last pose).
+    fn plan_misses(&mut self, obs: &Observation<'_>) -> bool {
+        if self.done || self.use_hold || self.timed_first.len() != self.n {
+            return false;
+        }
+        let p = self.seq.phase(self.kappa);
+        let planned = match self.planned_violation {
+            Some(v) => v,
+            None => {
+                let state = State { q: &self.timed_first, qdot: &[], dofs: &self.dofs, objects: &self.objects };
+                *self
+                    .planned_violation
+                    .insert(worst_violation(&mut self.checks, &self.program, &state, p, Kind::Waypoint).relative)
+            }
+        };
+        for (slot, (pose, last)) in self.passage_objects.iter_mut().zip(obs.objects.iter().zip(&self.objects)) {
+            *slot = pose.as_ref().map_or(*last, Pose::normalised);
+        }
+        let state = State { q: &self.timed_first, qdot: &[], dofs: &self.dofs, objects: &self.passage_objects };
+        // A state the evaluator rejects tells nothing about the plan.
+        self.checks.set_phase_state(&state, p).is_ok()
+            && self.checks.worst_violation(&self.program, p, Kind::Waypoint).relative > planned + 1.0
     }
 
     /// Rejects a bad observation without touching any state.
@@ -949,7 +1007,7 @@ impl Controller {
         self.anchor.copy_from_slice(&self.x_ref);
         self.cmd.retargets += 1;
         self.phase_state.committed = false;
-        self.phase_state.stall_count = 0;
+        self.phase_state.stalled_for = 0.0;
         self.tau_scratch.clear();
         self.tau_scratch.extend_from_slice(self.timing.tau());
         if let Some(first) = self.tau_scratch.first_mut() {
@@ -1318,12 +1376,12 @@ impl Controller {
                     _ => None,
                 };
                 let rules = phases::TimingRules {
-                    stall_cycles: self.settings.stall_cycles,
+                    stall_time: self.settings.stall_time,
                     stall_factor: self.settings.stall_factor,
                     moved: self.program.options.filter_radius,
                 };
                 let tau = self.timing.tau().first().copied().unwrap_or(0.0);
-                if self.phase_state.timed(tau, growth, drift, self.intercept, &rules) {
+                if self.phase_state.timed(tau, growth, delta, drift, self.intercept, &rules) {
                     let p = self.seq.phase(self.kappa);
                     self.warn(Warning::Stalled { phase: p });
                 }

@@ -125,8 +125,9 @@ pub struct PhaseState {
     pub entered: f64,
     /// Its planned duration, τ_κ at its first timing solve [s].
     pub planned: Option<f64>,
-    /// Cycles in a row whose re-optimised τ_κ grew instead of shrinking.
-    pub stall_count: usize,
+    /// How long the re-optimised τ_κ has grown instead of shrinking, in a row: the summed
+    /// time since the last cycle of each such cycle [s].
+    pub stalled_for: f64,
     /// The timing is frozen (the phase stalled); the waypoint is checked every cycle.
     pub committed: bool,
     /// The waypoint has moved since the attempt was first timed.
@@ -149,7 +150,7 @@ impl PhaseState {
         Self {
             entered: time,
             planned: None,
-            stall_count: 0,
+            stalled_for: 0.0,
             committed: false,
             chasing: false,
             infeasible_since: None,
@@ -174,8 +175,8 @@ impl PhaseState {
 /// How a timing solve updates the attempt (from the controller's settings and options).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimingRules {
-    /// Cycles in a row with a growing τ_κ before the timing is frozen.
-    pub stall_cycles: usize,
+    /// How long τ_κ grows in a row before the timing is frozen [s].
+    pub stall_time: f64,
     /// τ_κ "grows" when it exceeds its shifted value by more than this fraction of δ.
     pub stall_factor: f64,
     /// The waypoint has *moved* when it is this far from where the attempt first timed it
@@ -184,14 +185,24 @@ pub struct TimingRules {
 }
 
 impl PhaseState {
-    /// Notes a timing solve: `tau` is the new τ_κ [s], `growth` its change against the
-    /// time-shifted value per second of elapsed time (`None` for a fresh timing), `drift` how
-    /// far the first waypoint is from where the attempt first timed it, `intercept` whether
-    /// the waypoint aims at where a moving target is predicted to be. The first solve of an
-    /// attempt sets its planned duration; a waypoint that drifted, or an intercept, makes the
-    /// phase chasing; τ_κ growing for `stall_cycles` cycles in a row commits (freezes) the
-    /// timing. Returns whether it just committed.
-    pub fn timed(&mut self, tau: f64, growth: Option<f64>, drift: f64, intercept: bool, rules: &TimingRules) -> bool {
+    /// Notes a timing solve `delta` [s] after the last cycle: `tau` is the new τ_κ [s],
+    /// `growth` its change against the time-shifted value per second of elapsed time (`None`
+    /// for a fresh timing), `drift` how far the first waypoint is from where the attempt first
+    /// timed it, `intercept` whether the waypoint aims at where a moving target is predicted
+    /// to be. The first solve of an attempt sets its planned duration; a waypoint that
+    /// drifted, or an intercept, makes the phase chasing; τ_κ growing for `stall_time` in a row
+    /// commits (freezes) the timing. The stall is measured in time, not cycles, so a fast host
+    /// (1 kHz) does not commit on a few milliseconds of a re-timing. Returns whether it just
+    /// committed.
+    pub fn timed(
+        &mut self,
+        tau: f64,
+        growth: Option<f64>,
+        delta: f64,
+        drift: f64,
+        intercept: bool,
+        rules: &TimingRules,
+    ) -> bool {
         if self.planned.is_none() {
             self.planned = Some(tau);
         }
@@ -200,13 +211,15 @@ impl PhaseState {
         }
         match growth {
             Some(g) if g > rules.stall_factor => {
-                self.stall_count += 1;
-                if self.stall_count >= rules.stall_cycles && !self.committed {
+                self.stalled_for += delta;
+                // Relative slack: ten 30-ms cycles whose clock steps round down still reach
+                // 0.3 s.
+                if self.stalled_for >= rules.stall_time * (1.0 - 1e-9) && !self.committed {
                     self.committed = true;
                     return true;
                 }
             }
-            Some(_) => self.stall_count = 0,
+            Some(_) => self.stalled_for = 0.0,
             None => {}
         }
         false
@@ -367,7 +380,7 @@ mod tests {
         PhaseState {
             entered: rng.random_range(0.0..10.0),
             planned: rng.random_bool(0.8).then(|| rng.random_range(0.1..3.0)),
-            stall_count: rng.random_range(0..20),
+            stalled_for: rng.random_range(0.0..1.0),
             committed: rng.random_bool(0.2),
             chasing: rng.random_bool(0.3),
             infeasible_since: rng.random_bool(0.3).then(|| rng.random_range(0.0..10.0)),
@@ -472,26 +485,47 @@ mod tests {
 
     #[test]
     fn timing_sets_the_plan_then_notices_a_moving_waypoint_and_a_stall() {
-        let rules = TimingRules { stall_cycles: 3, stall_factor: 0.8, moved: 0.02 };
+        let rules = TimingRules { stall_time: 0.09, stall_factor: 0.8, moved: 0.02 };
         let mut state = PhaseState::new(0.0);
-        assert!(!state.timed(1.5, None, 0.0, false, &rules));
+        assert!(!state.timed(1.5, None, 0.0, 0.0, false, &rules));
         assert_eq!(state.planned, Some(1.5));
-        assert!(!state.timed(1.4, Some(-1.0), 0.01, false, &rules));
-        assert_eq!((state.planned, state.chasing, state.stall_count), (Some(1.5), false, 0));
-        assert!(!state.timed(1.4, Some(1.0), 0.03, false, &rules));
+        assert!(!state.timed(1.4, Some(-1.0), 0.03, 0.01, false, &rules));
+        assert_eq!((state.planned, state.chasing, state.stalled_for), (Some(1.5), false, 0.0));
+        assert!(!state.timed(1.4, Some(1.0), 0.03, 0.03, false, &rules));
         assert!(state.chasing);
-        assert!(!state.timed(1.4, Some(1.0), 0.03, false, &rules));
-        assert!(state.timed(1.4, Some(1.0), 0.03, false, &rules));
+        assert!(!state.timed(1.4, Some(1.0), 0.03, 0.03, false, &rules));
+        assert!(state.timed(1.4, Some(1.0), 0.03, 0.03, false, &rules), "three 30-ms cycles: 0.09 s");
         assert!(state.committed);
-        assert!(!state.timed(1.4, Some(1.0), 0.03, false, &rules), "commits once");
+        assert!(!state.timed(1.4, Some(1.0), 0.03, 0.03, false, &rules), "commits once");
+    }
+
+    #[test]
+    fn a_stall_is_a_time_not_a_number_of_cycles() {
+        let rules = TimingRules { stall_time: 0.3, stall_factor: 0.8, moved: 0.02 };
+        // At 1 kHz, ten growing cycles (10 ms of a re-timing) are no stall, and a shrinking
+        // cycle starts the count again.
+        let mut fast = PhaseState::new(0.0);
+        for _ in 0..10 {
+            assert!(!fast.timed(1.0, Some(1.0), 0.001, 0.0, false, &rules));
+        }
+        assert!(!fast.timed(1.0, Some(0.0), 0.001, 0.0, false, &rules));
+        assert_eq!(fast.stalled_for, 0.0);
+        let commits = (0..400).filter(|_| fast.timed(1.0, Some(1.0), 0.001, 0.0, false, &rules)).count();
+        assert_eq!(commits, 1);
+        assert!(fast.committed);
+        // Ten 30-ms cycles are, even when their clock steps round down.
+        let mut slow = PhaseState::new(0.0);
+        let delta = 0.03 - 1e-16;
+        let committed_at = (1..=20).find(|_| slow.timed(1.0, Some(1.0), delta, 0.0, false, &rules));
+        assert_eq!(committed_at, Some(10));
     }
 
     #[test]
     fn an_intercept_is_checked_every_cycle_and_its_shrinking_timing_is_not_frozen() {
-        let rules = TimingRules { stall_cycles: 3, stall_factor: 0.8, moved: 0.02 };
+        let rules = TimingRules { stall_time: 0.09, stall_factor: 0.8, moved: 0.02 };
         let mut state = PhaseState::new(0.0);
         for k in 0..10 {
-            assert!(!state.timed(1.5 - 0.03 * k as f64, (k > 0).then_some(0.0), 0.0, true, &rules));
+            assert!(!state.timed(1.5 - 0.03 * k as f64, (k > 0).then_some(0.0), 0.03, 0.0, true, &rules));
         }
         assert!(state.chasing && !state.committed);
         assert!(checks(&state, Some(1.0), 0.3, 0.03).waypoint, "checked long before it is due");

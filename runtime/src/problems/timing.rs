@@ -889,6 +889,10 @@ pub struct TimingSolver {
     tau: Vec<f64>,
     velocities: Vec<f64>,
     segments: usize,
+    /// How far the first segment's time left lies below its stored duration, which
+    /// [`TimingSolver::shift_time`] keeps at `tau_min` or more for the warm start [s]: the time
+    /// left is `τ_1 − first_overrun` ([`TimingSolver::first_remaining`]).
+    first_overrun: f64,
     /// Whether the next solve with `segments` waypoints starts from the stored result.
     warm: bool,
     /// `K` of the stage the last solve used (0: none).
@@ -917,6 +921,7 @@ impl TimingSolver {
             tau: Vec::new(),
             velocities: Vec::new(),
             segments: 0,
+            first_overrun: 0.0,
             warm: false,
             last_stage: 0,
             stats: None,
@@ -1008,6 +1013,7 @@ impl TimingSolver {
         self.velocities.clear();
         self.velocities.extend_from_slice(&x[k..]);
         self.segments = k;
+        self.first_overrun = 0.0;
         self.warm = !matches!(stats.status, Status::Infeasible | Status::NumericalFailure);
         self.last_stage = k;
         self.stats = Some(stats);
@@ -1067,17 +1073,27 @@ impl TimingSolver {
         }
     }
 
-    /// Advances time by `delta` [s] for the warm start: `τ_1 ← max(τ_1 − delta, tau_min)`.
-    /// Returns the unclamped `τ_1 − delta` (≤ 0 means the first waypoint is due), or `None`
-    /// without a stored result.
+    /// Advances time by `delta` [s]: the first segment's time left falls by `delta`, and its
+    /// stored duration, the warm start, is that time left kept at `tau_min` or more. Returns
+    /// the time left ([`TimingSolver::first_remaining`]; ≤ 0 means the first waypoint is due),
+    /// or `None` without a stored result. The time left is not clamped: however short the
+    /// steps, an unchanged timing falls due `τ_1` after it was solved.
     pub fn shift_time(&mut self, delta: f64) -> Option<f64> {
         if self.segments == 0 {
             return None;
         }
         let first = self.tau.first_mut()?;
-        let remaining = *first - delta;
+        let remaining = *first - self.first_overrun - delta;
         *first = remaining.max(self.settings.tau_min);
+        self.first_overrun = *first - remaining;
         Some(remaining)
+    }
+
+    /// The time left until the first waypoint of the stored solution [s]: `τ_1`, less the
+    /// time shifted past it (negative once it is overdue); `None` without a stored result.
+    #[must_use]
+    pub fn first_remaining(&self) -> Option<f64> {
+        self.tau().first().map(|tau| tau - self.first_overrun)
     }
 
     /// Drops the first segment of the stored solution (its waypoint was reached), so that
@@ -1095,6 +1111,7 @@ impl TimingSolver {
         self.tau.remove(0);
         self.velocities.drain(..self.dim.min(self.velocities.len()));
         self.segments = k - 1;
+        self.first_overrun = 0.0;
         if k > 1 {
             // Limit rows are ordered by piece: the multipliers of pieces 2..K move down.
             self.ensure_stage(k - 1)?;
@@ -1126,6 +1143,7 @@ impl TimingSolver {
         self.velocities.clear();
         self.velocities.extend_from_slice(velocities);
         self.segments = k;
+        self.first_overrun = 0.0;
         self.warm = true;
         Ok(())
     }
