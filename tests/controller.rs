@@ -674,7 +674,9 @@ fn a_target_that_jumps_between_cycles_makes_the_plan_stale_and_an_early_cycle_tu
     let cmd = early.cycle().expect("cycle").clone();
     assert!((cmd.waypoints[1] - (-0.099)).abs() < 0.005, "first waypoint {:?}", &cmd.waypoints[..3]);
     assert!(!early.controller().plan_stale(), "a cycle resets it");
-    assert!(!observe_steps(&mut early, 5), "stale again without a move");
+    // Against the goal where the early cycle saw it: 1 mm more is noise again.
+    shift_y(&mut early, 0, 0.001);
+    assert!(!observe_steps(&mut early, 5), "stale again after 1 mm");
     // By the other host's next tick (at 0.6 s), the early one has turned towards the goal
     // (10 cm along −y); the other has gone on towards where it was.
     let remaining = ((0.6 - late.time) / 0.001).round() as usize;

@@ -317,12 +317,13 @@ fn run_stages(params: &Params, stages: &[Stage], initial: &[[f64; 3]], mut noise
             // The current waypoint until it is met on an observed step; then, as in the
             // authors' loop, the next one (if any).
             let mut perturbed = Some(current);
-            for _ in 0..substeps {
+            for step in 1..=substeps {
                 let met = plant.follow_observed(DT, 1, |_, objects| perturb(perturbed, objects))?;
                 if met && perturbed == Some(current) {
                     perturbed = Some(current + 1).filter(|&next| next < count);
                 }
-                if params.host == HostLoop::EarlyCycles && plant.controller().plan_stale() {
+                // (On the last step the cycle is due anyway.)
+                if params.host == HostLoop::EarlyCycles && step < substeps && plant.controller().plan_stale() {
                     run.early_cycles += 1;
                     break;
                 }

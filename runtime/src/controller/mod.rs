@@ -320,8 +320,9 @@ pub struct Controller {
     /// An observation since the last cycle has shown the plan missing the current waypoint
     /// ([`Controller::plan_stale`]).
     plan_stale: bool,
-    /// The first waypoint as the timing last saw it.
+    /// The first waypoint as the timing last saw it, and the virtual phase it belongs to.
     timed_first: Vec<f64>,
+    timed_kappa: usize,
     /// The last cycle's measured joints and velocities (for the passage check).
     last_q: Vec<f64>,
     last_qdot: Vec<f64>,
@@ -503,6 +504,7 @@ impl Controller {
             planned_violation: None,
             plan_stale: false,
             timed_first: Vec::with_capacity(n),
+            timed_kappa: 0,
             last_q: vec![0.0; n],
             last_qdot: vec![0.0; n],
             passage_q: vec![0.0; n],
@@ -680,9 +682,16 @@ impl Controller {
                 }
             }
         }
-        if !self.plan_stale
-            && obs.objects.iter().zip(&self.objects).any(|(o, last)| o.is_some_and(|p| p.normalised() != *last))
-        {
+        // An object a mode moves (held, pushed, put down) is where the robot takes it: its
+        // sensed motion says nothing about the plan.
+        let free = |o: usize| self.seq.mode(self.kappa, o).mode.is_none();
+        let moved = obs
+            .objects
+            .iter()
+            .zip(&self.objects)
+            .enumerate()
+            .any(|(o, (pose, last))| free(o) && pose.is_some_and(|p| p.normalised() != *last));
+        if !self.plan_stale && moved {
             self.plan_stale = self.plan_misses(obs);
         }
         Ok(self.phase_state.met_between.is_some())
@@ -701,9 +710,10 @@ impl Controller {
         self.plan_stale
     }
 
-    /// [`Controller::plan_stale`] on one observation (the objects not seen at their last pose).
+    /// [`Controller::plan_stale`] on one observation (the objects not seen, and those a mode
+    /// moves, at their last pose).
     fn plan_misses(&mut self, obs: &Observation<'_>) -> bool {
-        if self.done || self.use_hold || self.timed_first.len() != self.n {
+        if self.done || self.use_hold || self.timed_first.len() != self.n || self.timed_kappa != self.kappa {
             return false;
         }
         let p = self.seq.phase(self.kappa);
@@ -716,8 +726,11 @@ impl Controller {
                     .insert(worst_violation(&mut self.checks, &self.program, &state, p, Kind::Waypoint).relative)
             }
         };
-        for (slot, (pose, last)) in self.passage_objects.iter_mut().zip(obs.objects.iter().zip(&self.objects)) {
-            *slot = pose.as_ref().map_or(*last, Pose::normalised);
+        for (o, (slot, (pose, last))) in
+            self.passage_objects.iter_mut().zip(obs.objects.iter().zip(&self.objects)).enumerate()
+        {
+            let free = self.seq.mode(self.kappa, o).mode.is_none();
+            *slot = pose.as_ref().filter(|_| free).map_or(*last, Pose::normalised);
         }
         let state = State { q: &self.timed_first, qdot: &[], dofs: &self.dofs, objects: &self.passage_objects };
         // A state the evaluator rejects tells nothing about the plan.
@@ -1032,7 +1045,13 @@ impl Controller {
         self.vel_scratch.clear();
         self.vel_scratch.extend_from_slice(self.timing.velocities());
         self.vel_scratch.extend(std::iter::repeat_n(0.0, self.n));
-        if self.timing.set_warm_start(&self.tau_scratch, &self.vel_scratch).is_err() {
+        // The warm start restarts the first waypoint's clock: shift it back to the time left.
+        let left = self.timing.first_remaining();
+        if self.timing.set_warm_start(&self.tau_scratch, &self.vel_scratch).is_ok() {
+            if let (Some(left), Some(&stored)) = (left, self.tau_scratch.first()) {
+                let _ = self.timing.shift_time(stored - left);
+            }
+        } else {
             self.timing.reset();
         }
     }
@@ -1358,6 +1377,7 @@ impl Controller {
                 }
                 self.timed_first.clear();
                 self.timed_first.extend_from_slice(&self.waypoints_flat[..n.min(self.waypoints_flat.len())]);
+                self.timed_kappa = self.kappa;
                 self.reference_start = t;
                 self.use_hold = false;
                 if matches!(stats.status, Status::NumericalFailure) {
