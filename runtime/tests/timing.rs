@@ -276,6 +276,12 @@ fn the_time_left_falls_through_tau_min_however_short_the_steps() {
     assert!(t.first_remaining().is_some_and(|r| (r - remaining).abs() < 1e-15), "{:?}", t.first_remaining());
     assert_eq!(t.tau()[0], t.settings().tau_min);
     assert_eq!(&t.tau()[1..], &tau[1..], "later durations untouched");
+    // A segment appended for a longer window keeps the time left.
+    t.append_segment(1.0).expect("solution stored");
+    assert_eq!(t.segments(), 4);
+    assert!(t.first_remaining().is_some_and(|r| (r - remaining).abs() < 1e-15), "{:?}", t.first_remaining());
+    assert_eq!(&t.velocities()[4..], &[0.0, 0.0], "the old last waypoint gets velocity 0");
+    assert!(t.append_segment(0.0).is_err());
     // A new solution starts the count afresh.
     t.solve(&inst.x0, &inst.v0, &inst.waypoints).expect("solve");
     assert_eq!(t.first_remaining(), Some(t.tau()[0]));

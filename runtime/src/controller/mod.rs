@@ -669,9 +669,7 @@ impl Controller {
         }
         let remaining = self.timing.first_remaining().map(|r| r - (obs.time - self.last_time));
         if phases::check_between(&self.phase_state, remaining, obs.time) {
-            for (slot, (pose, last)) in self.passage_objects.iter_mut().zip(obs.objects.iter().zip(&self.objects)) {
-                *slot = pose.as_ref().map_or(*last, Pose::normalised);
-            }
+            self.take_observed_objects(obs, false);
             let state = State { q: obs.q, qdot: obs.qdot, dofs: &self.dofs, objects: &self.passage_objects };
             let p = self.seq.phase(self.kappa);
             // A state the evaluator rejects is not a state on which the waypoint holds.
@@ -682,16 +680,14 @@ impl Controller {
                 }
             }
         }
-        // An object a mode moves (held, pushed, put down) is where the robot takes it: its
-        // sensed motion says nothing about the plan.
-        let free = |o: usize| self.seq.mode(self.kappa, o).mode.is_none();
-        let moved = obs
-            .objects
-            .iter()
-            .zip(&self.objects)
-            .enumerate()
-            .any(|(o, (pose, last))| free(o) && pose.is_some_and(|p| p.normalised() != *last));
-        if !self.plan_stale && moved {
+        if !self.plan_stale
+            && obs
+                .objects
+                .iter()
+                .zip(&self.objects)
+                .enumerate()
+                .any(|(o, (pose, last))| self.free(o) && pose.is_some_and(|p| p.normalised() != *last))
+        {
             self.plan_stale = self.plan_misses(obs);
         }
         Ok(self.phase_state.met_between.is_some())
@@ -710,6 +706,22 @@ impl Controller {
         self.plan_stale
     }
 
+    /// Whether no mode moves object `o` in the current phase (it is not held, pushed or put
+    /// down by the robot): only then does its sensed motion tell where it goes.
+    fn free(&self, o: usize) -> bool {
+        self.seq.mode(self.kappa, o).mode.is_none()
+    }
+
+    /// Writes the observed objects into `passage_objects`: each where `obs` sees it, else at
+    /// its last sensed pose; with `free_only`, an object a mode moves stays at that pose too
+    /// (it is where the robot takes it).
+    fn take_observed_objects(&mut self, obs: &Observation<'_>, free_only: bool) {
+        for o in 0..self.objects.len() {
+            let seen = obs.objects[o].as_ref().filter(|_| !free_only || self.free(o));
+            self.passage_objects[o] = seen.map_or(self.objects[o], Pose::normalised);
+        }
+    }
+
     /// [`Controller::plan_stale`] on one observation (the objects not seen, and those a mode
     /// moves, at their last pose).
     fn plan_misses(&mut self, obs: &Observation<'_>) -> bool {
@@ -726,12 +738,7 @@ impl Controller {
                     .insert(worst_violation(&mut self.checks, &self.program, &state, p, Kind::Waypoint).relative)
             }
         };
-        for (o, (slot, (pose, last))) in
-            self.passage_objects.iter_mut().zip(obs.objects.iter().zip(&self.objects)).enumerate()
-        {
-            let free = self.seq.mode(self.kappa, o).mode.is_none();
-            *slot = pose.as_ref().filter(|_| free).map_or(*last, Pose::normalised);
-        }
+        self.take_observed_objects(obs, true);
         let state = State { q: &self.timed_first, qdot: &[], dofs: &self.dofs, objects: &self.passage_objects };
         // A state the evaluator rejects tells nothing about the plan.
         self.checks.set_phase_state(&state, p).is_ok()
@@ -1039,19 +1046,7 @@ impl Controller {
         if self.seq.window_len(self.kappa) <= self.timing.segments() {
             return;
         }
-        self.tau_scratch.clear();
-        self.tau_scratch.extend_from_slice(self.timing.tau());
-        self.tau_scratch.push(self.program.options.tau_init);
-        self.vel_scratch.clear();
-        self.vel_scratch.extend_from_slice(self.timing.velocities());
-        self.vel_scratch.extend(std::iter::repeat_n(0.0, self.n));
-        // The warm start restarts the first waypoint's clock: shift it back to the time left.
-        let left = self.timing.first_remaining();
-        if self.timing.set_warm_start(&self.tau_scratch, &self.vel_scratch).is_ok() {
-            if let (Some(left), Some(&stored)) = (left, self.tau_scratch.first()) {
-                let _ = self.timing.shift_time(stored - left);
-            }
-        } else {
+        if self.timing.append_segment(self.program.options.tau_init).is_err() {
             self.timing.reset();
         }
     }

@@ -1123,6 +1123,30 @@ impl TimingSolver {
         Ok(())
     }
 
+    /// Appends a segment of duration `tau` [s] to the stored solution, as the warm start of the
+    /// next solve with one more waypoint: the old last waypoint, passed at rest so far, gets
+    /// the interior velocity 0. The first waypoint's time left is kept.
+    ///
+    /// # Errors
+    /// [`TimingError::NoSolution`] without a stored solution; a non-positive or non-finite
+    /// `tau`.
+    pub fn append_segment(&mut self, tau: f64) -> Result<(), TimingError> {
+        let k = self.segments;
+        if k == 0 {
+            return Err(TimingError::NoSolution);
+        }
+        if !(tau > 0.0 && tau.is_finite()) {
+            return Err(TimingError::InvalidDuration { index: k, value: tau });
+        }
+        self.tau.truncate(k);
+        self.tau.push(tau);
+        self.velocities.truncate((k - 1) * self.dim);
+        self.velocities.extend(std::iter::repeat_n(0.0, self.dim));
+        self.segments = k + 1;
+        self.warm = true;
+        Ok(())
+    }
+
     /// Replaces the stored solution / warm start: `tau` (`K`) and the interior velocities
     /// (`(K−1)×dim`).
     ///
