@@ -193,32 +193,43 @@ fn dense_and_sparse_paths_agree_and_satisfy_kkt() {
     }
 }
 
-/// An [`Affine`] problem that declares its inequality rows' Jacobian entries (the last ones
-/// of its structure) constant, and checks that its evaluations are handed only the others.
-struct ConstantInequalities {
+/// An [`Affine`] problem that declares the Jacobian entries of some rows constant: it lists
+/// them last in its structure (`order[k]`: the inner entry at position `k`), and checks that
+/// its evaluations are handed only the others.
+struct ConstantRows {
     inner: Affine,
+    order: Vec<usize>,
     constant: Vec<f64>,
     scratch: Vec<f64>,
 }
 
-impl ConstantInequalities {
-    fn new(inner: Affine) -> Self {
-        let entries = inner.jacobian_structure().len();
-        let constant_entries = inner.inequalities.iter().flat_map(|(a, _)| a).filter(|&&a| a != 0.0).count();
-        let (mut values, mut jac) = (vec![0.0; inner.dims().rows()], vec![0.0; entries]);
+impl ConstantRows {
+    /// The rows `constant_rows` (indices into the stacked `(r, h, g)`) declared constant.
+    fn new(inner: Affine, constant_rows: std::ops::Range<usize>) -> Self {
+        let structure = inner.jacobian_structure();
+        let (fixed, varying): (Vec<usize>, Vec<usize>) =
+            (0..structure.len()).partition(|&e| constant_rows.contains(&structure[e].0));
+        let (mut values, mut jac) = (vec![0.0; inner.dims().rows()], vec![0.0; structure.len()]);
         let mut probe = inner.clone();
         probe.eval(&vec![0.0; inner.n], &mut values, &mut jac).expect("affine");
-        let constant = jac[entries - constant_entries..].to_vec();
-        Self { inner, constant, scratch: jac }
+        let constant = fixed.iter().map(|&e| jac[e]).collect();
+        Self { inner, order: [varying, fixed].concat(), constant, scratch: jac }
+    }
+
+    /// The inequality rows, the last entries of the inner structure already.
+    fn inequalities(inner: Affine) -> Self {
+        let dims = inner.dims();
+        Self::new(inner, dims.residuals + dims.equalities..dims.rows())
     }
 }
 
-impl Problem for ConstantInequalities {
+impl Problem for ConstantRows {
     fn dims(&self) -> Dims {
         self.inner.dims()
     }
     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
-        self.inner.jacobian_structure()
+        let structure = self.inner.jacobian_structure();
+        self.order.iter().map(|&e| structure[e]).collect()
     }
     fn constant_jacobian(&self) -> &[f64] {
         &self.constant
@@ -232,7 +243,9 @@ impl Problem for ConstantInequalities {
     fn eval(&mut self, x: &[f64], values: &mut [f64], jac: &mut [f64]) -> Result<(), EvalError> {
         assert_eq!(jac.len(), self.scratch.len() - self.constant.len(), "only the varying entries");
         self.inner.eval(x, values, &mut self.scratch)?;
-        jac.copy_from_slice(&self.scratch[..jac.len()]);
+        for (j, &e) in jac.iter_mut().zip(&self.order) {
+            *j = self.scratch[e];
+        }
         Ok(())
     }
 }
@@ -253,7 +266,7 @@ fn a_constant_jacobian_tail_solves_as_if_evaluated() {
         p.residuals = (0..n + 2).map(|_| row(&mut r, 1.0)).collect();
         p.equalities = (0..r.random_range(0..2)).map(|_| row(&mut r, 0.2)).collect();
         p.inequalities = (0..r.random_range(1..8)).map(|_| row(&mut r, -0.3)).collect();
-        let mut declared = ConstantInequalities::new(p.clone());
+        let mut declared = ConstantRows::inequalities(p.clone());
         assert!(!declared.constant.is_empty() || p.inequalities.iter().all(|(a, _)| a.iter().all(|&v| v == 0.0)));
         let x0: Vec<f64> = (0..n).map(|_| r.random_range(-1.0..=1.0)).collect();
         let (mut x, mut y) = (x0.clone(), x0);
@@ -267,7 +280,7 @@ fn a_constant_jacobian_tail_solves_as_if_evaluated() {
     // built.
     let mut p = Affine::new(2);
     p.inequalities.push((vec![1.0, 1.0], 1.0));
-    let mut declared = ConstantInequalities::new(p);
+    let mut declared = ConstantRows::inequalities(p);
     declared.constant = vec![1.0; 3];
     assert!(matches!(
         Solver::new(&declared, Settings::default()),
@@ -278,6 +291,41 @@ fn a_constant_jacobian_tail_solves_as_if_evaluated() {
         Solver::new(&declared, Settings::default()),
         Err(NlpError::NotFinite { what: "constant Jacobian", index: 0 })
     ));
+}
+
+/// Residual rows of constant Jacobian entries enter the Gauss-Newton matrix as one sum made
+/// when the solver is built: a solve with them declared constant takes the steps of the solve
+/// without, up to rounding (the sums are added in another order), on random problems with
+/// equalities and active and inactive inequalities.
+#[test]
+fn constant_residual_rows_solve_as_if_evaluated() {
+    let mut r = rng(78);
+    let mut converged = 0;
+    for trial in 0..20 {
+        let n = r.random_range(2..12);
+        let mut p = Affine::new(n);
+        let row = |r: &mut rand::rngs::StdRng, b: f64| {
+            let a: Vec<f64> =
+                (0..n).map(|_| if r.random_bool(0.6) { r.random_range(-1.0..=1.0) } else { 0.0 }).collect();
+            (a, b)
+        };
+        p.residuals = (0..n + 2).map(|_| row(&mut r, 1.0)).collect();
+        p.equalities = (0..r.random_range(0..2)).map(|_| row(&mut r, 0.2)).collect();
+        p.inequalities = (0..r.random_range(1..8)).map(|_| row(&mut r, -0.3)).collect();
+        // Half of the residual rows constant, some inequalities varying after them.
+        let mut declared = ConstantRows::new(p.clone(), 0..n.div_ceil(2));
+        let x0: Vec<f64> = (0..n).map(|_| r.random_range(-1.0..=1.0)).collect();
+        let (mut x, mut y) = (x0.clone(), x0);
+        let (plain, _) = solve(&mut p, &mut x, Settings::default());
+        let mut solver = Solver::new(&declared, Settings::default()).expect("valid");
+        let constant = solver.solve(&mut declared, &mut y).expect("valid");
+        assert_eq!((plain.status, plain.iterations), (constant.status, constant.iterations), "trial {trial}");
+        converged += usize::from(plain.status == Status::Converged);
+        for (a, b) in x.iter().zip(&y) {
+            assert_close(*a, *b, 1e-12, 1e-12, "x with constant residuals");
+        }
+    }
+    assert!(converged >= 10, "{converged} of 20 random problems converged");
 }
 
 /// The root of `x³ − 2x − 2` by bisection.

@@ -105,22 +105,40 @@ impl UpperPattern {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct NotPositiveDefinite;
 
-/// Cholesky `K = LLᵀ` in a dense column-major `n×n` array (`L` in the lower triangle), that
-/// visits only the entries of `L` that can be nonzero in the natural order: column `j` of
-/// `L` has the rows of `K[j+1.., j]` and those of its children in the elimination tree
-/// (`struct(L_j) = struct(K_{>j, j}) ∪ ⋃_{parent(c) = j} struct(L_c) \ {j}`), found once
-/// in [`DenseCholesky::new`]. A band of width `b` costs `n·b²/2` instead of `n³/6`, and a
-/// band with a few dense trailing columns (DOFs coupled to every waypoint) stays cheap.
+/// Cholesky `K = LLᵀ` in a dense row-major `n×n` array (`L` in the lower triangle), in the
+/// natural order, by rows: for every row `i` and every column `j < i` of its structure,
+/// ```text
+/// L[i][j] = (K[i][j] − Σ_{k<j} L[i][k]·L[j][k]) / L[j][j],   L[i][i] = √(K[i][i] − Σ_{k<i} L[i][k]²).
+/// ```
+/// The columns of row `i` are those the elimination tree allows
+/// (`struct(L_j) = struct(K_{>j, j}) ∪ ⋃_{parent(c) = j} struct(L_c) \ {j}`, found once in
+/// [`DenseCholesky::new`]) from `f_i` on, the first column of row `i` of the factorised values
+/// that is not zero: `L` keeps a row's leading zeros, so a row shortened by exact zeros — the
+/// rows of inactive inequalities, which have `κ = 0` (the short path's speed and acceleration
+/// limits widen its band from 2 to 3 steps) — costs only its nonzero part, in the factorisation
+/// and in the solves. Every entry outside a row's structure stays 0, so the sums run either over
+/// the contiguous slice `f_i..j` of both rows (a dot product in four independent partial sums,
+/// where the row's structure fills at least a quarter of it: a band) or over the row's structural
+/// columns (where it is sparse: the short path without running constraints, whose joints are
+/// independent chains seven columns apart). A band of width `b` costs `n·b²/2` instead of
+/// `n³/6`, and a band with a few dense trailing rows (DOFs coupled to every waypoint) stays
+/// cheap.
 #[derive(Debug, Clone)]
 pub(crate) struct DenseCholesky {
     n: usize,
+    /// Row `i` of `L` at `a[i·n..(i + 1)·n]`.
     a: Vec<f64>,
-    /// `l_rows[l_ptr[j]..l_ptr[j+1]]`: the rows `i > j` where `L[i][j]` may be nonzero, sorted.
+    /// `l_cols[l_ptr[i]..l_ptr[i+1]]`: the columns `j < i` where `L[i][j]` may be nonzero,
+    /// sorted.
     l_ptr: Vec<usize>,
-    l_rows: Vec<usize>,
-    /// How many of column `j`'s structural rows the last factorisation left up to its last
-    /// nonzero: the rest of the column is exactly zero, and updates and solves skip it.
-    l_used: Vec<usize>,
+    l_cols: Vec<usize>,
+    /// Of the last factorisation, per row: `f_i` (`L[i][j] = 0` for `j < f_i`), where its
+    /// columns from `f_i` on start in `l_cols`, and whether they fill at least half of `f_i..i`.
+    first: Vec<usize>,
+    start: Vec<usize>,
+    contiguous: Vec<bool>,
+    /// `1 / L[i][i]` of the last factorisation.
+    inv_diag: Vec<f64>,
 }
 
 impl DenseCholesky {
@@ -136,82 +154,86 @@ impl DenseCholesky {
                 }
             }
         }
-        let mut l_ptr = Vec::with_capacity(n + 1);
-        let mut l_rows = Vec::new();
-        l_ptr.push(0);
+        // Column by column, the parent (a column's first row) inherits the rest of its
+        // structure; the rows then list their columns in increasing order.
+        let mut rows_of_col = Vec::new();
+        let mut row_cols: Vec<Vec<usize>> = vec![Vec::new(); n];
         for j in 0..n {
-            let first = l_rows.len();
-            l_rows.extend((j + 1..n).filter(|&i| nz[i + j * n]));
-            // The parent (the first row) inherits the rest of the column's structure.
-            if let Some((&parent, rest)) = l_rows[first..].split_first() {
+            rows_of_col.clear();
+            rows_of_col.extend((j + 1..n).filter(|&i| nz[i + j * n]));
+            if let Some((&parent, rest)) = rows_of_col.split_first() {
                 for &i in rest {
                     nz[i + parent * n] = true;
                 }
             }
-            l_ptr.push(l_rows.len());
+            for &i in &rows_of_col {
+                row_cols[i].push(j);
+            }
         }
-        Self { n, a: vec![0.0; n * n], l_ptr, l_rows, l_used: vec![0; n] }
+        let mut l_ptr = Vec::with_capacity(n + 1);
+        l_ptr.push(0);
+        let mut l_cols = Vec::with_capacity(row_cols.iter().map(Vec::len).sum());
+        for cols in &row_cols {
+            l_cols.extend_from_slice(cols);
+            l_ptr.push(l_cols.len());
+        }
+        Self {
+            n,
+            a: vec![0.0; n * n],
+            start: l_ptr[..n].to_vec(),
+            l_ptr,
+            l_cols,
+            first: (0..n).collect(),
+            contiguous: vec![true; n],
+            inv_diag: vec![0.0; n],
+        }
     }
 
-    /// Scatters the upper-triangle `values` of `pattern` into the lower triangle and
-    /// factorises them in place (right-looking: after column `j` is scaled, every later
-    /// column `k` in its structure gets `L[i][k] −= L[k][j] · L[i][j]` for its rows `i ≥ k`).
-    ///
-    /// A column's structure ends where its last nonzero does: entries the pattern allows but
-    /// the values leave zero — the rows of inactive inequalities, which have `κ = 0` (the
-    /// short path's speed and acceleration limits widen its band from 2 to 3 steps) — cost
-    /// nothing when they trail a column, in the factorisation and in the solves.
+    /// Scatters the upper-triangle `values` of `pattern` into the lower triangle (column `i`
+    /// of the upper pattern is row `i` of `L`) and factorises them in place, row by row.
     fn factorize(&mut self, pattern: &UpperPattern, values: &[f64]) -> Result<(), NotPositiveDefinite> {
         let n = self.n;
-        for j in 0..n {
-            self.a[j + j * n] = 0.0;
-            for &i in &self.l_rows[self.l_ptr[j]..self.l_ptr[j + 1]] {
-                self.a[i + j * n] = 0.0;
+        for i in 0..n {
+            let cols = &self.l_cols[self.l_ptr[i]..self.l_ptr[i + 1]];
+            let row = &mut self.a[i * n..(i + 1) * n];
+            row[cols.first().map_or(i, |&c| c)..=i].fill(0.0);
+            let slots = pattern.col_ptr[i]..pattern.col_ptr[i + 1];
+            let (rows_k, values_k) = (&pattern.row_idx[slots.clone()], &values[slots]);
+            for (&j, &v) in rows_k.iter().zip(values_k) {
+                row[j] = v;
             }
+            // The pattern's rows are sorted: the first nonzero value is the row's first.
+            let first = rows_k.iter().zip(values_k).find(|&(_, &v)| v != 0.0).map_or(i, |(&j, _)| j.min(i));
+            let start = cols.partition_point(|&j| j < first);
+            self.first[i] = first;
+            self.start[i] = self.l_ptr[i] + start;
+            self.contiguous[i] = 4 * (cols.len() - start) >= i - first;
         }
-        for j in 0..n {
-            for slot in pattern.col_ptr[j]..pattern.col_ptr[j + 1] {
-                // Upper (i, j) is lower (j, i), stored at j + i·n.
-                self.a[j + pattern.row_idx[slot] * n] = values[slot];
-            }
-        }
-        for j in 0..n {
-            let rows = &self.l_rows[self.l_ptr[j]..self.l_ptr[j + 1]];
-            let d = self.a[j + j * n];
+        for i in 0..n {
+            let (done, rest) = self.a.split_at_mut(i * n);
+            let row = &mut rest[..n];
+            let cols = &self.l_cols[self.start[i]..self.l_ptr[i + 1]];
+            let fi = self.first[i];
+            let d = if self.contiguous[i] {
+                for &j in cols {
+                    let lo = fi.max(self.first[j]);
+                    let sum = dot(&row[lo..j], &done[j * n + lo..j * n + j]);
+                    row[j] = (row[j] - sum) * self.inv_diag[j];
+                }
+                row[i] - dot(&row[fi..i], &row[fi..i])
+            } else {
+                for (p, &j) in cols.iter().enumerate() {
+                    let sum = sparse_dot(&cols[..p], row, &done[j * n..(j + 1) * n]);
+                    row[j] = (row[j] - sum) * self.inv_diag[j];
+                }
+                row[i] - sparse_dot(cols, row, row)
+            };
             if !(d > 0.0 && d.is_finite()) {
                 return Err(NotPositiveDefinite);
             }
             let l = d.sqrt();
-            self.a[j + j * n] = l;
-            let inv = 1.0 / l;
-            for &i in rows {
-                self.a[i + j * n] *= inv;
-            }
-            let used = rows.iter().rposition(|&i| self.a[i + j * n] != 0.0).map_or(0, |p| p + 1);
-            self.l_used[j] = used;
-            let rows = &rows[..used];
-            let (left, right) = self.a.split_at_mut((j + 1) * n);
-            let col_j = &left[j * n..];
-            // A column whose rows are one range `k..end` (every column of a band) updates
-            // contiguous slices, which the compiler vectorises; others go row by row.
-            let end = rows.last().map_or(0, |&last| last + 1);
-            let contiguous = rows.first().is_some_and(|&first| end - first == rows.len());
-            for (p, &k) in rows.iter().enumerate() {
-                let f = col_j[k];
-                if f == 0.0 {
-                    continue;
-                }
-                let col_k = &mut right[(k - j - 1) * n..(k - j) * n];
-                if contiguous {
-                    for (target, &l) in col_k[k..end].iter_mut().zip(&col_j[k..end]) {
-                        *target -= f * l;
-                    }
-                } else {
-                    for &i in &rows[p..] {
-                        col_k[i] -= f * col_j[i];
-                    }
-                }
-            }
+            row[i] = l;
+            self.inv_diag[i] = 1.0 / l;
         }
         Ok(())
     }
@@ -219,23 +241,59 @@ impl DenseCholesky {
     /// Solves `LLᵀ x = rhs` in place.
     fn solve_in_place(&self, rhs: &mut [f64]) {
         let n = self.n;
-        // L y = b by columns: y_j = b_j / L[j][j], then b_i −= L[i][j] y_j.
-        for j in 0..n {
-            let col = &self.a[j * n..(j + 1) * n];
-            let yj = rhs[j] / col[j];
-            rhs[j] = yj;
-            for &i in &self.l_rows[self.l_ptr[j]..self.l_ptr[j] + self.l_used[j]] {
-                rhs[i] -= col[i] * yj;
+        // L y = b by rows: y_i = (b_i − Σ_j L[i][j] y_j) / L[i][i].
+        for i in 0..n {
+            let row = &self.a[i * n..(i + 1) * n];
+            let (done, rest) = rhs.split_at_mut(i);
+            let sum = if self.contiguous[i] {
+                let fi = self.first[i];
+                dot(&row[fi..i], &done[fi..])
+            } else {
+                sparse_dot(&self.l_cols[self.start[i]..self.l_ptr[i + 1]], row, done)
+            };
+            rest[0] = (rest[0] - sum) * self.inv_diag[i];
+        }
+        // Lᵀ x = y by rows of L, last first: x_i = y_i / L[i][i], then y_j −= L[i][j] x_i.
+        for i in (0..n).rev() {
+            let row = &self.a[i * n..(i + 1) * n];
+            let (head, rest) = rhs.split_at_mut(i);
+            let xi = rest[0] * self.inv_diag[i];
+            rest[0] = xi;
+            if self.contiguous[i] {
+                let fi = self.first[i];
+                for (y, &l) in head[fi..].iter_mut().zip(&row[fi..i]) {
+                    *y -= l * xi;
+                }
+            } else {
+                for &j in &self.l_cols[self.start[i]..self.l_ptr[i + 1]] {
+                    head[j] -= row[j] * xi;
+                }
             }
         }
-        // Lᵀ x = y: x_j = (y_j − Σ_i L[i][j] x_i) / L[j][j].
-        for j in (0..n).rev() {
-            let col = &self.a[j * n..(j + 1) * n];
-            let dot: f64 =
-                self.l_rows[self.l_ptr[j]..self.l_ptr[j] + self.l_used[j]].iter().map(|&i| col[i] * rhs[i]).sum();
-            rhs[j] = (rhs[j] - dot) / col[j];
+    }
+}
+
+/// `Σ_{k ∈ cols} a_k b_k`.
+fn sparse_dot(cols: &[usize], a: &[f64], b: &[f64]) -> f64 {
+    cols.iter().map(|&k| a[k] * b[k]).sum()
+}
+
+/// `Σ a_k b_k` over two slices of one length, in four independent partial sums (which the
+/// compiler vectorises; one running sum is a chain of dependent additions).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (a4, a_rest) = a.as_chunks::<4>();
+    let (b4, b_rest) = b.as_chunks::<4>();
+    let mut acc = [0.0; 4];
+    for (x, y) in a4.iter().zip(b4) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
         }
     }
+    let mut sum = (acc[0] + acc[2]) + (acc[1] + acc[3]);
+    for (x, y) in a_rest.iter().zip(b_rest) {
+        sum += x * y;
+    }
+    sum
 }
 
 /// faer's sparse `LLᵀ` with the symbolic analysis done once.
@@ -446,14 +504,14 @@ mod tests {
         let dense = DenseCholesky::new(&UpperPattern::new(n, &mut entries));
         // A band does not fill, and the trailing dense columns add at most `arrow` rows to
         // each column: the structure is that of K's lower triangle.
-        assert_eq!(dense.l_rows.len(), triplets.len() - n);
+        assert_eq!(dense.l_cols.len(), triplets.len() - n);
     }
 
     /// Entries of the pattern that are zero in the values (the rows of inactive inequalities)
-    /// shorten the columns when they trail them, and a later factorisation with them nonzero
+    /// shorten the rows when they lead them, and a later factorisation with them nonzero
     /// uses the whole structure again.
     #[test]
-    fn structural_zeros_trailing_a_column_are_skipped_and_refactorised() {
+    fn structural_zeros_leading_a_row_are_skipped_and_refactorised() {
         let (n, b) = (40, 6);
         let band = band_arrow(n, b, 0);
         let outer_zero: Vec<((usize, usize), f64)> =
@@ -461,15 +519,53 @@ mod tests {
         let mut entries: Vec<(usize, usize)> = band.iter().map(|t| t.0).collect();
         let pattern = UpperPattern::new(n, &mut entries);
         let mut chol = DenseCholesky::new(&pattern);
-        for (triplets, trimmed) in [(&outer_zero, true), (&band, false), (&outer_zero, true)] {
+        for (triplets, width) in [(&outer_zero, 3), (&band, b), (&outer_zero, 3)] {
             check_triplets(n, triplets, true);
             let mut values = vec![0.0; pattern.nnz()];
             for &((i, j), v) in triplets {
                 values[pattern.slot(i, j).expect("in pattern")] = v;
             }
             chol.factorize(&pattern, &values).expect("SPD");
-            let used: usize = chol.l_used.iter().sum();
-            assert_eq!(used < chol.l_rows.len(), trimmed, "{used} of {} rows used", chol.l_rows.len());
+            // Row i starts at its first nonzero value, at most `width` before the diagonal.
+            for (i, &first) in chol.first.iter().enumerate() {
+                let expected = triplets.iter().filter(|&&((_, j), v)| j == i && v != 0.0).map(|t| t.0.0).min();
+                assert_eq!(Some(first), expected, "row {i}");
+                assert!(first + width >= i, "row {i} starts at {first}");
+            }
+            assert!(chol.first.iter().enumerate().any(|(i, &first)| first + width == i));
+        }
+    }
+
+    /// Independent chains interleaved `stride` columns apart (the short path without running
+    /// constraints: each joint couples only with itself one and two steps away) leave the
+    /// rows sparse within their span, which are then summed over their structure; a band is
+    /// summed over contiguous slices. Both solve.
+    #[test]
+    fn sparse_rows_are_summed_over_their_structure_and_bands_contiguously() {
+        let (n, stride) = (70, 7);
+        let mut chains = Vec::new();
+        for j in 0..n {
+            chains.push(((j, j), 6.0));
+            for (lag, v) in [(stride, -4.0), (2 * stride, 1.0)] {
+                if j >= lag {
+                    chains.push(((j - lag, j), v));
+                }
+            }
+        }
+        for (triplets, sparse_rows) in [(chains, true), (band_arrow(n, 6, 0), false)] {
+            check_triplets(n, &triplets, true);
+            let mut entries: Vec<(usize, usize)> = triplets.iter().map(|t| t.0).collect();
+            let pattern = UpperPattern::new(n, &mut entries);
+            let mut values = vec![0.0; pattern.nnz()];
+            for &((i, j), v) in &triplets {
+                values[pattern.slot(i, j).expect("in pattern")] = v;
+            }
+            let mut chol = DenseCholesky::new(&pattern);
+            chol.factorize(&pattern, &values).expect("SPD");
+            // A chain does not fill: row i ≥ 7 has the columns i − 7 and i − 14 (if ≥ 0), one
+            // or two in a span of 7 or 14; the first 7 rows have none.
+            let sparse = chol.contiguous.iter().filter(|&&c| !c).count();
+            assert_eq!(sparse == n - stride, sparse_rows, "{sparse} sparse rows");
         }
     }
 

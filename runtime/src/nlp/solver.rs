@@ -216,7 +216,7 @@ impl Solver {
     /// sparse symbolic analysis.
     pub fn new<P: Problem + ?Sized>(problem: &P, settings: Settings) -> Result<Self, NlpError> {
         settings.validate()?;
-        let structure = Structure::new(problem)?;
+        let mut structure = Structure::new(problem)?;
         let dims = structure.dims();
         let cholesky = Cholesky::new(structure.pattern(), settings.uses_dense(dims.vars))?;
         let (n, rows) = (dims.vars, dims.rows());
@@ -233,6 +233,7 @@ impl Solver {
         let varying = nnz_j - constant.len();
         let mut jac = vec![0.0; nnz_j];
         jac[varying..].copy_from_slice(constant);
+        structure.fix_constant_rows(varying, &jac);
         Ok(Self {
             settings,
             cholesky,
@@ -623,12 +624,15 @@ impl Solver {
     /// activation point, so the model's gradient at `Δ = 0` is still the merit's — and the
     /// step is solved again until that set stops changing, at most [`MAX_STEP_REFINEMENTS`]
     /// times. A system that fails to factorise or to descend keeps the step before it. Only a
-    /// rejected full step pays for this: an accepted one costs nothing extra.
+    /// rejected full step pays for this: an accepted one costs nothing extra. The model's
+    /// Gauss-Newton matrix and gradient are the iteration's (`h_gn`, `grad`) plus the terms of
+    /// the rows that entered or left, so a pass costs those rows and one factorisation.
     fn refine_step(&mut self, second: SecondOrder, run: &Run) -> bool {
         let dims = self.dims();
         let first_inequality = dims.residuals + dims.equalities;
         self.kappa_model.copy_from_slice(&self.kappa);
         self.weight_model.copy_from_slice(&self.weight);
+        self.grad_model.copy_from_slice(&self.grad);
         let mut changed = false;
         for pass in 0..MAX_STEP_REFINEMENTS {
             let mut entered_or_left = false;
@@ -646,16 +650,17 @@ impl Solver {
                 if active == (self.kappa_model[k] != 0.0) {
                     continue;
                 }
-                (self.kappa_model[k], self.weight_model[k]) =
+                let (kappa, weight) =
                     if active { (2.0 * run.mu, l + 2.0 * run.mu * self.values[k]) } else { (0.0, 0.0) };
+                self.structure.add_row_outer(k, kappa - self.kappa_model[k], &self.jac, &mut self.h_gn);
+                self.structure.add_row(k, weight - self.weight_model[k], &self.jac, &mut self.grad_model);
+                (self.kappa_model[k], self.weight_model[k]) = (kappa, weight);
                 entered_or_left = true;
             }
             if !entered_or_left {
                 break;
             }
             self.step_prev.copy_from_slice(&self.step);
-            self.structure.gauss_newton(&self.kappa_model, &self.jac, &mut self.h_gn);
-            self.structure.gradient(&self.cost, &self.weight_model, &self.jac, &mut self.grad_model);
             if !self.solve_newton_system(second, run.damping, true) {
                 self.step.copy_from_slice(&self.step_prev);
                 break;

@@ -32,6 +32,12 @@ pub(crate) struct Structure {
     /// The largest number of entries in one row.
     max_row_len: usize,
     pattern: UpperPattern,
+    /// Per row: a residual whose Jacobian entries are all constant
+    /// ([`Structure::fix_constant_rows`]); its Gauss-Newton term is in `h_constant`.
+    constant_residual: Vec<bool>,
+    /// `Σ 2 J_kᵀ J_k` over the constant residual rows (a residual's `κ` is always 2), in
+    /// pattern order.
+    h_constant: Vec<f64>,
 }
 
 impl Structure {
@@ -111,7 +117,36 @@ impl Structure {
         let hess_slot = hess.iter().map(|&(a, b)| slot_of(&pattern, a, b)).collect::<Result<Vec<_>, _>>()?;
         let max_row_len = row_ptr.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
         let row_cols = row_entries.iter().map(|&e| jac_col[e]).collect();
-        Ok(Self { dims, row_ptr, row_entries, row_cols, pair_ptr, pair_slot, hess_slot, max_row_len, pattern })
+        let (constant_residual, h_constant) = (vec![false; rows], vec![0.0; pattern.nnz()]);
+        Ok(Self {
+            dims,
+            row_ptr,
+            row_entries,
+            row_cols,
+            pair_ptr,
+            pair_slot,
+            hess_slot,
+            max_row_len,
+            pattern,
+            constant_residual,
+            h_constant,
+        })
+    }
+
+    /// Takes the Jacobian entries from `varying` on as constant, with the values `jac` holds
+    /// there: the Gauss-Newton term of every residual row with only such entries is summed
+    /// once, here, and [`Structure::gauss_newton`] starts from it.
+    pub(crate) fn fix_constant_rows(&mut self, varying: usize, jac: &[f64]) {
+        self.h_constant.fill(0.0);
+        for k in 0..self.dims.residuals {
+            let entries = &self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]];
+            self.constant_residual[k] = entries.iter().all(|&e| e >= varying);
+            if self.constant_residual[k] {
+                let mut h = std::mem::take(&mut self.h_constant);
+                self.add_row_outer(k, 2.0, jac, &mut h);
+                self.h_constant = h;
+            }
+        }
     }
 
     /// The problem sizes this structure was built for.
@@ -140,13 +175,17 @@ impl Structure {
     pub(crate) fn gradient(&self, c: &[f64], w: &[f64], jac: &[f64], grad: &mut [f64]) {
         grad.copy_from_slice(c);
         for (k, &wk) in w.iter().enumerate() {
-            if wk == 0.0 {
-                continue;
+            if wk != 0.0 {
+                self.add_row(k, wk, jac, grad);
             }
-            let range = self.row_ptr[k]..self.row_ptr[k + 1];
-            for (&e, &col) in self.row_entries[range.clone()].iter().zip(&self.row_cols[range]) {
-                grad[col] += wk * jac[e];
-            }
+        }
+    }
+
+    /// `grad += w J_kᵀ`: row `k`'s term of [`Structure::gradient`].
+    pub(crate) fn add_row(&self, k: usize, w: f64, jac: &[f64], grad: &mut [f64]) {
+        let range = self.row_ptr[k]..self.row_ptr[k + 1];
+        for (&e, &col) in self.row_entries[range.clone()].iter().zip(&self.row_cols[range]) {
+            grad[col] += w * jac[e];
         }
     }
 
@@ -156,24 +195,29 @@ impl Structure {
         self.row_entries[range.clone()].iter().zip(&self.row_cols[range]).map(|(&e, &col)| jac[e] * v[col]).sum()
     }
 
-    /// `h = Jᵀ diag(κ) J` in pattern order (rows with `κ_k = 0` are skipped).
+    /// `h = Jᵀ diag(κ) J` in pattern order: the constant residual rows' sum, then every other
+    /// row with `κ_k ≠ 0`.
     pub(crate) fn gauss_newton(&self, kappa: &[f64], jac: &[f64], h: &mut [f64]) {
-        h.fill(0.0);
-        for (k, &kk) in kappa.iter().enumerate() {
-            if kk == 0.0 {
-                continue;
+        h.copy_from_slice(&self.h_constant);
+        for ((k, &kk), &constant) in kappa.iter().enumerate().zip(&self.constant_residual) {
+            if kk != 0.0 && !constant {
+                self.add_row_outer(k, kk, jac, h);
             }
-            let entries = &self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]];
-            // The slots of the pairs (p, p..) follow one another: m − p of them.
-            let mut slots = &self.pair_slot[self.pair_ptr[k]..self.pair_ptr[k + 1]];
-            for (p, &ep) in entries.iter().enumerate() {
-                let a = kk * jac[ep];
-                let Some((row_slots, rest)) = slots.split_at_checked(entries.len() - p) else { break };
-                for (&s, &eq) in row_slots.iter().zip(&entries[p..]) {
-                    h[s] += a * jac[eq];
-                }
-                slots = rest;
+        }
+    }
+
+    /// `h += κ J_kᵀ J_k` in pattern order: row `k`'s term of [`Structure::gauss_newton`].
+    pub(crate) fn add_row_outer(&self, k: usize, kappa: f64, jac: &[f64], h: &mut [f64]) {
+        let entries = &self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]];
+        // The slots of the pairs (p, p..) follow one another: m − p of them.
+        let mut slots = &self.pair_slot[self.pair_ptr[k]..self.pair_ptr[k + 1]];
+        for (p, &ep) in entries.iter().enumerate() {
+            let a = kappa * jac[ep];
+            let Some((row_slots, rest)) = slots.split_at_checked(entries.len() - p) else { break };
+            for (&s, &eq) in row_slots.iter().zip(&entries[p..]) {
+                h[s] += a * jac[eq];
             }
+            slots = rest;
         }
     }
 
@@ -219,12 +263,13 @@ impl Secant {
     /// Partitioned SR1 update (Griewank–Toint) after the step `s = x⁺ − x`: for every row,
     /// with `y = ∇f_k(x⁺) − ∇f_k(x)` on the row's columns and `r = y − B_k s`,
     /// `B_k ← B_k + r rᵀ / (rᵀ s)`, skipped when `|rᵀ s| ≤ 1e-8 ‖r‖ ‖s‖` (SR1's safeguard)
-    /// or `r = 0` (a linear row stays exactly 0, and is passed over as soon as its `y` is 0).
+    /// or `r = 0` (a linear row stays exactly 0, and is passed over as soon as its `y` is 0; a
+    /// residual of constant entries is not looked at).
     pub(crate) fn update(&mut self, st: &Structure, x: &[f64], x_new: &[f64], jac: &[f64], jac_new: &[f64]) {
         for k in 0..st.dims.rows() {
             let range = st.row_ptr[k]..st.row_ptr[k + 1];
             let entries = &st.row_entries[range.clone()];
-            if !self.updated[k] && entries.iter().all(|&e| jac_new[e] == jac[e]) {
+            if st.constant_residual[k] || !self.updated[k] && entries.iter().all(|&e| jac_new[e] == jac[e]) {
                 continue;
             }
             let bk = &mut self.b[st.pair_ptr[k]..st.pair_ptr[k + 1]];

@@ -81,7 +81,9 @@ pub struct Assembly {
     pub instances: Vec<Instance>,
     rows: [usize; 3],
     structure: Vec<(usize, usize)>,
-    linear_nnz: usize,
+    /// The linear rows' Jacobian entries `w·a_k`, which never change: the last entries of
+    /// [`Assembly::structure`], after every instance's.
+    linear_jacobian: Vec<f64>,
 }
 
 /// What an instance needs to be built.
@@ -194,13 +196,12 @@ impl Assembly {
     }
 
     /// Fixes the row numbering and the Jacobian structure; call after adding everything.
+    /// The linear rows come first among the rows, and their (constant) Jacobian entries last
+    /// in the structure, so a problem can declare them its
+    /// [constant Jacobian](crate::nlp::Problem::constant_jacobian).
     pub fn finish(&mut self) {
         let mut rows = [self.linear.len(), 0, 0];
         let mut structure = Vec::new();
-        for (r, l) in self.linear.iter().enumerate() {
-            structure.extend(l.terms.iter().map(|&(c, _)| (r, c)));
-        }
-        self.linear_nnz = structure.len();
         for inst in &mut self.instances {
             let k = match inst.kind {
                 RowKind::Residual => 0,
@@ -223,7 +224,17 @@ impl Assembly {
                 structure.extend(inst.columns.iter().map(|c| (base + inst.first_row + r, c.col)));
             }
         }
+        for (r, l) in self.linear.iter().enumerate() {
+            structure.extend(l.terms.iter().map(|&(c, _)| (r, c)));
+        }
+        self.linear_jacobian = self.linear.iter().flat_map(|l| l.terms.iter().map(|&(_, a)| l.weight * a)).collect();
         self.structure = structure;
+    }
+
+    /// The linear rows' Jacobian entries, the last [`Assembly::structure`] entries: constant
+    /// (a linear row's terms and weight never change, only its target).
+    pub fn linear_jacobian(&self) -> &[f64] {
+        &self.linear_jacobian
     }
 
     /// The problem's dimensions.
@@ -236,20 +247,12 @@ impl Assembly {
         self.structure.clone()
     }
 
-    /// Evaluates the linear rows into `values` and, if given, their Jacobian entries into
-    /// `jac`.
-    pub fn eval_linear(&self, x: &[f64], values: &mut [f64], mut jac: Option<&mut [f64]>) {
-        let mut k = 0;
-        for (r, l) in self.linear.iter().enumerate() {
-            let mut v = -l.target;
-            for &(c, a) in &l.terms {
-                v += a * x[c];
-                if let Some(jac) = jac.as_deref_mut() {
-                    jac[k] = l.weight * a;
-                }
-                k += 1;
-            }
-            values[r] = l.weight * v;
+    /// Evaluates the linear rows into `values` (their Jacobian is
+    /// [`Assembly::linear_jacobian`]).
+    pub fn eval_linear(&self, x: &[f64], values: &mut [f64]) {
+        for (value, l) in values.iter_mut().zip(&self.linear) {
+            let v = l.terms.iter().fold(-l.target, |v, &(c, a)| v + a * x[c]);
+            *value = l.weight * v;
         }
     }
 

@@ -101,6 +101,9 @@ pub struct ShortPathProblem {
     scratch: FrameTable,
     /// The speed and acceleration rows, after the assembly's rows and Jacobian entries.
     limits: LimitRows,
+    /// The Jacobian entries that never change, the last of the structure: the assembly's
+    /// linear rows' (tracking and smoothness), then the limit rows'.
+    constant_jacobian: Vec<f64>,
 }
 
 /// A linear function of one joint's path `Σ a_k x_k + c_q q_{0,j} + c_v v_{0,j}`: a knot's
@@ -374,6 +377,7 @@ impl ShortPathProblem {
         let dof_layout = program.dof_layout();
         let (frames, objects) = (kin.frames(), attached.len());
         let lower = (0..vars).map(|i| program.joints[i % n].lower).collect();
+        let limits = limit_rows(program, n, steps, dt);
         let upper = (0..vars).map(|i| program.joints[i % n].upper).collect();
         Ok(Self {
             shapes: Shapes::scoped(program, kin.scope()),
@@ -383,7 +387,6 @@ impl ShortPathProblem {
             instance_phase,
             attached,
             tables: (0..steps).map(|_| FrameTable::new(frames, m)).collect(),
-            assembly,
             tracking_rows,
             accel_rows,
             q0: vec![0.0; n],
@@ -398,7 +401,9 @@ impl ShortPathProblem {
             lower,
             upper,
             scratch: FrameTable::new(frames, 0),
-            limits: limit_rows(program, n, steps, dt),
+            constant_jacobian: [assembly.linear_jacobian(), &limits.jacobian].concat(),
+            assembly,
+            limits,
             kin,
         })
     }
@@ -501,7 +506,7 @@ impl Problem for ShortPathProblem {
     }
 
     fn constant_jacobian(&self) -> &[f64] {
-        &self.limits.jacobian
+        &self.constant_jacobian
     }
 
     fn eval(&mut self, x: &[f64], values: &mut [f64], jacobian: &mut [f64]) -> Result<(), EvalError> {
@@ -520,9 +525,9 @@ impl ShortPathProblem {
     /// without their Jacobians, unless a graph reads a velocity: its value needs them).
     /// Non-finite values are left to the solver to reject.
     fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) {
-        self.assembly.eval_linear(x, values, jacobian.as_deref_mut());
-        // The limit rows are linear: their Jacobian entries are the problem's constant ones
-        // (`Problem::constant_jacobian`), their values a sparse product.
+        // The linear rows' and the limit rows' Jacobian entries are the problem's constant
+        // ones (`Problem::constant_jacobian`); the limit rows' values are a sparse product.
+        self.assembly.eval_linear(x, values);
         let (values, limit_values) = values.split_at_mut(self.assembly.dims().rows());
         self.limits.values(x, limit_values);
         if self.assembly.instances.is_empty() {

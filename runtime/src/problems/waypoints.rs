@@ -676,6 +676,10 @@ impl Problem for WaypointProblem {
         self.assembly.structure()
     }
 
+    fn constant_jacobian(&self) -> &[f64] {
+        self.assembly.linear_jacobian()
+    }
+
     fn bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
         lower.copy_from_slice(&self.lower);
         upper.copy_from_slice(&self.upper);
@@ -697,7 +701,7 @@ impl WaypointProblem {
     /// without their Jacobians).
     /// Non-finite values are left to the solver to reject.
     fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) {
-        self.assembly.eval_linear(x, values, jacobian.as_deref_mut());
+        self.assembly.eval_linear(x, values);
         let (n, w) = (self.n, self.phases.len());
         for i in 0..w {
             if jacobian.is_some() {
