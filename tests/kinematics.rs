@@ -413,8 +413,9 @@ fn a_scope_computes_its_frames_as_the_whole_scene_does() {
     }
 }
 
-/// The controller's phase checks (`set_phase_state`, only the frames a phase reads) judge
-/// every constraint of every phase of every example as the whole-scene evaluation does.
+/// The controller's phase checks (`set_phase_poses`, only the poses of the frames a phase
+/// reads, and `constraint_value`) judge every constraint of every phase of every example as
+/// the whole-scene evaluation does.
 #[test]
 fn phase_checks_agree_with_the_whole_scene() {
     let mut rng = StdRng::seed_from_u64(12);
@@ -429,13 +430,15 @@ fn phase_checks_agree_with_the_whole_scene() {
             let state = State { q: &q, qdot: &qdot, dofs: &dofs, objects: &objects };
             for phase in 0..p.phases.len() {
                 full.set_state(&state, Some(phase)).expect("state");
-                part.set_phase_state(&state, phase).expect("state");
+                part.set_phase_poses(&state, phase).expect("state");
                 for kind in [Kind::Waypoint, Kind::Running] {
                     for i in 0..full.count(phase, kind) {
-                        let a = full.constraint(phase, kind, i).map(|(v, j)| (v.to_vec(), j.to_vec()));
-                        let b = part.constraint(phase, kind, i).map(|(v, j)| (v.to_vec(), j.to_vec()));
+                        let a = full.constraint(phase, kind, i).map(|(v, _)| v.to_vec());
+                        let b = part.constraint_value(phase, kind, i).map(<[f64]>::to_vec);
                         assert_eq!(a, b, "{file}: phase {phase} {kind:?} #{i}");
                     }
+                    let (a, b) = (full.worst_violation(&p, phase, kind), part.worst_violation(&p, phase, kind));
+                    assert_eq!(a, b, "{file}: phase {phase} {kind:?}");
                 }
             }
         }

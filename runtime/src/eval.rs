@@ -218,23 +218,31 @@ impl Evaluator {
         Ok(())
     }
 
-    /// [`Evaluator::set_state`] for what phase `phase`'s constraints read only (their frames,
-    /// their ancestors and the objects among them), so its cost does not grow with the scene.
-    /// Afterwards the phase's constraints evaluate as after `set_state`; other frames keep
-    /// their last values. Only the poses of the objects read are checked.
+    /// [`Evaluator::set_state`] for value checks of phase `phase`'s constraints
+    /// ([`Evaluator::constraint_value`], [`Evaluator::worst_violation`]): only what they read
+    /// (their frames, their ancestors and the objects among them), so its cost does not grow
+    /// with the scene, and only the poses — the Jacobians are computed only when a constraint
+    /// of the program reads a velocity (its value needs them). Afterwards the phase's
+    /// constraints' values are those after `set_state`; other frames, and every Jacobian,
+    /// keep their last values. Only the poses of the objects read are checked.
     ///
     /// # Errors
     /// As [`Evaluator::set_state`].
     ///
     /// # Real-time
     /// No allocation.
-    pub fn set_phase_state(&mut self, state: &State<'_>, phase: usize) -> Result<(), StateError> {
+    pub fn set_phase_poses(&mut self, state: &State<'_>, phase: usize) -> Result<(), StateError> {
         let Some(reads) = self.reads.get_mut(phase).map(std::mem::take) else { return self.check(state, 0..0) };
         let checked = self.check(state, reads.objects().iter().copied());
         if checked.is_ok() {
             self.load(state);
             // The evaluator's kinematics cover the whole scene: local indices are the program's.
-            self.kin.update_robot_frames(state.q, reads.frames().iter().copied(), &mut self.table);
+            let frames = reads.frames().iter().copied();
+            if self.qdot_column.is_some() {
+                self.kin.update_robot_frames(state.q, frames, &mut self.table);
+            } else {
+                self.kin.update_robot_frame_poses(state.q, frames, &mut self.table);
+            }
             for &o in reads.objects() {
                 self.place(o, state, Some(phase));
             }
@@ -298,12 +306,29 @@ impl Evaluator {
         (self.table.pos(f), self.table.rot(f), self.table.jac_p(f), self.table.jac_w(f))
     }
 
-    /// Evaluates one constraint of a phase at the state last set: its value (the residual,
-    /// unscaled) and Jacobian (rows × columns, row-major).
+    /// Evaluates one constraint of a phase at the state last set with
+    /// [`Evaluator::set_state`]: its value (the residual, unscaled) and Jacobian (rows ×
+    /// columns, row-major).
     ///
     /// # Real-time
     /// No allocation (barring deep shape penetration, see `distance`).
     pub fn constraint(&mut self, phase: usize, kind: Kind, index: usize) -> Option<(&[f64], &[f64])> {
+        let p = self.run(phase, kind, index, true)?;
+        Some((p.tape.value(&p.work), p.tape.jacobian(&p.work)))
+    }
+
+    /// [`Evaluator::constraint`]'s value only, at the state last set with
+    /// [`Evaluator::set_state`] or [`Evaluator::set_phase_poses`].
+    ///
+    /// # Real-time
+    /// No allocation (barring deep shape penetration, see `distance`).
+    pub fn constraint_value(&mut self, phase: usize, kind: Kind, index: usize) -> Option<&[f64]> {
+        let p = self.run(phase, kind, index, false)?;
+        Some(p.tape.value(&p.work))
+    }
+
+    /// Evaluates a constraint's tape, with its Jacobian if `jacobian`.
+    fn run(&mut self, phase: usize, kind: Kind, index: usize, jacobian: bool) -> Option<&Prepared> {
         let list = match kind {
             Kind::Waypoint => self.waypoint.get_mut(phase)?,
             Kind::Running => self.running.get_mut(phase)?,
@@ -319,8 +344,12 @@ impl Evaluator {
             qdot_column: self.qdot_column,
             shapes: &self.shapes,
         };
-        p.tape.eval(&ctx, &mut p.work);
-        Some((p.tape.value(&p.work), p.tape.jacobian(&p.work)))
+        if jacobian {
+            p.tape.eval(&ctx, &mut p.work);
+        } else {
+            p.tape.eval_values(&ctx, &mut p.work);
+        }
+        Some(p)
     }
 
     /// Number of constraints of a phase of the given kind.
@@ -346,7 +375,7 @@ impl Evaluator {
         };
         let mut worst = Violation::default();
         for (index, c) in constraints.iter().enumerate().take(self.count(phase, kind)) {
-            let Some((value, _)) = self.constraint(phase, kind, index) else { continue };
+            let Some(value) = self.constraint_value(phase, kind, index) else { continue };
             let raw = c.kind.violation(value);
             let relative = raw / c.tolerance.unwrap_or(default_tol);
             if relative > worst.relative {

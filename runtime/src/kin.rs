@@ -413,6 +413,15 @@ impl Kinematics {
         self.update(q, frames, table, true);
     }
 
+    /// [`Kinematics::update_robot_frames`] without Jacobians (they are left as they were,
+    /// stale).
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn update_robot_frame_poses(&self, q: &[f64], frames: impl IntoIterator<Item = usize>, table: &mut FrameTable) {
+        self.update(q, frames, table, false);
+    }
+
     fn update(&self, q: &[f64], frames: impl IntoIterator<Item = usize>, table: &mut FrameTable, jacobians: bool) {
         for f in frames {
             let fr = &self.frames[f];

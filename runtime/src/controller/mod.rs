@@ -673,7 +673,7 @@ impl Controller {
             let state = State { q: obs.q, qdot: obs.qdot, dofs: &self.dofs, objects: &self.passage_objects };
             let p = self.seq.phase(self.kappa);
             // A state the evaluator rejects is not a state on which the waypoint holds.
-            if self.checks.set_phase_state(&state, p).is_ok() {
+            if self.checks.set_phase_poses(&state, p).is_ok() {
                 let v = self.checks.worst_violation(&self.program, p, Kind::Waypoint).relative;
                 if v <= 1.0 {
                     self.phase_state.met_between = Some(v);
@@ -741,7 +741,7 @@ impl Controller {
         self.take_observed_objects(obs, true);
         let state = State { q: &self.timed_first, qdot: &[], dofs: &self.dofs, objects: &self.passage_objects };
         // A state the evaluator rejects tells nothing about the plan.
-        self.checks.set_phase_state(&state, p).is_ok()
+        self.checks.set_phase_poses(&state, p).is_ok()
             && self.checks.worst_violation(&self.program, p, Kind::Waypoint).relative > planned + 1.0
     }
 
@@ -1654,7 +1654,7 @@ fn worst_violation(
     phase: usize,
     kind: Kind,
 ) -> Violation {
-    if checks.set_phase_state(state, phase).is_err() {
+    if checks.set_phase_poses(state, phase).is_err() {
         return Violation::default();
     }
     checks.worst_violation(program, phase, kind)
