@@ -250,22 +250,29 @@ impl Problem for ConstantRows {
     }
 }
 
+/// A random affine problem of 2–11 variables: `n + 2` residual rows, up to one equality and
+/// 1–7 inequalities, each row with about 60 % of the variables.
+fn random_affine(r: &mut rand::rngs::StdRng) -> Affine {
+    let n = r.random_range(2..12);
+    let mut p = Affine::new(n);
+    let row = |r: &mut rand::rngs::StdRng, b: f64| {
+        let a: Vec<f64> = (0..n).map(|_| if r.random_bool(0.6) { r.random_range(-1.0..=1.0) } else { 0.0 }).collect();
+        (a, b)
+    };
+    p.residuals = (0..n + 2).map(|_| row(r, 1.0)).collect();
+    p.equalities = (0..r.random_range(0..2)).map(|_| row(r, 0.2)).collect();
+    p.inequalities = (0..r.random_range(1..8)).map(|_| row(r, -0.3)).collect();
+    p
+}
+
 /// A solve with the inequality rows' Jacobian declared constant is the solve without: the
 /// same iterates, bit for bit, on random problems with active and inactive inequalities.
 #[test]
 fn a_constant_jacobian_tail_solves_as_if_evaluated() {
     let mut r = rng(77);
     for trial in 0..20 {
-        let n = r.random_range(2..12);
-        let mut p = Affine::new(n);
-        let row = |r: &mut rand::rngs::StdRng, b: f64| {
-            let a: Vec<f64> =
-                (0..n).map(|_| if r.random_bool(0.6) { r.random_range(-1.0..=1.0) } else { 0.0 }).collect();
-            (a, b)
-        };
-        p.residuals = (0..n + 2).map(|_| row(&mut r, 1.0)).collect();
-        p.equalities = (0..r.random_range(0..2)).map(|_| row(&mut r, 0.2)).collect();
-        p.inequalities = (0..r.random_range(1..8)).map(|_| row(&mut r, -0.3)).collect();
+        let mut p = random_affine(&mut r);
+        let n = p.n;
         let mut declared = ConstantRows::inequalities(p.clone());
         assert!(!declared.constant.is_empty() || p.inequalities.iter().all(|(a, _)| a.iter().all(|&v| v == 0.0)));
         let x0: Vec<f64> = (0..n).map(|_| r.random_range(-1.0..=1.0)).collect();
@@ -302,16 +309,8 @@ fn constant_residual_rows_solve_as_if_evaluated() {
     let mut r = rng(78);
     let mut converged = 0;
     for trial in 0..20 {
-        let n = r.random_range(2..12);
-        let mut p = Affine::new(n);
-        let row = |r: &mut rand::rngs::StdRng, b: f64| {
-            let a: Vec<f64> =
-                (0..n).map(|_| if r.random_bool(0.6) { r.random_range(-1.0..=1.0) } else { 0.0 }).collect();
-            (a, b)
-        };
-        p.residuals = (0..n + 2).map(|_| row(&mut r, 1.0)).collect();
-        p.equalities = (0..r.random_range(0..2)).map(|_| row(&mut r, 0.2)).collect();
-        p.inequalities = (0..r.random_range(1..8)).map(|_| row(&mut r, -0.3)).collect();
+        let mut p = random_affine(&mut r);
+        let n = p.n;
         // Half of the residual rows constant, some inequalities varying after them.
         let mut declared = ConstantRows::new(p.clone(), 0..n.div_ceil(2));
         let x0: Vec<f64> = (0..n).map(|_| r.random_range(-1.0..=1.0)).collect();
