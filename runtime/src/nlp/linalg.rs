@@ -3,9 +3,10 @@
 //! `K` is stored by its upper triangle (`i ≤ j`) in compressed sparse columns whose pattern is
 //! fixed when the solver is built; assembly writes values through precomputed slot indices.
 //! Two factorisations share that storage:
-//! - **dense**: the values are scattered into the lower triangle of an `n×n` column-major
-//!   array and factorised in place as `K = LLᵀ` in the natural order, visiting only the
-//!   entries the elimination tree says can be nonzero, then `Ly = b`, `LᵀΔ = y`;
+//! - **dense**: the values are scattered into the lower triangle of an `n×n` row-major array
+//!   (column `i` of the upper pattern is row `i` of `L`) and factorised in place as `K = LLᵀ`
+//!   in the natural order, row by row, visiting only the entries the elimination tree says can
+//!   be nonzero, then `Ly = b`, `LᵀΔ = y` ([`DenseCholesky`]);
 //! - **sparse**: faer's `P K Pᵀ = L Lᵀ` with an AMD permutation `P`; the symbolic analysis
 //!   (ordering, elimination tree, pattern of `L`) is done once in [`Cholesky::new`], every
 //!   numeric factorisation reuses it with `Par::Seq` and a preallocated workspace.
