@@ -251,6 +251,26 @@ impl Evaluator {
         checked
     }
 
+    /// The most violated of phase `phase`'s constraints of `kind` at `state`
+    /// ([`Evaluator::set_phase_poses`], then [`Evaluator::worst_violation`]): the controller's
+    /// checks.
+    ///
+    /// # Errors
+    /// As [`Evaluator::set_state`].
+    ///
+    /// # Real-time
+    /// No allocation (barring deep shape penetration, see `distance`).
+    pub fn phase_violation(
+        &mut self,
+        program: &Program,
+        state: &State<'_>,
+        phase: usize,
+        kind: Kind,
+    ) -> Result<Violation, StateError> {
+        self.set_phase_poses(state, phase)?;
+        Ok(self.worst_violation(program, phase, kind))
+    }
+
     /// Checks a state's dimensions and values, of the objects `read` only.
     fn check(&self, state: &State<'_>, mut read: impl Iterator<Item = usize>) -> Result<(), StateError> {
         check("joint positions", state.q, self.n_joints)?;

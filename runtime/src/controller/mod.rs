@@ -673,11 +673,10 @@ impl Controller {
             let state = State { q: obs.q, qdot: obs.qdot, dofs: &self.dofs, objects: &self.passage_objects };
             let p = self.seq.phase(self.kappa);
             // A state the evaluator rejects is not a state on which the waypoint holds.
-            if self.checks.set_phase_poses(&state, p).is_ok() {
-                let v = self.checks.worst_violation(&self.program, p, Kind::Waypoint).relative;
-                if v <= 1.0 {
-                    self.phase_state.met_between = Some(v);
-                }
+            if let Ok(v) = self.checks.phase_violation(&self.program, &state, p, Kind::Waypoint)
+                && v.relative <= 1.0
+            {
+                self.phase_state.met_between = Some(v.relative);
             }
         }
         if !self.plan_stale
@@ -733,16 +732,15 @@ impl Controller {
             Some(v) => v,
             None => {
                 let state = State { q: &self.timed_first, qdot: &[], dofs: &self.dofs, objects: &self.objects };
-                *self
-                    .planned_violation
-                    .insert(worst_violation(&mut self.checks, &self.program, &state, p, Kind::Waypoint).relative)
+                *self.planned_violation.insert(
+                    self.checks.phase_violation(&self.program, &state, p, Kind::Waypoint).unwrap_or_default().relative,
+                )
             }
         };
         self.take_observed_objects(obs, true);
         let state = State { q: &self.timed_first, qdot: &[], dofs: &self.dofs, objects: &self.passage_objects };
         // A state the evaluator rejects tells nothing about the plan.
-        self.checks.set_phase_poses(&state, p).is_ok()
-            && self.checks.worst_violation(&self.program, p, Kind::Waypoint).relative > planned + 1.0
+        self.checks.phase_violation(&self.program, &state, p, Kind::Waypoint).is_ok_and(|v| v.relative > planned + 1.0)
     }
 
     /// Rejects a bad observation without touching any state.
@@ -841,7 +839,8 @@ impl Controller {
     /// [`Controller::violation`] at a given joint state (the sensed objects, the current DOFs).
     fn violation_at(&mut self, q: &[f64], qdot: &[f64], phase: usize, kind: Kind) -> Violation {
         let state = State { q, qdot, dofs: &self.dofs, objects: &self.objects };
-        worst_violation(&mut self.checks, &self.program, &state, phase, kind)
+        // A state that cannot be evaluated counts as violating nothing.
+        self.checks.phase_violation(&self.program, &state, phase, kind).unwrap_or_default()
     }
 
     /// The smallest relative waypoint violation of phase `p` along the measured motion since
@@ -868,7 +867,8 @@ impl Controller {
                 dofs: &self.dofs,
                 objects: &self.passage_objects,
             };
-            best = best.min(worst_violation(&mut self.checks, &self.program, &state, p, Kind::Waypoint).relative);
+            let v = self.checks.phase_violation(&self.program, &state, p, Kind::Waypoint).unwrap_or_default();
+            best = best.min(v.relative);
         }
         best
     }
@@ -1644,18 +1644,3 @@ const MOTION_PROBE: f64 = 0.1;
 /// The iterations the probe of [`MOTION_PROBE`] may take: it starts at the solution of a
 /// problem whose targets are a few centimetres away (at 0.1 m/s, 1 cm).
 const PROBE_ITERATIONS: usize = 5;
-
-/// The most violated constraint of a kind of phase `phase` at a state (all zero when the state
-/// cannot be evaluated).
-fn worst_violation(
-    checks: &mut Evaluator,
-    program: &Program,
-    state: &State<'_>,
-    phase: usize,
-    kind: Kind,
-) -> Violation {
-    if checks.set_phase_poses(state, phase).is_err() {
-        return Violation::default();
-    }
-    checks.worst_violation(program, phase, kind)
-}

@@ -143,8 +143,8 @@ const LIMIT_TERMS: usize = 4;
 /// (scaled by `1/((1 − m)·limit)`) the pair `e − 1 ≤ 0`, `−e − 1 ≤ 0`, rows `2i` and `2i + 1`.
 /// Expression `i`'s terms are `terms[i]`, padded to [`LIMIT_TERMS`] with zero coefficients: a
 /// loop of fixed length per expression takes about 9 k instead of 19 k instructions per
-/// evaluation of reach.seq's short path (280 expressions). The Jacobian entries, derived from
-/// them once ([`LimitRows::finish`]), are those of every row `2i` (`c`), in expression order,
+/// evaluation of reach.seq's short path (280 expressions). The Jacobian entries
+/// ([`LimitRows::jacobian`]) are those of every row `2i` (`c`), in expression order,
 /// then those of every row `2i + 1` (`−c`): a constant block, the problem's
 /// [`Problem::constant_jacobian`]. Its constant `b = c_q q_{0,j} + c_v v_{0,j}` is set per
 /// solve from the start state. The rows stay in units of the limit: scaled to unit largest
@@ -154,7 +154,6 @@ const LIMIT_TERMS: usize = 4;
 #[derive(Debug, Clone, Default)]
 struct LimitRows {
     terms: Vec<LimitTerms>,
-    jacobian: Vec<f64>,
     /// Per expression: its joint and the scaled coefficients `c_q`, `c_v` of its start state.
     start_state: Vec<(usize, f64, f64)>,
     constant: Vec<f64>,
@@ -180,7 +179,7 @@ impl LimitRows {
         2 * self.constant.len()
     }
 
-    /// Adds the row pair `±scale·expr − 1 ≤ 0`; [`LimitRows::finish`] completes the Jacobian.
+    /// Adds the row pair `±scale·expr − 1 ≤ 0`.
     ///
     /// # Panics
     /// If `expr` has more than [`LIMIT_TERMS`] terms (a bug in [`limit_rows`]).
@@ -195,11 +194,11 @@ impl LimitRows {
         self.constant.push(0.0);
     }
 
-    /// Derives the Jacobian entries from the terms, after the pushes.
-    fn finish(mut self) -> Self {
+    /// The Jacobian entries, in [`LimitRows::structure`] order: the coefficients of every row
+    /// `2i`, then their negatives (rows `2i + 1`).
+    fn jacobian(&self) -> impl Iterator<Item = f64> + '_ {
         let coefficients = || self.terms.iter().flat_map(|t| t.own().iter().map(|&(_, c)| c));
-        self.jacobian = coefficients().chain(coefficients().map(|c| -c)).collect();
-        self
+        coefficients().chain(coefficients().map(|c| -c))
     }
 
     /// The Jacobian structure of the rows, numbered from `first`: every row `2i`'s entries,
@@ -268,7 +267,7 @@ fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> LimitRows {
             }
         }
     }
-    rows.finish()
+    rows
 }
 
 struct Deps<'a> {
@@ -401,7 +400,7 @@ impl ShortPathProblem {
             lower,
             upper,
             scratch: FrameTable::new(frames, 0),
-            constant_jacobian: [assembly.linear_jacobian(), &limits.jacobian].concat(),
+            constant_jacobian: assembly.linear_jacobian().iter().copied().chain(limits.jacobian()).collect(),
             assembly,
             limits,
             kin,
