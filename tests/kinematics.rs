@@ -11,9 +11,10 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use secmpc::runtime::distance::Shapes;
 use secmpc::runtime::eval::{Evaluator, Kind, State};
+use secmpc::runtime::feature::{EvalContext, Tape};
 use secmpc::runtime::geom::log_so3;
 use secmpc::runtime::kin::{FrameTable, Kinematics, Scope};
-use secmpc::runtime::program::{Op, Program};
+use secmpc::runtime::program::{FeatureGraph, Op, Program};
 
 #[path = "support/leaf.rs"]
 mod leaf;
@@ -493,4 +494,82 @@ fn the_touch_test_agrees_with_the_distance() {
         }
     }
     assert!(touching > 200 && apart > 200 && inside > 50, "{touching} within, {apart} apart, {inside} inside");
+}
+
+/// Graphs that share a tape (`Tape::merge`, one per evaluation context in the problems)
+/// evaluate bit for bit as they do alone, hold their common subexpressions once (push.seq's
+/// phases repeat the macro's running constraints, and its waypoints recompute the push
+/// direction), and after `Tape::select` evaluate only the nodes the selected outputs read.
+#[test]
+fn graphs_sharing_a_tape_evaluate_as_they_do_alone() {
+    let p = secmpc::compile_file("examples/push.seq").unwrap_or_else(|e| panic!("{e}"));
+    let n = p.joints.len();
+    let graphs: Vec<&FeatureGraph> = p
+        .phases
+        .iter()
+        .flat_map(|ph| ph.waypoint.iter().chain(&ph.running).map(|c| &c.graph).chain(ph.costs.iter().map(|c| &c.graph)))
+        .collect();
+    let kin = Kinematics::new(&p);
+    let alone: Vec<Tape> = graphs.iter().map(|g| Tape::new(g, &p.dofs, kin.scope()).expect("tape")).collect();
+    let mut merged = Tape::empty();
+    let outputs: Vec<usize> = alone.iter().map(|t| merged.merge(t, |_, _| true)[t.output()]).collect();
+    let (held, alone_nodes) = (merged.nodes().count(), alone.iter().map(|t| t.nodes().count()).sum::<usize>());
+    assert!(2 * held < alone_nodes, "{held} nodes merged of {alone_nodes}");
+    let running = |phase: &str, name: &str| {
+        let k = p.phases.iter().position(|ph| ph.name.ends_with(phase)).expect("phase");
+        let i = p.phases[k].running.iter().position(|c| c.name.ends_with(name)).expect("running constraint");
+        let waypoints: usize =
+            p.phases[..k].iter().map(|ph| ph.waypoint.len() + ph.running.len() + ph.costs.len()).sum();
+        outputs[waypoints + p.phases[k].waypoint.len() + i]
+    };
+    assert_eq!(running("lift", "behind"), running("slide", "behind"), "the phases' `behind` is one node");
+
+    let shapes = Shapes::new(&p);
+    let layout = p.dof_layout();
+    let dofs = vec![0.1; layout.len()];
+    let no_columns = vec![None; p.dofs.len()];
+    let mut rng = StdRng::seed_from_u64(13);
+    let mut w = merged.work(n, n);
+    let mut alone_w: Vec<_> = alone.iter().map(|t| t.work(n, n)).collect();
+    let mut before: Vec<Vec<f64>> = Vec::new();
+    for trial in 0..10 {
+        let q = random_q(&p, &mut rng);
+        let (kin, table) = leaf::table_at(&p, &q, n);
+        let ctx = EvalContext {
+            kin: &kin,
+            frames: &table,
+            dofs: &dofs,
+            dof_offsets: layout.offsets(),
+            dof_columns: &no_columns,
+            qdot: &[],
+            qdot_column: None,
+            shapes: &shapes,
+        };
+        // From trial 5 on, only the first graph is selected.
+        if trial == 5 {
+            merged.select(&mut w, [outputs[0]]);
+        }
+        merged.eval(&ctx, &mut w);
+        for (g, (t, tw)) in alone.iter().zip(&mut alone_w).enumerate() {
+            t.eval(&ctx, tw);
+            let (value, jacobian) = (merged.value_at(&w, outputs[g]), merged.jacobian_at(&w, outputs[g]));
+            if trial < 5 || outputs[g] == outputs[0] {
+                assert_eq!(value, t.value(tw), "graph {g}, trial {trial}");
+                assert_eq!(jacobian, t.jacobian(tw), "graph {g}, trial {trial}");
+            } else if value != t.value(tw) {
+                // Not selected: what the last evaluation before the selection left.
+                assert_eq!(value, before[g], "graph {g}, trial {trial}");
+            }
+        }
+        if trial == 4 {
+            before = outputs.iter().map(|&o| merged.value_at(&w, o).to_vec()).collect();
+        }
+    }
+    // The graphs not selected whose value moved since: the tape kept their old value.
+    let moved: Vec<usize> =
+        (0..alone.len()).filter(|&g| outputs[g] != outputs[0] && alone[g].value(&alone_w[g]) != before[g]).collect();
+    assert!(!moved.is_empty(), "no graph that is not selected moved");
+    for g in moved {
+        assert_eq!(merged.value_at(&w, outputs[g]), before[g], "graph {g} is not evaluated");
+    }
 }

@@ -1,7 +1,8 @@
 //! Evaluation of feature graphs: the value of every node and its exact Jacobian.
 //!
 //! A [`Tape`] is a graph prepared once (offsets, types); a [`TapeWork`] holds its buffers for a
-//! local space of `m` columns. Jacobian rows per value type: a vector of n entries has n rows
+//! local space of `m` columns. Several graphs evaluated in one context can share a tape
+//! ([`Tape::merge`]): a subexpression they have in common is one node, evaluated once. Jacobian rows per value type: a vector of n entries has n rows
 //! (∂v/∂x); a rotation has 3 rows, the angular Jacobian ε with `dR = [ε dx]× R`; a pose has 6
 //! rows, position then angular. Rules used (J_a denotes the Jacobian of argument a):
 //!
@@ -53,6 +54,8 @@ pub struct TapeWork {
     m: usize,
     /// The constant nodes' values are current (see [`TapeWork::inputs_changed`]).
     primed: bool,
+    /// Per node: evaluated (see [`Tape::select`]); all are, unless selected otherwise.
+    needed: Vec<bool>,
     vals: Vec<f64>,
     jac: Vec<f64>,
     scratch_q: Vec<f64>,
@@ -127,9 +130,55 @@ impl Tape {
         self.nodes.iter().map(|n| (&n.op, &n.args[..n.nargs]))
     }
 
-    /// The output node.
+    /// The output node (of the graph merged last, for a tape of several, see [`Tape::merge`]).
     pub fn output(&self) -> usize {
         self.output
+    }
+
+    /// A tape of no graph, to be filled by [`Tape::merge`].
+    pub fn empty() -> Tape {
+        Tape { nodes: Vec::new(), output: 0, vals: 0, rows: 0, uses_velocity: false }
+    }
+
+    /// Appends the nodes of `other` (a tape of the same scope and DOFs) that this tape does not
+    /// hold yet, and returns where each node of `other` is here; `other`'s output becomes this
+    /// tape's [`Tape::output`]. A node of `other` is one held here if it has the same operation
+    /// (constants bit for bit), the same arguments (as merged), the same type and constancy
+    /// ([`Tape::mark_constant`]) and `same(here, there)` (the caller's test, e.g. that both
+    /// depend on the same columns); its evaluation is then shared, and gives the numbers each
+    /// tape would give alone.
+    ///
+    /// # Memory
+    /// Build time only: the search is linear in the nodes held, per node merged.
+    pub fn merge(&mut self, other: &Tape, same: impl Fn(usize, usize) -> bool) -> Vec<usize> {
+        let mut here = Vec::with_capacity(other.nodes.len());
+        for (i, n) in other.nodes.iter().enumerate() {
+            let mut args = [0; 4];
+            for (a, &b) in args.iter_mut().zip(&n.args[..n.nargs]) {
+                *a = here[b];
+            }
+            let held = self.nodes.iter().position(|e| {
+                e.nargs == n.nargs
+                    && e.args == args
+                    && e.ty == n.ty
+                    && e.constant == n.constant
+                    && same_op(&e.op, &n.op)
+            });
+            let node = match held.filter(|&h| same(h, i)) {
+                Some(h) => h,
+                None => {
+                    let ty = n.ty;
+                    self.nodes.push(TapeNode { args, val: self.vals, row: self.rows, ..n.clone() });
+                    self.vals += ty.storage();
+                    self.rows += ty.tangent();
+                    self.nodes.len() - 1
+                }
+            };
+            here.push(node);
+        }
+        self.uses_velocity |= other.uses_velocity;
+        self.output = here[other.output];
+        here
     }
 
     /// Marks node `node` as depending on no local column (a dependency analysis found none,
@@ -144,7 +193,36 @@ impl Tape {
 
     /// The output's dimension (rows of the residual).
     pub fn dim(&self) -> usize {
-        self.nodes[self.output].ty.tangent()
+        self.dim_at(self.output)
+    }
+
+    /// The dimension of node `node`'s value (its Jacobian rows).
+    pub fn dim_at(&self, node: usize) -> usize {
+        self.nodes[node].ty.tangent()
+    }
+
+    /// Evaluates, from now on, only the nodes that `outputs` depend on (every node until
+    /// this is called): a tape of several graphs ([`Tape::merge`]) whose outputs are not all
+    /// read skips the work of those that are not. The constant nodes are computed again at
+    /// the next evaluation.
+    ///
+    /// # Real-time
+    /// No allocation.
+    pub fn select(&self, w: &mut TapeWork, outputs: impl IntoIterator<Item = usize>) {
+        w.needed.fill(false);
+        for o in outputs {
+            if let Some(needed) = w.needed.get_mut(o) {
+                *needed = true;
+            }
+        }
+        for (i, n) in self.nodes.iter().enumerate().rev() {
+            if w.needed[i] {
+                for &a in &n.args[..n.nargs] {
+                    w.needed[a] = true;
+                }
+            }
+        }
+        w.primed = false;
     }
 
     /// Whether the graph reads joint velocities.
@@ -157,6 +235,7 @@ impl Tape {
         let mut w = TapeWork {
             m,
             primed: false,
+            needed: vec![true; self.nodes.len()],
             vals: vec![0.0; self.vals],
             jac: vec![0.0; self.rows * m],
             scratch_q: vec![0.0; 3 * n_joints],
@@ -191,8 +270,8 @@ impl Tape {
     /// Evaluates every node with Jacobians of `m` columns (`w.m`, or 0 for none: every
     /// Jacobian slice is then empty).
     fn run(&self, ctx: &EvalContext<'_>, w: &mut TapeWork, m: usize) {
-        for n in &self.nodes {
-            if n.constant && w.primed {
+        for (i, n) in self.nodes.iter().enumerate() {
+            if !w.needed[i] || n.constant && w.primed {
                 continue;
             }
             let m = if n.constant { 0 } else { m };
@@ -207,13 +286,25 @@ impl Tape {
 
     /// The output value after [`Tape::eval`].
     pub fn value<'w>(&self, w: &'w TapeWork) -> &'w [f64] {
-        let n = &self.nodes[self.output];
-        &w.vals[n.val..n.val + n.ty.storage()]
+        self.value_at(w, self.output)
     }
 
     /// The output Jacobian after [`Tape::eval`]: `dim()` rows of `m` columns, row-major.
     pub fn jacobian<'w>(&self, w: &'w TapeWork) -> &'w [f64] {
-        let n = &self.nodes[self.output];
+        self.jacobian_at(w, self.output)
+    }
+
+    /// The value of node `node` after [`Tape::eval`] (if it was evaluated, see
+    /// [`Tape::select`]).
+    pub fn value_at<'w>(&self, w: &'w TapeWork, node: usize) -> &'w [f64] {
+        let n = &self.nodes[node];
+        &w.vals[n.val..n.val + n.ty.storage()]
+    }
+
+    /// The Jacobian of node `node` after [`Tape::eval`]: `dim_at(node)` rows of `m` columns,
+    /// row-major.
+    pub fn jacobian_at<'w>(&self, w: &'w TapeWork, node: usize) -> &'w [f64] {
+        let n = &self.nodes[node];
         &w.jac[n.row * w.m..(n.row + n.ty.tangent()) * w.m]
     }
 }
@@ -274,10 +365,29 @@ pub fn fold(op: &Op, args: &[(ValueType, &[f64])]) -> Option<(ValueType, Vec<f64
         TapeNode { op: op.clone(), args: a, nargs: args.len(), ty, val: vals.len(), row: args.len(), constant: true };
     vals.resize(vals.len() + ty.storage(), 0.0);
     nodes.push(out.clone());
-    let mut w = TapeWork { m: 0, primed: false, vals, jac: Vec::new(), scratch_q: Vec::new(), scratch_qd: Vec::new() };
+    let mut w = TapeWork {
+        m: 0,
+        primed: false,
+        needed: vec![true; nodes.len()],
+        vals,
+        jac: Vec::new(),
+        scratch_q: Vec::new(),
+        scratch_qd: Vec::new(),
+    };
     compute(&out, &nodes, &mut w, 0, |_, _, _| {});
     let value = w.vals[out.val..out.val + ty.storage()].to_vec();
     value.iter().all(|v| v.is_finite()).then_some((ty, value))
+}
+
+/// Whether two operations are the same, constants compared bit for bit (`0.0 == -0.0`, but
+/// they are different constants).
+fn same_op(a: &Op, b: &Op) -> bool {
+    match (a, b) {
+        (Op::Const { ty: ta, value: va }, Op::Const { ty: tb, value: vb }) => {
+            ta == tb && va.len() == vb.len() && va.iter().zip(vb).all(|(x, y)| x.to_bits() == y.to_bits())
+        }
+        _ => a == b,
+    }
 }
 
 /// Reads argument `k` of a node: its value and Jacobian rows.

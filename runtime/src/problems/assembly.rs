@@ -13,6 +13,11 @@
 //!
 //! and its Jacobian entries are `factor · Σ (local column contributions)` over the
 //! structurally nonzero global columns, found once by a dependency analysis of the graph.
+//!
+//! The instances of one context share one tape ([`Tape::merge`]): the subexpressions their
+//! graphs have in common (the tool's position, a push direction, the same running constraint
+//! of the phases a short path looks ahead to) are evaluated once per context, and only those
+//! the active instances read.
 
 use crate::eval::ConstraintRef;
 use crate::feature::{EvalContext, Tape, TapeError, TapeWork};
@@ -38,8 +43,9 @@ pub struct GlobalColumn {
 /// A feature graph evaluated in one context.
 #[derive(Debug, Clone)]
 pub struct Instance {
-    tape: Tape,
-    work: TapeWork,
+    /// Its output node in the context's tape, and that node's dimension (the rows).
+    node: usize,
+    dim: usize,
     pub context: usize,
     pub kind: RowKind,
     /// Multiplies value and Jacobian (scale, or √weight).
@@ -49,7 +55,7 @@ pub struct Instance {
     columns: Vec<GlobalColumn>,
     jac_start: usize,
     /// An inactive instance contributes zeros (its rows stay in the structure).
-    pub active: bool,
+    active: bool,
     /// Which part of the program the rows come from.
     pub origin: RowOrigin,
 }
@@ -73,12 +79,30 @@ pub struct LinearRow {
     pub target: f64,
 }
 
+/// The tape of one evaluation context: its instances' graphs, merged.
+#[derive(Debug, Clone)]
+struct ContextTape {
+    tape: Tape,
+    /// Buffers for `m` local columns and `n_joints` joints, made by [`Assembly::finish`].
+    work: Option<TapeWork>,
+    m: usize,
+    n_joints: usize,
+    /// The instances of this context, in order.
+    instances: Vec<usize>,
+    /// While building: the local columns each node depends on (merged nodes agree on them).
+    columns: Vec<Vec<usize>>,
+    /// An instance was switched on or off since the tape's nodes were selected.
+    reselect: bool,
+}
+
 /// The rows and structure of a problem.
 #[derive(Debug, Clone, Default)]
 pub struct Assembly {
     pub vars: usize,
     pub linear: Vec<LinearRow>,
     pub instances: Vec<Instance>,
+    /// By context index.
+    contexts: Vec<ContextTape>,
     rows: [usize; 3],
     structure: Vec<(usize, usize)>,
     /// The linear rows' Jacobian entries `w·a_k`, which never change: the last entries of
@@ -150,7 +174,9 @@ impl Assembly {
         self.linear.len() - 1
     }
 
-    /// Adds a graph instance; `m` is the local column count, `n_joints` the robot joints.
+    /// Adds a graph instance; `m` is the local column count, `n_joints` the robot joints (the
+    /// same for every instance of a context, as is the scope). Its graph joins the context's
+    /// tape, sharing the nodes that are already there with the same dependencies.
     ///
     /// # Errors
     /// A graph the evaluator cannot run, or one reading a frame outside `spec.scope`.
@@ -168,7 +194,6 @@ impl Assembly {
                 tape.mark_constant(node);
             }
         }
-        let work = tape.work(m, n_joints);
         let locals = sets.get(tape.output()).cloned().unwrap_or_default();
         let mut columns: Vec<GlobalColumn> = Vec::new();
         for l in locals {
@@ -180,9 +205,31 @@ impl Assembly {
             }
         }
         columns.sort_by_key(|c| c.col);
+        if self.contexts.len() <= spec.context {
+            self.contexts.resize_with(spec.context + 1, || ContextTape {
+                tape: Tape::empty(),
+                work: None,
+                m,
+                n_joints,
+                instances: Vec::new(),
+                columns: Vec::new(),
+                reselect: false,
+            });
+        }
+        let c = &mut self.contexts[spec.context];
+        (c.m, c.n_joints) = (m, n_joints);
+        let held = &c.columns;
+        let here = c.tape.merge(&tape, |h, there| held[h] == sets[there]);
+        for (set, &h) in sets.into_iter().zip(&here) {
+            if h == c.columns.len() {
+                c.columns.push(set);
+            }
+        }
+        let node = here[tape.output()];
+        c.instances.push(self.instances.len());
         self.instances.push(Instance {
-            tape,
-            work,
+            node,
+            dim: tape.dim(),
             context: spec.context,
             kind: spec.kind,
             factor: spec.factor,
@@ -209,7 +256,11 @@ impl Assembly {
                 RowKind::Inequality => 2,
             };
             inst.first_row = rows[k];
-            rows[k] += inst.tape.dim();
+            rows[k] += inst.dim;
+        }
+        for c in &mut self.contexts {
+            c.work = Some(c.tape.work(c.m, c.n_joints));
+            c.columns = Vec::new();
         }
         self.rows = rows;
         let (r0, e0) = (rows[0], rows[0] + rows[1]);
@@ -220,7 +271,7 @@ impl Assembly {
                 RowKind::Inequality => e0,
             };
             inst.jac_start = structure.len();
-            for r in 0..inst.tape.dim() {
+            for r in 0..inst.dim {
                 structure.extend(inst.columns.iter().map(|c| (base + inst.first_row + r, c.col)));
             }
         }
@@ -258,7 +309,8 @@ impl Assembly {
 
     /// Evaluates the instances of one context (whose frames are set in `ctx`) into `values`
     /// and, if given, their Jacobian entries into `jac` (else only values: the frames'
-    /// Jacobians in `ctx` are not read, except for velocities).
+    /// Jacobians in `ctx` are not read, except for velocities). The context's tape runs once,
+    /// for the nodes its active instances read.
     ///
     /// # Real-time
     /// No allocation.
@@ -269,39 +321,46 @@ impl Assembly {
         values: &mut [f64],
         mut jac: Option<&mut [f64]>,
     ) {
+        let Some(c) = self.contexts.get_mut(context) else { return };
+        let Some(work) = c.work.as_mut() else { return };
+        let instances = &self.instances;
+        if c.reselect {
+            c.tape.select(work, c.instances.iter().map(|&i| &instances[i]).filter(|i| i.active).map(|i| i.node));
+            c.reselect = false;
+        }
+        if c.instances.iter().any(|&i| instances[i].active) {
+            if jac.is_some() {
+                c.tape.eval(ctx, work);
+            } else {
+                c.tape.eval_values(ctx, work);
+            }
+        }
         let (r0, e0) = (self.rows[0], self.rows[0] + self.rows[1]);
-        for inst in self.instances.iter_mut().filter(|i| i.context == context) {
+        for inst in c.instances.iter().map(|&i| &instances[i]) {
             let base = match inst.kind {
                 RowKind::Residual => 0,
                 RowKind::Equality => r0,
                 RowKind::Inequality => e0,
             } + inst.first_row;
-            let dim = inst.tape.dim();
-            let nc = inst.columns.len();
+            let (dim, nc) = (inst.dim, inst.columns.len());
+            let rows = &mut values[base..base + dim];
             if !inst.active {
-                values[base..base + dim].fill(0.0);
+                rows.fill(0.0);
                 if let Some(jac) = jac.as_deref_mut() {
                     jac[inst.jac_start..inst.jac_start + dim * nc].fill(0.0);
                 }
                 continue;
             }
-            let Some(jac) = jac.as_deref_mut() else {
-                inst.tape.eval_values(ctx, &mut inst.work);
-                let v = inst.tape.value(&inst.work);
-                for r in 0..dim {
-                    values[base + r] = inst.factor * v[r];
-                }
-                continue;
-            };
-            inst.tape.eval(ctx, &mut inst.work);
-            let v = inst.tape.value(&inst.work);
-            let j = inst.tape.jacobian(&inst.work);
-            let m = inst.work.columns();
+            for (row, v) in rows.iter_mut().zip(c.tape.value_at(work, inst.node)) {
+                *row = inst.factor * v;
+            }
+            let Some(jac) = jac.as_deref_mut() else { continue };
+            let j = c.tape.jacobian_at(work, inst.node);
+            let m = work.columns();
             for r in 0..dim {
-                values[base + r] = inst.factor * v[r];
-                for (k, c) in inst.columns.iter().enumerate() {
+                for (k, col) in inst.columns.iter().enumerate() {
                     let mut s = 0.0;
-                    for &(l, f) in &c.terms {
+                    for &(l, f) in &col.terms {
                         s += f * j[r * m + l];
                     }
                     jac[inst.jac_start + r * nc + k] = inst.factor * s;
@@ -310,12 +369,27 @@ impl Assembly {
         }
     }
 
-    /// The inputs that are no variable (sensed poses, held DOFs) changed: every instance's
+    /// The inputs that are no variable (sensed poses, held DOFs) changed: every context's
     /// constant nodes are computed again at the next evaluation.
     pub fn inputs_changed(&mut self) {
-        for inst in &mut self.instances {
-            inst.work.inputs_changed();
+        for work in self.contexts.iter_mut().filter_map(|c| c.work.as_mut()) {
+            work.inputs_changed();
         }
+    }
+
+    /// Switches instance `instance` on or off (off: it contributes zeros, its rows stay in
+    /// the structure); all are on when added.
+    pub fn set_active(&mut self, instance: usize, active: bool) {
+        let inst = &mut self.instances[instance];
+        if inst.active != active {
+            inst.active = active;
+            self.contexts[inst.context].reselect = true;
+        }
+    }
+
+    /// Whether instance `instance` is on (see [`Assembly::set_active`]).
+    pub fn is_active(&self, instance: usize) -> bool {
+        self.instances[instance].active
     }
 
     /// The rows of an instance in the stacked `f`.
@@ -326,6 +400,6 @@ impl Assembly {
             RowKind::Equality => self.rows[0],
             RowKind::Inequality => self.rows[0] + self.rows[1],
         } + inst.first_row;
-        base..base + inst.tape.dim()
+        base..base + inst.dim
     }
 }

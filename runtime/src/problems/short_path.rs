@@ -458,9 +458,10 @@ impl ShortPathProblem {
             }
         }
         let per_step = self.instance_phase.len() / self.steps.max(1);
-        for (i, inst) in self.assembly.instances.iter_mut().enumerate() {
+        for i in 0..self.assembly.instances.len() {
             let t = i / per_step.max(1);
-            inst.active = active_phase.get(t).copied().flatten() == Some(self.instance_phase[i]);
+            let active = active_phase.get(t).copied().flatten() == Some(self.instance_phase[i]);
+            self.assembly.set_active(i, active);
         }
     }
 
@@ -482,7 +483,7 @@ impl ShortPathProblem {
 
     /// Whether instance `i` is switched on for this solve.
     pub fn is_active(&self, i: usize) -> bool {
-        self.assembly.instances[i].active
+        self.assembly.is_active(i)
     }
 }
 
