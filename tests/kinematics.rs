@@ -377,9 +377,11 @@ fn mimic_joints_survive_the_program_format_and_bad_indices_are_rejected() {
     assert!(Program::from_json(&old).is_ok());
 }
 
-/// A scope of a few frames computes them exactly as the whole scene does, objects included
-/// (a box with a frame fixed on it, a sphere elsewhere), and holds nothing else: the poses of
-/// all its frames, the Jacobians of those it reads (the links between get poses only).
+/// A scope of a few frames computes them as the whole scene does, objects included (a box
+/// with a frame fixed on it, a sphere elsewhere), and holds nothing else: the frames it reads
+/// with their poses and Jacobians, the joint links on the way with their poses, and the fixed
+/// links between (base, flange, hand) not at all — their origins are folded into their
+/// children's, so the poses agree up to rounding.
 #[test]
 fn a_scope_computes_its_frames_as_the_whole_scene_does() {
     let p = panda_program(
@@ -391,9 +393,11 @@ fn a_scope_computes_its_frames_as_the_whole_scene_does() {
     assert!(scope.frame(ball).is_none() && scope.object(1).is_none(), "the ball is not read");
     assert_eq!(scope.objects(), &[0]);
     assert_eq!(scope.jacobian_frames(), &[tcp.min(top), tcp.max(top)], "only the frames read get Jacobians");
+    let passed_through: Vec<usize> = ["panda.base", "panda.flange", "panda.hand"].map(|f| frame(&p, f)).to_vec();
     let n = p.joints.len();
     let (full, part) = (Kinematics::new(&p), Kinematics::scoped(&p, scope.clone()));
     let (mut t_full, mut t_part) = (FrameTable::new(full.frames(), n), FrameTable::new(part.frames(), n));
+    let untouched = FrameTable::new(part.frames(), n);
     let mut rng = StdRng::seed_from_u64(11);
     for _ in 0..100 {
         let q = random_q(&p, &mut rng);
@@ -404,11 +408,18 @@ fn a_scope_computes_its_frames_as_the_whole_scene_does() {
         }
         part.set_object_pose(0, &p.objects[0].initial_pose, &mut t_part);
         for (local, &f) in scope.frames().iter().enumerate() {
-            assert_eq!(t_part.pos(local), t_full.pos(f), "frame {}", p.scene.frames[f].name);
-            assert_eq!(t_part.rot(local), t_full.rot(f));
+            let name = &p.scene.frames[f].name;
+            if passed_through.contains(&f) {
+                assert_eq!(t_part.pos(local), untouched.pos(local), "{name} is passed through");
+                assert_eq!(t_part.rot(local), untouched.rot(local), "{name} is passed through");
+                continue;
+            }
+            assert!((t_part.pos(local) - t_full.pos(f)).amax() <= 1e-14, "frame {name}");
+            assert!((t_part.rot(local) - t_full.rot(f)).amax() <= 1e-14, "frame {name}");
             if scope.jacobian_frames().contains(&f) {
-                assert_eq!(t_part.jac_p(local), t_full.jac_p(f), "frame {}", p.scene.frames[f].name);
-                assert_eq!(t_part.jac_w(local), t_full.jac_w(f));
+                let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-14);
+                assert!(close(t_part.jac_p(local), t_full.jac_p(f)), "frame {name}");
+                assert!(close(t_part.jac_w(local), t_full.jac_w(f)), "frame {name}");
             }
         }
     }

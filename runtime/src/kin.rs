@@ -18,7 +18,9 @@
 //! A [`Kinematics`] covers a [`Scope`]: the frames one problem reads and their ancestors, and
 //! the objects among them, numbered locally in program order. A problem of a long skeleton
 //! reads a handful of frames however many objects the scene has, so its tables, and the work
-//! of every evaluation, do not grow with the scene.
+//! of every evaluation, do not grow with the scene. Within the scope, the fixed links between
+//! the frames read and the joints (a robot's base, flange and hand on the way to its tool) are
+//! not computed at all: their origins are folded into their children's.
 //!
 //! The velocity of a robot frame's origin is `v = Σ_k u_k θ̇_k` over the motions k on its
 //! chain (root first), `u_k = a_k × (p_f − p_k)` for a revolute motion and `a_k` for a
@@ -55,6 +57,9 @@ struct KinFrame {
     /// Whether its Jacobians are computed (a robot frame the scope reads, see
     /// [`Scope::jacobian_frames`]); the others get poses only.
     jacobian: bool,
+    /// A robot frame without a joint that the scope does not read: its pose is not computed,
+    /// and its children hold its origin composed into theirs (see [`Kinematics::scoped`]).
+    pass_through: bool,
 }
 
 /// How an object's pose is given in one evaluation (DESIGN §3, "Modes"). Variables are read
@@ -268,7 +273,11 @@ impl Kinematics {
         Self::scoped(program, Scope::all(program))
     }
 
-    /// The kinematics of a scope of a (valid) program's scene.
+    /// The kinematics of a scope of a (valid) program's scene. A robot frame of the scope that
+    /// has no joint and is not read ([`Scope::jacobian_frames`]) is passed through: its pose is
+    /// never computed (its table entry stays as [`FrameTable::new`] made it), and its children
+    /// compose its origin into theirs — the same poses up to rounding, for fewer products.
+    /// Over the whole scene ([`Kinematics::new`]) every frame is read and computed.
     ///
     /// # Memory
     /// Linear in the scope's frames (times their depth).
@@ -290,6 +299,7 @@ impl Kinematics {
                     motion,
                     under_object: None,
                     jacobian: scope.jacobian_frames.binary_search(&g).is_ok(),
+                    pass_through: false,
                 }
             })
             .collect();
@@ -311,6 +321,22 @@ impl Kinematics {
                 (None, None) => None,
             };
             frames[i].under_object = under;
+        }
+        // Fixed links between the frames that are read or move (a robot's base, flange and
+        // hand on the way to its tool) are passed through: a child of one takes the parent's
+        // origin into its own, `origin ← origin_p ∘ origin`, and hangs from the parent's
+        // parent. Parents precede children, so whole chains of them fold into one origin.
+        for i in 0..frames.len() {
+            if let Some(p) = frames[i].parent.filter(|&p| frames[p].pass_through) {
+                let (t, r) = (
+                    frames[p].origin_t + frames[p].origin_r * frames[i].origin_t,
+                    frames[p].origin_r * frames[i].origin_r,
+                );
+                (frames[i].origin_t, frames[i].origin_r, frames[i].parent) = (t, r, frames[p].parent);
+            }
+            let f = &frames[i];
+            let pass_through = f.parent.is_some() && f.motion.is_none() && !f.jacobian && f.under_object.is_none();
+            frames[i].pass_through = pass_through;
         }
         let mut kin = Kinematics {
             frames,
@@ -385,8 +411,8 @@ impl Kinematics {
         self.frames[f].under_object
     }
 
-    /// Computes every frame that is not part of an object subtree from the joint positions
-    /// `q`, with the Jacobians of those the scope reads ([`Scope::jacobian_frames`]) in
+    /// Computes every frame that is not part of an object subtree (nor passed through, see
+    /// [`Kinematics::scoped`]) from the joint positions `q`, with the Jacobians of those the scope reads ([`Scope::jacobian_frames`]) in
     /// columns `0..n_joints` of the table (the others' are left as they were).
     ///
     /// # Real-time
@@ -425,7 +451,7 @@ impl Kinematics {
     fn update(&self, q: &[f64], frames: impl IntoIterator<Item = usize>, table: &mut FrameTable, jacobians: bool) {
         for f in frames {
             let fr = &self.frames[f];
-            if fr.under_object.is_some() {
+            if fr.under_object.is_some() || fr.pass_through {
                 continue;
             }
             let Some(p) = fr.parent else {

@@ -457,6 +457,12 @@ impl ShortPathProblem {
                 self.rel[o] = relative_pose(self.scratch.pos(frame), self.scratch.rot(frame), t, r);
             }
         }
+        // An object that is not held stays where it was sensed at every step of this solve.
+        for (o, &(t, r)) in self.sensed.iter().enumerate().filter(|&(o, _)| self.attached[o].is_none()) {
+            for table in &mut self.tables {
+                self.kin.place_object(o, &ObjectSource::Fixed { t, r }, table);
+            }
+        }
         let per_step = self.instance_phase.len() / self.steps.max(1);
         for i in 0..self.assembly.instances.len() {
             let t = i / per_step.max(1);
@@ -546,13 +552,11 @@ impl ShortPathProblem {
             } else {
                 self.kin.update_robot_poses(q, &mut self.tables[t]);
             }
-            for o in 0..self.sensed.len() {
-                let (tr, r) = self.sensed[o];
-                let source = match self.attached[o] {
-                    Some(frame) => ObjectSource::Attached { frame, rel: self.rel[o], col: None },
-                    None => ObjectSource::Fixed { t: tr, r },
-                };
-                self.kin.place_object(o, &source, &mut self.tables[t]);
+            // The objects that are not held were placed by `set_inputs`.
+            for (o, &rel) in self.rel.iter().enumerate() {
+                if let Some(frame) = self.attached[o] {
+                    self.kin.place_object(o, &ObjectSource::Attached { frame, rel, col: None }, &mut self.tables[t]);
+                }
             }
             let ctx = EvalContext {
                 kin: &self.kin,

@@ -562,6 +562,14 @@ impl WaypointProblem {
             let (t, r) = &self.sensed[o];
             *rel = relative_pose(self.scratch.pos(frame), self.scratch.rot(frame), t, r);
         }
+        // An object placed where it was sensed is there at every evaluation of this solve.
+        for (placements, table) in self.placements.iter().zip(&mut self.tables) {
+            for (o, &(t, r)) in self.sensed.iter().enumerate() {
+                if let Some(Placement::Sensed) = placements.get(o) {
+                    self.kin.place_object(o, &ObjectSource::Fixed { t, r }, table);
+                }
+            }
+        }
     }
 
     /// An initial guess for the mode variables: attachments and rests where the objects are
@@ -622,6 +630,8 @@ impl WaypointProblem {
         self.n
     }
 
+    /// Places the objects of waypoint `i` whose pose depends on the variables `x` (those placed
+    /// where they were sensed are placed once, by [`WaypointProblem::set_inputs`]).
     fn place(&mut self, i: usize, x: &[f64]) {
         let dofs = &x[self.phases.len() * self.n..];
         for o in 0..self.placements[i].len() {
@@ -639,7 +649,8 @@ impl WaypointProblem {
             let surface = |s: Option<usize>, table: &FrameTable| s.map_or_else(Matrix3::identity, |f| *table.rot(f));
             let sensed6 = || pose_vector(&t, &r);
             let source = match self.placements[i][o] {
-                Placement::Sensed => ObjectSource::Fixed { t, r },
+                // Placed by `set_inputs`.
+                Placement::Sensed => continue,
                 Placement::AttachedMeasured { frame } => {
                     ObjectSource::Attached { frame, rel: self.measured_rel[o], col: None }
                 }
