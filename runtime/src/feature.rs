@@ -98,8 +98,7 @@ impl Tape {
     /// A node with more than four arguments, or one reading a frame outside the scope.
     pub fn new(graph: &FeatureGraph, dofs: &[Dof], scope: &Scope) -> Result<Tape, TapeError> {
         let types = graph.node_types(dofs);
-        let mut nodes = Vec::with_capacity(graph.nodes.len());
-        let (mut vals, mut rows) = (0, 0);
+        let mut tape = Tape::empty();
         for (i, n) in graph.nodes.iter().enumerate() {
             if n.args.len() > 4 {
                 return Err(TapeError::TooManyArgs(i));
@@ -117,12 +116,20 @@ impl Tape {
                 Op::Clearance { a, b, reach } => Op::Clearance { a: local(a)?, b: local(b)?, reach },
                 ref op => op.clone(),
             };
-            nodes.push(TapeNode { op, args, nargs: n.args.len(), ty, val: vals, row: rows, constant: false });
-            vals += ty.storage();
-            rows += ty.tangent();
+            tape.push(TapeNode { op, args, nargs: n.args.len(), ty, val: 0, row: 0, constant: false });
         }
-        let uses_velocity = graph.reads_velocity();
-        Ok(Tape { nodes, output: graph.output, vals, rows, uses_velocity })
+        tape.output = graph.output;
+        tape.uses_velocity = graph.reads_velocity();
+        Ok(tape)
+    }
+
+    /// Appends a node, placing its value and Jacobian rows after the others'; returns its index.
+    fn push(&mut self, node: TapeNode) -> usize {
+        let ty = node.ty;
+        self.nodes.push(TapeNode { val: self.vals, row: self.rows, ..node });
+        self.vals += ty.storage();
+        self.rows += ty.tangent();
+        self.nodes.len() - 1
     }
 
     /// Each node's operation (frames by local index) and arguments, in evaluation order.
@@ -157,24 +164,15 @@ impl Tape {
             for (a, &b) in args.iter_mut().zip(&n.args[..n.nargs]) {
                 *a = here[b];
             }
-            let held = self.nodes.iter().position(|e| {
+            let held = self.nodes.iter().enumerate().position(|(h, e)| {
                 e.nargs == n.nargs
                     && e.args == args
                     && e.ty == n.ty
                     && e.constant == n.constant
                     && same_op(&e.op, &n.op)
+                    && same(h, i)
             });
-            let node = match held.filter(|&h| same(h, i)) {
-                Some(h) => h,
-                None => {
-                    let ty = n.ty;
-                    self.nodes.push(TapeNode { args, val: self.vals, row: self.rows, ..n.clone() });
-                    self.vals += ty.storage();
-                    self.rows += ty.tangent();
-                    self.nodes.len() - 1
-                }
-            };
-            here.push(node);
+            here.push(held.unwrap_or_else(|| self.push(TapeNode { args, ..n.clone() })));
         }
         self.uses_velocity |= other.uses_velocity;
         self.output = here[other.output];

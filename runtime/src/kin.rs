@@ -412,8 +412,9 @@ impl Kinematics {
     }
 
     /// Computes every frame that is not part of an object subtree (nor passed through, see
-    /// [`Kinematics::scoped`]) from the joint positions `q`, with the Jacobians of those the scope reads ([`Scope::jacobian_frames`]) in
-    /// columns `0..n_joints` of the table (the others' are left as they were).
+    /// [`Kinematics::scoped`]) from the joint positions `q`, with the Jacobians of those the
+    /// scope reads ([`Scope::jacobian_frames`]) in columns `0..n_joints` of the table (the
+    /// others' are left as they were).
     ///
     /// # Real-time
     /// No allocation.
