@@ -81,6 +81,67 @@ fn waypoint_problem_jacobians_match_finite_differences() {
     }
 }
 
+/// Values and varying Jacobian entries of one evaluation of `p` at `x`.
+fn evaluation<P: Problem>(p: &mut P, x: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let varying = p.jacobian_structure().len() - p.constant_jacobian().len();
+    let (mut f, mut j) = (vec![0.0; p.dims().rows()], vec![0.0; varying]);
+    p.eval(x, &mut f, &mut j).expect("eval");
+    (f, j)
+}
+
+/// A waypoint problem evaluated again at the point of its last evaluation, after inputs that
+/// change only the start configuration (its linear rows), replays the nonlinear rows of the
+/// last evaluation; after moved objects or a moved measured robot (attachments in progress)
+/// it computes them again. Either way its numbers are those of a problem built afresh with
+/// the same inputs, bit for bit, also after a values-only evaluation elsewhere.
+#[test]
+fn a_waypoint_evaluation_is_replayed_only_for_the_same_point_and_inputs() {
+    let mut rng = StdRng::seed_from_u64(12);
+    let weights = WaypointWeights { motion: 1.0, home: 0.01, slide: 0.01 };
+    for program in examples() {
+        let seq = Sequence::new(&program);
+        let objects: Vec<Pose> = program.objects.iter().map(|o| o.initial_pose).collect();
+        let moved: Vec<Pose> = objects
+            .iter()
+            .map(|o| {
+                let mut o = *o;
+                o.translation[0] += 0.02;
+                o
+            })
+            .collect();
+        let home: Vec<f64> = program.joints.iter().map(|j| j.home).collect();
+        let near: Vec<f64> = home.iter().map(|q| q + 0.1).collect();
+        for t in 0..seq.templates() {
+            let build = || WaypointProblem::new(&program, &seq, seq.template_start(t), weights).expect("problem");
+            let mut p = build();
+            p.set_inputs(&home, &home, &objects);
+            let mut x = vec![0.0; p.var_ids().len()];
+            p.init_mode_vars(&mut x);
+            for (k, v) in x.iter_mut().enumerate() {
+                *v += if k < p.dofs_offset() { home[k % home.len()] + rng.random_range(-0.3..0.3) } else { 0.0 };
+            }
+            let what = format!("{} template {t}", program.source.root);
+            let fresh = |q_start: &[f64], q_measured: &[f64], objects: &[Pose]| {
+                let mut p = build();
+                p.set_inputs(q_start, q_measured, objects);
+                evaluation(&mut p, &x)
+            };
+            evaluation(&mut p, &x);
+            for (q_start, q_measured, objects) in
+                [(&near, &home, &objects), (&home, &near, &objects), (&near, &near, &moved), (&home, &home, &objects)]
+            {
+                p.set_inputs(q_start, q_measured, objects);
+                let mut elsewhere = x.clone();
+                elsewhere[0] += 0.2;
+                let (mut f, mut j) = (vec![0.0; p.dims().rows()], vec![0.0; p.jacobian_structure().len()]);
+                p.eval_values(&elsewhere, &mut f, &mut j).expect("eval");
+                let again = evaluation(&mut p, &x);
+                assert!(again == fresh(q_start, q_measured, objects), "{what}: a replayed evaluation differs");
+            }
+        }
+    }
+}
+
 #[test]
 fn short_path_jacobians_match_finite_differences() {
     let mut rng = StdRng::seed_from_u64(12);

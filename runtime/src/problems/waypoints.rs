@@ -114,7 +114,37 @@ pub struct WaypointProblem {
     upper: Vec<f64>,
     sensed: Vec<(Vector3<f64>, Matrix3<f64>)>,
     measured_rel: Vec<[f64; 6]>,
+    /// The objects attached in the window and the frame of their first attachment
+    /// ([`first_attachments`]).
+    attached: Vec<(usize, usize)>,
     scratch: FrameTable,
+    last: LastEvaluation,
+}
+
+/// The last evaluation with its Jacobian, and the point it was at. A converged plan starts
+/// the next cycle's solve from its solution with the same sensed objects (a static scene,
+/// perfect tracking): only the start configuration moved, and it enters only the linear
+/// rows, so the nonlinear rows are those of the last evaluation, bit for bit, and are copied
+/// instead of computed.
+#[derive(Debug, Clone)]
+struct LastEvaluation {
+    x: Vec<f64>,
+    values: Vec<f64>,
+    jacobian: Vec<f64>,
+    /// Whether the buffers hold an evaluation at `x` for the current inputs.
+    valid: bool,
+}
+
+impl LastEvaluation {
+    /// Whether the buffers hold the evaluation at `x`: the same point, bit for bit.
+    fn holds(&self, x: &[f64]) -> bool {
+        self.valid && self.x.len() == x.len() && same_bits(&self.x, x)
+    }
+}
+
+/// Whether two sequences of numbers are the same bit for bit (as far as the shorter goes).
+fn same_bits<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item = &'a f64>) -> bool {
+    a.into_iter().zip(b).all(|(a, b)| a.to_bits() == b.to_bits())
 }
 
 /// An error building a waypoint problem.
@@ -171,6 +201,19 @@ impl Dependencies for Deps<'_> {
     fn dof(&self, dof: usize, out: &mut Vec<usize>) {
         self.dof_cols(dof, out);
     }
+}
+
+/// Per object attached at some waypoint of the window (held from before it, or grasped in
+/// it), the object and the frame of its first attachment, by object.
+fn first_attachments(placements: &[Vec<Placement>], objects: usize) -> Vec<(usize, usize)> {
+    (0..objects)
+        .filter_map(|o| {
+            placements.iter().find_map(|ps| match ps.get(o) {
+                Some(Placement::AttachedMeasured { frame } | Placement::AttachedVar { frame, .. }) => Some((o, *frame)),
+                _ => None,
+            })
+        })
+        .collect()
 }
 
 /// A synthetic DOF for a mode variable.
@@ -497,6 +540,13 @@ impl WaypointProblem {
             }
         }
         let frames = kin.frames();
+        let attached = first_attachments(&placements, n_obj);
+        let last = LastEvaluation {
+            x: vec![0.0; vars],
+            values: vec![0.0; assembly.dims().rows()],
+            jacobian: vec![0.0; assembly.structure().len() - assembly.linear_jacobian().len()],
+            valid: false,
+        };
         Ok(Self {
             shapes: Shapes::scoped(program, scope),
             n,
@@ -514,7 +564,9 @@ impl WaypointProblem {
             upper,
             sensed: vec![(Vector3::zeros(), Matrix3::identity()); n_obj],
             measured_rel: vec![[0.0; 6]; n_obj],
+            attached,
             scratch: FrameTable::new(frames, 0),
+            last,
             kin,
         })
     }
@@ -545,22 +597,26 @@ impl WaypointProblem {
         for (r, j) in self.start_rows.clone().zip(0..self.n) {
             self.assembly.linear[r].target = q_start[j];
         }
+        let mut changed = false;
         for (sensed, p) in self.sensed.iter_mut().zip(self.kin.scope().objects().iter().filter_map(|&o| objects.get(o)))
         {
-            *sensed = pose_parts(p);
+            let new = pose_parts(p);
+            changed |= !same_bits(new.0.iter().chain(&new.1), sensed.0.iter().chain(&sensed.1));
+            *sensed = new;
         }
         // Relative poses of attachments in progress (and the initial guess of future ones),
         // from the measured robot and object.
-        self.kin.update_robot(q_measured, &mut self.scratch);
-        for (o, rel) in self.measured_rel.iter_mut().enumerate() {
-            let Some(frame) = self.placements.iter().flat_map(|ps| ps.get(o)).find_map(|p| match p {
-                Placement::AttachedMeasured { frame } | Placement::AttachedVar { frame, .. } => Some(*frame),
-                _ => None,
-            }) else {
-                continue;
-            };
+        if !self.attached.is_empty() {
+            self.kin.update_robot_poses(q_measured, &mut self.scratch);
+        }
+        for &(o, frame) in &self.attached {
             let (t, r) = &self.sensed[o];
-            *rel = relative_pose(self.scratch.pos(frame), self.scratch.rot(frame), t, r);
+            let rel = relative_pose(self.scratch.pos(frame), self.scratch.rot(frame), t, r);
+            changed |= !same_bits(&rel, &self.measured_rel[o]);
+            self.measured_rel[o] = rel;
+        }
+        if changed {
+            self.last.valid = false;
         }
         // An object placed where it was sensed is there at every evaluation of this solve.
         for (placements, table) in self.placements.iter().zip(&mut self.tables) {
@@ -712,6 +768,18 @@ impl WaypointProblem {
     /// without their Jacobians).
     /// Non-finite values are left to the solver to reject.
     fn evaluate(&mut self, x: &[f64], values: &mut [f64], mut jacobian: Option<&mut [f64]>) {
+        let last = &self.last;
+        if last.holds(x)
+            && values.len() == last.values.len()
+            && jacobian.as_deref().is_none_or(|j| j.len() == last.jacobian.len())
+        {
+            values.copy_from_slice(&last.values);
+            if let Some(jacobian) = jacobian {
+                jacobian.copy_from_slice(&last.jacobian);
+            }
+            self.assembly.eval_linear(x, values);
+            return;
+        }
         self.assembly.eval_linear(x, values);
         let (n, w) = (self.n, self.phases.len());
         for i in 0..w {
@@ -732,6 +800,18 @@ impl WaypointProblem {
                 shapes: &self.shapes,
             };
             self.assembly.eval_context(i, &ctx, values, jacobian.as_deref_mut());
+        }
+        // A values-only evaluation leaves the last one with its Jacobian as it was.
+        let last = &mut self.last;
+        if let Some(jacobian) = jacobian
+            && x.len() == last.x.len()
+            && values.len() == last.values.len()
+            && jacobian.len() == last.jacobian.len()
+        {
+            last.x.copy_from_slice(x);
+            last.values.copy_from_slice(values);
+            last.jacobian.copy_from_slice(jacobian);
+            last.valid = true;
         }
     }
 }
