@@ -450,7 +450,10 @@ impl ShortPathProblem {
         {
             *sensed = pose_parts(p);
         }
-        self.kin.update_robot(q_measured, &mut self.scratch);
+        // The measured robot's poses, for the objects it holds.
+        if self.attached.iter().any(Option::is_some) {
+            self.kin.update_robot_poses(q_measured, &mut self.scratch);
+        }
         for o in 0..self.rel.len() {
             if let Some(frame) = self.attached[o] {
                 let (t, r) = &self.sensed[o];
