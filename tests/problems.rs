@@ -92,8 +92,9 @@ fn evaluation<P: Problem>(p: &mut P, x: &[f64]) -> (Vec<f64>, Vec<f64>) {
 /// A waypoint problem evaluated again at the point of its last evaluation, after inputs that
 /// change only the start configuration (its linear rows), replays the nonlinear rows of the
 /// last evaluation; after moved objects or a moved measured robot (attachments in progress)
-/// it computes them again. Either way its numbers are those of a problem built afresh with
-/// the same inputs, bit for bit, also after a values-only evaluation elsewhere.
+/// it computes them again, on the robot poses it already has. Either way its numbers are
+/// those of a problem built afresh with the same inputs, bit for bit, also after a
+/// values-only evaluation elsewhere and one with Jacobians there.
 #[test]
 fn a_waypoint_evaluation_is_replayed_only_for_the_same_point_and_inputs() {
     let mut rng = StdRng::seed_from_u64(12);
@@ -121,10 +122,10 @@ fn a_waypoint_evaluation_is_replayed_only_for_the_same_point_and_inputs() {
                 *v += if k < p.dofs_offset() { home[k % home.len()] + rng.random_range(-0.3..0.3) } else { 0.0 };
             }
             let what = format!("{} template {t}", program.source.root);
-            let fresh = |q_start: &[f64], q_measured: &[f64], objects: &[Pose]| {
+            let fresh = |q_start: &[f64], q_measured: &[f64], objects: &[Pose], at: &[f64]| {
                 let mut p = build();
                 p.set_inputs(q_start, q_measured, objects);
-                evaluation(&mut p, &x)
+                evaluation(&mut p, at)
             };
             evaluation(&mut p, &x);
             for (q_start, q_measured, objects) in
@@ -135,8 +136,11 @@ fn a_waypoint_evaluation_is_replayed_only_for_the_same_point_and_inputs() {
                 elsewhere[0] += 0.2;
                 let (mut f, mut j) = (vec![0.0; p.dims().rows()], vec![0.0; p.jacobian_structure().len()]);
                 p.eval_values(&elsewhere, &mut f, &mut j).expect("eval");
+                // After poses only, the Jacobians there are computed.
+                let there = evaluation(&mut p, &elsewhere);
+                assert!(there == fresh(q_start, q_measured, objects, &elsewhere), "{what}: an evaluation differs");
                 let again = evaluation(&mut p, &x);
-                assert!(again == fresh(q_start, q_measured, objects), "{what}: a replayed evaluation differs");
+                assert!(again == fresh(q_start, q_measured, objects, &x), "{what}: a replayed evaluation differs");
             }
         }
     }

@@ -119,6 +119,12 @@ pub struct WaypointProblem {
     attached: Vec<(usize, usize)>,
     scratch: FrameTable,
     last: LastEvaluation,
+    /// Per waypoint, the configuration its table's robot frames were last computed at
+    /// (`fk_q[i·n..(i+1)·n]`) and whether with their Jacobians (`None`: not yet). An
+    /// evaluation at that configuration (a solve's first, at the last one's solution, with
+    /// the objects moved) does not compute them again.
+    fk_q: Vec<f64>,
+    fk_jacobians: Vec<Option<bool>>,
 }
 
 /// The last evaluation with its Jacobian, and the point it was at. A converged plan starts
@@ -567,6 +573,8 @@ impl WaypointProblem {
             attached,
             scratch: FrameTable::new(frames, 0),
             last,
+            fk_q: vec![0.0; w * n],
+            fk_jacobians: vec![None; w],
             kin,
         })
     }
@@ -783,10 +791,17 @@ impl WaypointProblem {
         self.assembly.eval_linear(x, values);
         let (n, w) = (self.n, self.phases.len());
         for i in 0..w {
-            if jacobian.is_some() {
-                self.kin.update_robot(&x[i * n..(i + 1) * n], &mut self.tables[i]);
-            } else {
-                self.kin.update_robot_poses(&x[i * n..(i + 1) * n], &mut self.tables[i]);
+            let (q, fk_q) = (&x[i * n..(i + 1) * n], &mut self.fk_q[i * n..(i + 1) * n]);
+            let with_jacobians = jacobian.is_some();
+            let computed = self.fk_jacobians[i].is_some_and(|has| has || !with_jacobians) && same_bits(q, &*fk_q);
+            if !computed {
+                if with_jacobians {
+                    self.kin.update_robot(q, &mut self.tables[i]);
+                } else {
+                    self.kin.update_robot_poses(q, &mut self.tables[i]);
+                }
+                fk_q.copy_from_slice(q);
+                self.fk_jacobians[i] = Some(with_jacobians);
             }
             self.place(i, x);
             let ctx = EvalContext {
