@@ -382,10 +382,16 @@ pub fn fold(op: &Op, args: &[(ValueType, &[f64])]) -> Option<(ValueType, Vec<f64
 fn same_op(a: &Op, b: &Op) -> bool {
     match (a, b) {
         (Op::Const { ty: ta, value: va }, Op::Const { ty: tb, value: vb }) => {
-            ta == tb && va.len() == vb.len() && va.iter().zip(vb).all(|(x, y)| x.to_bits() == y.to_bits())
+            ta == tb && va.len() == vb.len() && same_bits(va, vb)
         }
         _ => a == b,
     }
+}
+
+/// Whether two sequences of numbers are the same bit for bit, as far as the shorter goes
+/// (`0.0` and `-0.0` differ; a NaN equals itself).
+pub(crate) fn same_bits<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item = &'a f64>) -> bool {
+    a.into_iter().zip(b).all(|(a, b)| a.to_bits() == b.to_bits())
 }
 
 /// Reads argument `k` of a node: its value and Jacobian rows.

@@ -25,7 +25,7 @@ pub use super::assembly::RowOrigin;
 use super::assembly::{Assembly, Dependencies, InstanceSpec, LinearRow, RowKind};
 use crate::distance::Shapes;
 use crate::eval::{ConstraintRef, Kind};
-use crate::feature::{EvalContext, TapeError};
+use crate::feature::{EvalContext, TapeError, same_bits};
 use crate::geom::{pose_parts, pose_vector, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
 use crate::nlp::{Dims, EvalError, Evaluated, Problem};
@@ -146,11 +146,6 @@ impl LastEvaluation {
     fn holds(&self, x: &[f64]) -> bool {
         self.valid && self.x.len() == x.len() && same_bits(&self.x, x)
     }
-}
-
-/// Whether two sequences of numbers are the same bit for bit (as far as the shorter goes).
-fn same_bits<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item = &'a f64>) -> bool {
-    a.into_iter().zip(b).all(|(a, b)| a.to_bits() == b.to_bits())
 }
 
 /// An error building a waypoint problem.
