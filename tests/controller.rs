@@ -239,6 +239,112 @@ fn a_moved_target_changes_the_far_waypoints_at_once() {
     assert!(cmds.last().is_some_and(|c| c.done));
 }
 
+/// A deterministic noise sample, uniform in [−1, 1) (xorshift64).
+fn noise(state: &mut u64) -> f64 {
+    *state ^= *state << 13;
+    *state ^= *state >> 7;
+    *state ^= *state << 17;
+    (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+/// `p` turned by `yaw` [rad] about the world's z axis.
+fn yawed(p: &Pose, yaw: f64) -> Pose {
+    let (c, s) = ((0.5 * yaw).cos(), (0.5 * yaw).sin());
+    let [w, x, y, z] = p.rotation;
+    Pose { translation: p.translation, rotation: [c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w] }
+}
+
+/// The Newton steps of the waypoint solves between 0.3 s and 1.5 s of reach.seq, with every
+/// target sensed with uniform noise of ±`amplitude` m per axis and ±5·`amplitude` rad of yaw.
+fn waypoint_steps_under_sensing_noise(settings: Settings, amplitude: f64) -> usize {
+    let mut sim = Sim::with_settings(compile("examples/reach.seq"), 0.03, settings);
+    let truth: Vec<Pose> = (0..sim.program.objects.len()).map(|o| *sim.pose(o)).collect();
+    let mut state = 0x9e37_79b9_7f4a_7c15;
+    let mut steps = 0;
+    while sim.time < 1.5 {
+        for (o, p) in truth.iter().enumerate() {
+            let mut sensed = yawed(p, 5.0 * amplitude * noise(&mut state));
+            for v in &mut sensed.translation {
+                *v += amplitude * noise(&mut state);
+            }
+            *sim.pose(o) = sensed;
+        }
+        let c = sim.step();
+        if sim.time > 0.3 {
+            steps += c.stats.waypoints.map_or(0, |s| s.iterations);
+        }
+    }
+    steps
+}
+
+#[test]
+fn sensing_noise_on_still_objects_is_not_chased() {
+    // Noise of 1 mm and 0.005 rad: with the targets held the waypoint solves take the steps
+    // they take without noise (the plan follows the moving start); planning on every sample,
+    // they take the three warm steps in every cycle.
+    let noise_free = waypoint_steps_under_sensing_noise(Settings::default(), 0.0);
+    let held = waypoint_steps_under_sensing_noise(Settings::default(), 0.001);
+    let every_sample = Settings {
+        prediction: PredictionSettings { still_distance: 0.0, still_angle: 0.0, ..Default::default() },
+        ..Settings::default()
+    };
+    let chased = waypoint_steps_under_sensing_noise(every_sample, 0.001);
+    eprintln!("waypoint Newton steps: {noise_free} without noise, {held} held, {chased} planned on every sample");
+    assert!(held <= noise_free + 2, "{held} steps held against {noise_free} without noise");
+    assert!(chased >= 3 * held, "{chased} steps planning on every sample against {held} held");
+}
+
+#[test]
+fn a_negative_or_nan_noise_band_is_a_setup_error() {
+    let program = compile("examples/reach.seq");
+    for (still_distance, still_angle) in [(-0.001, 0.02), (0.004, f64::NAN), (f64::INFINITY, 0.02)] {
+        let prediction = PredictionSettings { still_distance, still_angle, ..Default::default() };
+        let err = Controller::new(&program, Settings { prediction, ..Settings::default() }).err();
+        assert!(
+            err.as_ref().is_some_and(|e| e.to_string().contains("still_distance")),
+            "({still_distance}, {still_angle}): {err:?}"
+        );
+    }
+}
+
+#[test]
+fn a_still_object_is_held_within_its_noise_band_unless_it_touches_another() {
+    let mut sim = Sim::new(compile("examples/reach.seq"), 0.03);
+    for _ in 0..5 {
+        sim.step();
+    }
+    let n = sim.program.joints.len();
+    let t4 = sim.object("t4");
+    let far = |sim: &Sim, c: &Command| frame_position(&sim.program, &c.waypoints[3 * n..4 * n], "panda.tcp");
+    let held = nalgebra::Vector3::from(sim.pose(t4).translation);
+    // 3 mm, within the default 4 mm: the plan keeps the held pose.
+    sim.pose(t4).translation[1] += 0.003;
+    let c = sim.step();
+    assert!((far(&sim, &c) - held).norm() < 1e-4, "the last waypoint moved to {}", far(&sim, &c));
+    // 6 mm from the held pose: the plan takes the sample in this cycle.
+    sim.pose(t4).translation[1] += 0.003;
+    let moved = nalgebra::Vector3::from(sim.pose(t4).translation);
+    let c = sim.step();
+    assert!((far(&sim, &c) - moved).norm() < 1e-3, "the last waypoint reaches {}, not {moved}", far(&sim, &c));
+    assert!(sim.run(40.0).last().is_some_and(|c| c.done));
+
+    // A target that touches another object (4 cm from a second sphere, which could push it) is
+    // planned where it is sensed: 3 mm are taken at once.
+    let text = std::fs::read_to_string("examples/reach.seq").expect("reach.seq");
+    let t4_line = "object t4 shape sphere(0.02) at (0.3, 0.3, 0.5)\n";
+    assert!(text.contains(t4_line));
+    let text = text.replace(t4_line, &format!("{t4_line}object pad shape sphere(0.02) at (0.3, 0.3, 0.46)\n"));
+    let mut sim = Sim::new(compile_text("touching.seq", &text), 0.03);
+    for _ in 0..5 {
+        sim.step();
+    }
+    let t4 = sim.object("t4");
+    sim.pose(t4).translation[1] += 0.003;
+    let moved = nalgebra::Vector3::from(sim.pose(t4).translation);
+    let c = sim.step();
+    assert!((far(&sim, &c) - moved).norm() < 1e-3, "the last waypoint reaches {}, not {moved}", far(&sim, &c));
+}
+
 #[test]
 fn a_warm_waypoint_solve_takes_its_few_steps_and_goes_on_while_infeasible() {
     use secmpc::runtime::nlp::{SolveStats, Status};

@@ -100,6 +100,15 @@ impl Pose {
         Pose { translation, rotation }
     }
 
+    /// Whether `other` lies within `distance` [m] of this pose's translation and within
+    /// `angle` [rad] of its rotation (both normalised): `|t − t'| ≤ distance` and the angle of
+    /// the rotation between them, `2·acos|⟨q, q'⟩|`, at most `angle`.
+    pub fn within(&self, other: &Pose, distance: f64, angle: f64) -> bool {
+        let d2: f64 = self.translation.iter().zip(&other.translation).map(|(a, b)| (a - b) * (a - b)).sum();
+        let cos_half: f64 = self.rotation.iter().zip(&other.rotation).map(|(a, b)| a * b).sum();
+        d2 <= distance * distance && cos_half.abs() >= (0.5 * angle.min(std::f64::consts::PI)).cos()
+    }
+
     /// The same pose with its rotation quaternion scaled to unit length (a sensed pose need
     /// not be normalised; the controller rejects one with a zero or non-finite quaternion).
     pub fn normalised(&self) -> Pose {
@@ -1598,5 +1607,29 @@ mod tests {
         }
         assert_eq!(t.get(5, 0), ModeState::default(), "past the end");
         assert_eq!(t.get(1, 2), ModeState::default(), "no such object");
+    }
+
+    /// `within` bounds the translation's distance and the rotation's angle, either order of the
+    /// poses and either sign of the quaternion (q and −q are one rotation).
+    #[test]
+    fn a_pose_is_within_a_distance_and_an_angle_of_another() {
+        let yawed = |x: f64, yaw: f64| Pose {
+            translation: [x, 0.0, 0.0],
+            rotation: [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()],
+        };
+        let a = yawed(0.0, 0.0);
+        assert!(a.within(&yawed(0.003, 0.0), 0.004, 0.02));
+        assert!(!a.within(&yawed(0.005, 0.0), 0.004, 0.02), "5 mm is outside 4 mm");
+        assert!(a.within(&yawed(0.0, 0.019), 0.004, 0.02));
+        assert!(!a.within(&yawed(0.0, 0.021), 0.004, 0.02), "0.021 rad is outside 0.02 rad");
+        assert!(!yawed(0.0, 0.021).within(&a, 0.004, 0.02), "the other way round");
+        let flipped = Pose { rotation: yawed(0.0, 0.019).rotation.map(|v| -v), ..a };
+        assert!(a.within(&flipped, 0.004, 0.02), "−q is the same rotation");
+        let half_turn = yawed(0.0, std::f64::consts::PI);
+        assert!(
+            a.within(&half_turn, 0.0, 4.0) && !a.within(&half_turn, 0.0, 3.0),
+            "angles beyond π cover every rotation"
+        );
+        assert!(a.within(&a, 0.0, 0.0), "a pose is within nothing of itself");
     }
 }

@@ -344,9 +344,11 @@ pub struct Controller {
     objects: Vec<Pose>,
     seen: Vec<bool>,
     /// Velocity estimates of the objects, and the poses the waypoint problem plans with: the
-    /// free objects where they will be at the current waypoint's planned arrival.
+    /// free objects where they will be at the current waypoint's planned arrival, or, if they
+    /// hold still, at their held pose (`held`, see [`PredictionSettings::still_distance`]).
     motion: ObjectMotion,
     predicted: Vec<Pose>,
+    held: Vec<Pose>,
     /// The last waypoint solve aimed ahead of a moving target (see [`PhaseState::timed`]).
     intercept: bool,
     /// With an intercept, the velocity of the first window waypoint (per joint, per second
@@ -418,7 +420,9 @@ impl Controller {
             ));
         }
         if !settings.prediction.is_valid() {
-            return Err(SetupError::Setting("prediction: window, significance and max_horizon ≥ 0 and finite"));
+            return Err(SetupError::Setting(
+                "prediction: window, significance, max_horizon, still_distance and still_angle ≥ 0 and finite",
+            ));
         }
         if !settings.phase_rules.is_valid() {
             return Err(SetupError::Setting(
@@ -520,6 +524,7 @@ impl Controller {
             seen: vec![false; program.objects.len()],
             motion: ObjectMotion::new(program, settings.prediction),
             predicted: program.objects.iter().map(|o| o.initial_pose).collect(),
+            held: program.objects.iter().map(|o| o.initial_pose).collect(),
             intercept: false,
             first_motion: vec![0.0; n],
             first_motion_at: None,
@@ -824,6 +829,7 @@ impl Controller {
             q.clear();
         }
         self.anchor.copy_from_slice(obs.q);
+        self.held.copy_from_slice(&self.objects);
         self.motion.reset();
         self.kappa = 0;
         self.done = false;
@@ -1222,22 +1228,35 @@ impl Controller {
     /// held, pushed or put down by the robot: a conveyor's box before its grasp, a moving
     /// target) where its estimated velocity takes it by `horizon` (the current waypoint's
     /// planned arrival `τ_κ`), unless it touches another object or began to move under the
-    /// robot's touch; every other object where it is sensed. (A box the robot has put down, or
+    /// robot's touch; a free object that is not predicted to move and touches no other at its
+    /// held pose (its sensed pose, kept while the samples stay within
+    /// [`PredictionSettings::still_distance`] and [`PredictionSettings::still_angle`] of it:
+    /// the plan does not follow sensing noise); every other object where it is sensed. (A box the robot has put down, or
     /// one that touches another or that the robot set moving, moves because it is dragged or
     /// pushed, and friction stops it: a pushed box's target would run ahead of the push, and the
     /// robot would chase a box it drags.) The plan is an *intercept* when it aims more than
     /// [`INTERCEPT_LEAD`] ahead of a target. `horizon` is the arrival predicted for [s]: `τ_κ`,
     /// or 0 for every object where it is sensed.
     fn predict_objects(&mut self, horizon: f64) {
+        let PredictionSettings { still_distance, still_angle, .. } = self.settings.prediction;
         let mut lead: f64 = 0.0;
         for (o, (predicted, sensed)) in self.predicted.iter_mut().zip(&self.objects).enumerate() {
-            // The contact test is quadratic in the objects: only for one that moves.
-            let moving = self.seq.mode(self.kappa, o).mode.is_none()
-                && self.motion.velocity(o) != [0.0; 3]
-                && !self.motion.touching(o, &self.objects);
-            *predicted = if moving { self.motion.predict(o, sensed, horizon) } else { *sensed };
-            let d2: f64 = predicted.translation.iter().zip(&sensed.translation).map(|(a, b)| (a - b) * (a - b)).sum();
-            lead = lead.max(d2.sqrt());
+            let free = self.seq.mode(self.kappa, o).mode.is_none();
+            let touching = free && self.motion.touching(o, &self.objects);
+            let moving = free && !touching && self.motion.velocity(o) != [0.0; 3];
+            // One that touches another may be pushed by it, a little every cycle, and a plan that
+            // puts an object against it needs where it is.
+            let still = free && !touching && !moving;
+            let held = &mut self.held[o];
+            if !(still && held.within(sensed, still_distance, still_angle)) {
+                *held = *sensed;
+            }
+            *predicted = if moving { self.motion.predict(o, sensed, horizon) } else { *held };
+            if moving {
+                let d2: f64 =
+                    predicted.translation.iter().zip(&sensed.translation).map(|(a, b)| (a - b) * (a - b)).sum();
+                lead = lead.max(d2.sqrt());
+            }
         }
         self.intercept = lead > INTERCEPT_LEAD;
     }

@@ -26,6 +26,17 @@
 //! drags or pushes it, and a target predicted ahead of such a motion would make the robot chase
 //! the box it drags. A target that was moving before the robot reached it (a conveyor, a
 //! receding goal) is predicted also when the robot touches it.
+//!
+//! A free object that is not predicted to move and touches no other is planned at a *held* pose
+//! ([`PredictionSettings::still_distance`]): its sensed pose, kept while the later samples stay
+//! within the sensing noise of it, and replaced by the sample as soon as one does not. The plan
+//! then does not follow the noise: a plan made for every sample moves its waypoints by the noise
+//! every cycle, and a waypoint solve that starts from the last solution has to take its steps
+//! again (push.seq in the plant, sensing noise 1 mm and 0.005 rad: three Newton steps in every
+//! cycle, against none once the boxes are held). An object that may touch another is planned
+//! where it is sensed: the other may push it a little every cycle, and a plan that puts an
+//! object against it needs where it is (push.seq's `rand_target_turned`, seed 55: with the
+//! target held while the pushed box was against it, the push did not finish).
 
 use crate::distance::Shapes;
 use crate::kin::{FrameTable, Kinematics};
@@ -49,18 +60,32 @@ pub struct PredictionSettings {
     pub significance: f64,
     /// The longest look-ahead [s]: a target is predicted at most this far ahead. Default 3 s.
     pub max_horizon: f64,
+    /// How far [m] a still free object's samples may stray from its held pose before the
+    /// plan takes the new sample (the noise band of the held pose, with
+    /// [`PredictionSettings::still_angle`]); 0 plans with every sample. Default 4 mm: four
+    /// times a motion-capture noise of σ = 1 mm per axis, which two samples of an object at
+    /// rest exceed in 5 % of cycles (`|Δ|²/2σ²` is χ² with 3 degrees of freedom); a real
+    /// displacement is taken in the cycle it is sensed, and one that creeps is followed to
+    /// within this distance.
+    pub still_distance: f64,
+    /// How far [rad] a still free object's sensed rotation may turn from its held pose's
+    /// before the plan takes the new sample. Default 0.02 rad: four times a yaw noise of
+    /// σ = 0.005 rad (two samples differ by more than that in 0.5 % of cycles).
+    pub still_angle: f64,
 }
 
 impl Default for PredictionSettings {
     fn default() -> Self {
-        Self { window: 0.5, significance: 2.0, max_horizon: 3.0 }
+        Self { window: 0.5, significance: 2.0, max_horizon: 3.0, still_distance: 0.004, still_angle: 0.02 }
     }
 }
 
 impl PredictionSettings {
     /// Every value finite and non-negative.
     pub fn is_valid(&self) -> bool {
-        [self.window, self.significance, self.max_horizon].iter().all(|v| v.is_finite() && *v >= 0.0)
+        [self.window, self.significance, self.max_horizon, self.still_distance, self.still_angle]
+            .iter()
+            .all(|v| v.is_finite() && *v >= 0.0)
     }
 }
 
