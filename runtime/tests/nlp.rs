@@ -92,6 +92,33 @@ fn a_step_across_inactive_inequalities_is_refined_not_backtracked() {
     );
 }
 
+/// The same problem stopped after one Newton step: the reported gradient is the merit's, the
+/// Lagrangian's at the multipliers' first-order update `max(0, λ + 2μg)` at the returned `x`
+/// (the multipliers themselves are not updated in an inner minimisation cut short).
+#[test]
+fn a_solve_cut_short_reports_the_merit_gradient() {
+    let n = 4;
+    let mut p = Affine::new(n);
+    for i in 0..n {
+        let mut row = vec![0.0; n];
+        row[i] = 1.0;
+        p.residuals.push((row.clone(), 10.0 + i as f64));
+        p.inequalities.push((row, 1.0));
+    }
+    let mut x = vec![0.0; n];
+    let settings = Settings { mu_init: 10.0, max_iterations: 1, ..Settings::default() };
+    let (stats, solver) = solve(&mut p, &mut x, settings);
+    assert_eq!(stats.status, Status::MaxIterations);
+    let mu = solver.penalty();
+    let merit_gradient = x.iter().zip(solver.multipliers()).enumerate().map(|(i, (xi, l))| {
+        let updated = (l + 2.0 * mu * (xi - 1.0)).max(0.0);
+        (2.0 * (xi - 10.0 - i as f64) + updated).abs()
+    });
+    let expected = merit_gradient.fold(0.0, f64::max);
+    assert!(expected > 1e-6, "the solve was cut short before converging: {expected}");
+    assert_close(expected, stats.gradient_norm, 1e-12, 1e-12, "gradient norm");
+}
+
 /// `min (x₀ − 3)² + x₁ + (x₂ − 0.5)²` on `x₀ ≤ 1`, `x₁ ∈ [−2, 5]`, `x₂ ∈ [0, 1]`:
 /// `x = (1, −2, 0.5)`: one bound active through a residual, one through the linear cost, one
 /// inactive.

@@ -81,7 +81,11 @@ pub struct SolveStats {
     /// `max(|h|∞, max(0, g)∞)` at the returned `x` (0 without constraints).
     pub max_violation: f64,
     /// `‖x − Π(x − ∇ℓ)‖∞`, the projected gradient of the Lagrangian
-    /// `ℓ = cᵀx + Σr² + λᵀ(h, g)` at the returned `x` and multipliers.
+    /// `ℓ = cᵀx + Σr² + λ̃ᵀ(h, g)` at the returned `x`, with `λ̃` the first-order update of the
+    /// returned multipliers `λ` there (`λ + 2μh`, `max(0, λ + 2μg)`): the merit's gradient,
+    /// which the solve's convergence test reads. A converged solve returns `λ̃` as its
+    /// multipliers. Where the solve ended without that gradient at `x` (a failed line search,
+    /// a numerical failure), `λ̃ = λ`.
     pub gradient_norm: f64,
     /// Wall time of the solve.
     pub time: Duration,
@@ -835,13 +839,14 @@ impl Solver {
         dims.violation(&self.values, dims.residuals..dims.rows())
     }
 
-    /// Final statistics, with the Lagrangian gradient at the current multipliers.
+    /// Final statistics, with the merit's gradient at `x` if it is current there (the
+    /// Lagrangian's at the multipliers' first-order update, see [`SolveStats::gradient_norm`]),
+    /// else the Lagrangian's at the current multipliers.
     fn stats(&mut self, x: &[f64], run: &Run, status: Status) -> SolveStats {
-        // A converged solve updated the multipliers from the point its merit gradient was last
-        // computed at, if it has not moved since: the merit's row weights `2r`, `λ + 2μh`,
-        // `max(0, λ + 2μg)` are then exactly those multipliers, and its gradient the
-        // Lagrangian's.
-        if !(status == Status::Converged && self.grad_current) {
+        // The merit's row weights at the point its gradient was last computed at are `2r`,
+        // `λ + 2μh`, `max(0, λ + 2μg)`: a converged solve updated the multipliers to exactly
+        // those, and one stopped at its iteration or time limit did not move since.
+        if !self.grad_current {
             let r = self.dims().residuals;
             let (residual_weights, constraint_weights) = self.weight.split_at_mut(r);
             for (w, &v) in residual_weights.iter_mut().zip(&self.values) {
