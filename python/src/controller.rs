@@ -35,7 +35,8 @@ use crate::program::{ArrayPair, Program};
 /// wall-time budget of one cycle [s]; the other settings are those of the runtime's
 /// `Settings` by name: `feasibility_tol`, `stall_time`, `stall_factor`, `passage_samples`,
 /// `max_warnings`, `first_cycle_iterations`, `warm_iterations`, `waypoint_max_iterations`,
-/// `short_path_max_iterations`, `short_path_warm_iterations`, and the phase rules `stuck_factor`, `stuck_min` [s],
+/// `short_path_max_iterations`, `short_path_warm_iterations`, the noise band of a still object's held
+/// pose `still_distance` [m] and `still_angle` [rad], and the phase rules `stuck_factor`, `stuck_min` [s],
 /// `infeasible_patience` [s], `hold_after` [s], `max_attempts`, `reopen_after` [s]. Raises `ValueError` for an invalid setting or program,
 /// `TypeError` for an unknown keyword.
 #[pyclass(module = "secmpc")]
@@ -54,7 +55,7 @@ pub struct Controller {
 }
 
 /// The settings a `Controller` accepts as keyword arguments, besides `cycle_budget`.
-const SETTINGS: [&str; 16] = [
+const SETTINGS: [&str; 18] = [
     "feasibility_tol",
     "stall_time",
     "stall_factor",
@@ -65,6 +66,8 @@ const SETTINGS: [&str; 16] = [
     "waypoint_max_iterations",
     "short_path_max_iterations",
     "short_path_warm_iterations",
+    "still_distance",
+    "still_angle",
     "stuck_factor",
     "stuck_min",
     "infeasible_patience",
@@ -97,6 +100,8 @@ fn settings(cycle_budget: Option<f64>, overrides: Option<&Bound<'_, PyDict>>) ->
             "waypoint_max_iterations" => s.waypoint_nlp.max_iterations = value.extract()?,
             "short_path_max_iterations" => s.short_path_nlp.max_iterations = value.extract()?,
             "short_path_warm_iterations" => s.short_path_warm_iterations = value.extract()?,
+            "still_distance" => s.prediction.still_distance = value.extract()?,
+            "still_angle" => s.prediction.still_angle = value.extract()?,
             "stuck_factor" => s.phase_rules.stuck_factor = value.extract()?,
             "stuck_min" => s.phase_rules.stuck_min = value.extract()?,
             "infeasible_patience" => s.phase_rules.infeasible_patience = value.extract()?,

@@ -96,6 +96,9 @@ def test_controller_settings_are_keywords(reach):
     secmpc.Controller(reach, short_path_warm_iterations=2)
     with pytest.raises(ValueError, match="short_path_warm_iterations"):
         secmpc.Controller(reach, short_path_warm_iterations=0)
+    secmpc.Controller(reach, still_distance=0.01, still_angle=0.0)
+    with pytest.raises(ValueError, match="still_distance"):
+        secmpc.Controller(reach, still_distance=-0.001)
     secmpc.Controller(reach, reopen_after=1.0)
     with pytest.raises(ValueError, match="reopen_after"):
         secmpc.Controller(reach, reopen_after=-1.0)

@@ -57,6 +57,19 @@ fn active_and_inactive_inequalities() {
     assert_eq!(solver.multipliers()[1], 0.0, "inactive λ is exactly 0");
 }
 
+/// `min Σ (x_i − t_i)²  s.t.  x_i ≤ 1`.
+fn capped_targets(targets: &[f64]) -> Affine {
+    let n = targets.len();
+    let mut p = Affine::new(n);
+    for (i, &t) in targets.iter().enumerate() {
+        let mut row = vec![0.0; n];
+        row[i] = 1.0;
+        p.residuals.push((row.clone(), t));
+        p.inequalities.push((row, 1.0));
+    }
+    p
+}
+
 /// `min Σ (x_i − 10)²  s.t.  x_i ≤ 1` from `x = 0` with cold duals and a large penalty, as
 /// in an MPC re-solve whose target moved past its constraints: every row is inactive at the
 /// start, so the Gauss-Newton step alone goes to `x = 10`, where the merit is `μ·81` per row.
@@ -66,13 +79,7 @@ fn active_and_inactive_inequalities() {
 #[test]
 fn a_step_across_inactive_inequalities_is_refined_not_backtracked() {
     let n = 10;
-    let mut p = Affine::new(n);
-    for i in 0..n {
-        let mut row = vec![0.0; n];
-        row[i] = 1.0;
-        p.residuals.push((row.clone(), 10.0));
-        p.inequalities.push((row, 1.0));
-    }
+    let mut p = capped_targets(&[10.0; 10]);
     let mut x = vec![0.0; n];
     let settings = Settings { mu_init: 1e3, ..Settings::default() };
     let (stats, solver) = solve(&mut p, &mut x, settings);
@@ -97,15 +104,8 @@ fn a_step_across_inactive_inequalities_is_refined_not_backtracked() {
 /// (the multipliers themselves are not updated in an inner minimisation cut short).
 #[test]
 fn a_solve_cut_short_reports_the_merit_gradient() {
-    let n = 4;
-    let mut p = Affine::new(n);
-    for i in 0..n {
-        let mut row = vec![0.0; n];
-        row[i] = 1.0;
-        p.residuals.push((row.clone(), 10.0 + i as f64));
-        p.inequalities.push((row, 1.0));
-    }
-    let mut x = vec![0.0; n];
+    let mut p = capped_targets(&[10.0, 11.0, 12.0, 13.0]);
+    let mut x = vec![0.0; 4];
     let settings = Settings { mu_init: 10.0, max_iterations: 1, ..Settings::default() };
     let (stats, solver) = solve(&mut p, &mut x, settings);
     assert_eq!(stats.status, Status::MaxIterations);

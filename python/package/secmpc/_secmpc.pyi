@@ -86,7 +86,8 @@ class Controller:
     ``cycle_budget``: optional wall-time budget of one cycle [s]. Other settings by name:
     ``feasibility_tol``, ``stall_time``, ``stall_factor``, ``passage_samples``,
     ``max_warnings``, ``first_cycle_iterations``, ``warm_iterations``, ``waypoint_max_iterations``,
-    ``short_path_max_iterations``, ``short_path_warm_iterations``, and the phase rules ``stuck_factor``, ``stuck_min``,
+    ``short_path_max_iterations``, ``short_path_warm_iterations``, the noise band of a still object's held pose
+    ``still_distance`` [m] and ``still_angle`` [rad], and the phase rules ``stuck_factor``, ``stuck_min``,
     ``infeasible_patience``, ``hold_after``, ``max_attempts``, ``reopen_after``. ``ValueError`` for an invalid setting or program,
     ``TypeError`` for an unknown keyword."""
 

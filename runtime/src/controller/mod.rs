@@ -1231,10 +1231,10 @@ impl Controller {
     /// robot's touch; a free object that is not predicted to move and touches no other at its
     /// held pose (its sensed pose, kept while the samples stay within
     /// [`PredictionSettings::still_distance`] and [`PredictionSettings::still_angle`] of it:
-    /// the plan does not follow sensing noise); every other object where it is sensed. (A box the robot has put down, or
-    /// one that touches another or that the robot set moving, moves because it is dragged or
-    /// pushed, and friction stops it: a pushed box's target would run ahead of the push, and the
-    /// robot would chase a box it drags.) The plan is an *intercept* when it aims more than
+    /// the plan does not follow sensing noise); every other object where it is sensed. (A box
+    /// the robot has put down, or one that touches another or that the robot set moving, moves
+    /// because it is dragged or pushed, and friction stops it: a pushed box's target would run
+    /// ahead of the push, and the robot would chase a box it drags.) The plan is an *intercept* when it aims more than
     /// [`INTERCEPT_LEAD`] ahead of a target. `horizon` is the arrival predicted for [s]: `τ_κ`,
     /// or 0 for every object where it is sensed.
     fn predict_objects(&mut self, horizon: f64) {

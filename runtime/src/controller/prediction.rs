@@ -32,8 +32,9 @@
 //! within the sensing noise of it, and replaced by the sample as soon as one does not. The plan
 //! then does not follow the noise: a plan made for every sample moves its waypoints by the noise
 //! every cycle, and a waypoint solve that starts from the last solution has to take its steps
-//! again (push.seq in the plant, sensing noise 1 mm and 0.005 rad: three Newton steps in every
-//! cycle, against none once the boxes are held). An object that may touch another is planned
+//! again (push.seq in the plant, sensing noise 1 mm and 0.005 rad: three Newton steps in 95 of
+//! the run's 105 cycles; with the boxes held, none or one in most cycles until the push moves
+//! the box). An object that may touch another is planned
 //! where it is sensed: the other may push it a little every cycle, and a plan that puts an
 //! object against it needs where it is (push.seq's `rand_target_turned`, seed 55: with the
 //! target held while the pushed box was against it, the push did not finish).
