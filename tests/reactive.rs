@@ -251,9 +251,11 @@ fn a_pushed_box_that_slides_on_after_the_touch_and_bounces_back_is_pushed_again(
     // holds on the sensed state while red still slides; red then hits green, bounces back and
     // rests 1.2 θ̂ short of it, inside θ̄, so the done task was never re-opened and the run ran
     // into its time limit. Now a final waypoint off beyond θ̂ for `reopen_after` re-opens the
-    // slide, and red is pushed back to green.
+    // slide, and red is pushed back to green. Since still objects are planned at held poses,
+    // seed 5's run ends without a re-opening (5.58 s); of seeds 0–119, 30 and 50 are re-opened
+    // once after the task was done, and succeed.
     let program = secmpc::compile_file("examples/push.seq").unwrap_or_else(|e| panic!("{e}"));
-    let mut sim = Simulation::new(&program, config("rand_target_moved", 5, 60.0)).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = Simulation::new(&program, config("rand_target_moved", 30, 60.0)).unwrap_or_else(|e| panic!("{e}"));
     let mut reopened = 0;
     let mut was_done = false;
     while let Some(record) = sim.step().unwrap_or_else(|e| panic!("{e}")) {
