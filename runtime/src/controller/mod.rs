@@ -345,7 +345,7 @@ pub struct Controller {
     seen: Vec<bool>,
     /// Velocity estimates of the objects, and the poses the waypoint problem plans with: the
     /// free objects where they will be at the current waypoint's planned arrival, or, if they
-    /// hold still, at their held pose (`held`, see [`PredictionSettings::still_distance`]).
+    /// hold still, at their held pose (`held`, see [`Controller::hold_still_objects`]).
     motion: ObjectMotion,
     predicted: Vec<Pose>,
     held: Vec<Pose>,
@@ -1091,6 +1091,7 @@ impl Controller {
         let start = Instant::now();
         let horizon = self.timing.tau().first().copied().unwrap_or(0.0);
         self.first_motion_at = None;
+        self.hold_still_objects();
         self.predict_objects(horizon);
         let t = self.seq.template(self.kappa);
         let offset = self.kappa - self.templates[t].start;
@@ -1224,38 +1225,51 @@ impl Controller {
         is_feasible(stats, self.settings.feasibility_tol)
     }
 
+    /// The held poses of the still objects, once a cycle before the waypoint solve: a free
+    /// object (no mode moves it) that is not predicted to move and touches no other keeps its
+    /// held pose while its samples stay within [`PredictionSettings::still_distance`] and
+    /// [`PredictionSettings::still_angle`] of it, so the plan does not follow sensing noise;
+    /// every other object is held where it is sensed. (One that touches another may be pushed
+    /// by it, a little every cycle, and a plan that puts an object against it needs where it
+    /// is.)
+    fn hold_still_objects(&mut self) {
+        let PredictionSettings { still_distance, still_angle, .. } = self.settings.prediction;
+        for (o, (held, sensed)) in self.held.iter_mut().zip(&self.objects).enumerate() {
+            // The contact test is quadratic in the objects: only for one that is free and at rest.
+            let still = self.seq.mode(self.kappa, o).mode.is_none()
+                && self.motion.velocity(o) == [0.0; 3]
+                && !self.motion.touching(o, &self.objects);
+            if !(still && held.within(sensed, still_distance, still_angle)) {
+                *held = *sensed;
+            }
+        }
+    }
+
     /// The poses the waypoint problem plans with: an object that no mode has moved yet (not
     /// held, pushed or put down by the robot: a conveyor's box before its grasp, a moving
     /// target) where its estimated velocity takes it by `horizon` (the current waypoint's
     /// planned arrival `τ_κ`), unless it touches another object or began to move under the
-    /// robot's touch; a free object that is not predicted to move and touches no other at its
-    /// held pose (its sensed pose, kept while the samples stay within
-    /// [`PredictionSettings::still_distance`] and [`PredictionSettings::still_angle`] of it:
-    /// the plan does not follow sensing noise); every other object where it is sensed. (A box
-    /// the robot has put down, or one that touches another or that the robot set moving, moves
+    /// robot's touch; every other object at its held pose ([`Controller::hold_still_objects`]:
+    /// where it is sensed, or for a still one, within the sensing noise of that). (A box the
+    /// robot has put down, or one that touches another or that the robot set moving, moves
     /// because it is dragged or pushed, and friction stops it: a pushed box's target would run
-    /// ahead of the push, and the robot would chase a box it drags.) The plan is an *intercept* when it aims more than
-    /// [`INTERCEPT_LEAD`] ahead of a target. `horizon` is the arrival predicted for [s]: `τ_κ`,
-    /// or 0 for every object where it is sensed.
+    /// ahead of the push, and the robot would chase a box it drags.) The plan is an
+    /// *intercept* when it aims more than [`INTERCEPT_LEAD`] ahead of a target. `horizon` is
+    /// the arrival predicted for [s]: `τ_κ`, or 0 for every object at its held pose.
     fn predict_objects(&mut self, horizon: f64) {
-        let PredictionSettings { still_distance, still_angle, .. } = self.settings.prediction;
         let mut lead: f64 = 0.0;
         for (o, (predicted, sensed)) in self.predicted.iter_mut().zip(&self.objects).enumerate() {
-            let free = self.seq.mode(self.kappa, o).mode.is_none();
-            let touching = free && self.motion.touching(o, &self.objects);
-            let moving = free && !touching && self.motion.velocity(o) != [0.0; 3];
-            // One that touches another may be pushed by it, a little every cycle, and a plan that
-            // puts an object against it needs where it is.
-            let still = free && !touching && !moving;
-            let held = &mut self.held[o];
-            if !(still && held.within(sensed, still_distance, still_angle)) {
-                *held = *sensed;
-            }
-            *predicted = if moving { self.motion.predict(o, sensed, horizon) } else { *held };
+            // The contact test is quadratic in the objects: only for one that moves.
+            let moving = self.seq.mode(self.kappa, o).mode.is_none()
+                && self.motion.velocity(o) != [0.0; 3]
+                && !self.motion.touching(o, &self.objects);
             if moving {
+                *predicted = self.motion.predict(o, sensed, horizon);
                 let d2: f64 =
                     predicted.translation.iter().zip(&sensed.translation).map(|(a, b)| (a - b) * (a - b)).sum();
                 lead = lead.max(d2.sqrt());
+            } else {
+                *predicted = self.held[o];
             }
         }
         self.intercept = lead > INTERCEPT_LEAD;

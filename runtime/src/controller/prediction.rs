@@ -34,10 +34,10 @@
 //! every cycle, and a waypoint solve that starts from the last solution has to take its steps
 //! again (push.seq in the plant, sensing noise 1 mm and 0.005 rad: three Newton steps in 95 of
 //! the run's 105 cycles; with the boxes held, none or one in most cycles until the push moves
-//! the box). An object that may touch another is planned
-//! where it is sensed: the other may push it a little every cycle, and a plan that puts an
-//! object against it needs where it is (push.seq's `rand_target_turned`, seed 55: with the
-//! target held while the pushed box was against it, the push did not finish).
+//! the box). An object that may touch another is planned where it is sensed: the other may
+//! push it a little every cycle, and a plan that puts an object against it needs where it is
+//! (push.seq's `rand_target_turned`, seed 55: with the target held while the pushed box was
+//! against it, the push did not finish).
 
 use crate::distance::Shapes;
 use crate::kin::{FrameTable, Kinematics};
