@@ -50,11 +50,26 @@ impl Dims {
             let start = lo.max(rows.start).min(end);
             &f[start..hi.min(end).max(start)]
         };
-        let equalities = part(self.residuals, eq_end).iter().fold(0.0, |m: f64, v| m.max(v.abs()));
-        // From 0, `max(m, g)` is `max(m, max(0, g))`; NaN rows count as 0 either way.
-        let inequalities = part(eq_end, end).iter().fold(0.0, |m: f64, &g| m.max(g));
+        let equalities = largest(part(self.residuals, eq_end), f64::abs);
+        // From 0, `max(m, g)` is `max(m, max(0, g))`.
+        let inequalities = largest(part(eq_end, end), |g| g);
         equalities.max(inequalities)
     }
+}
+
+/// `max(0, max_i f(v_i))`, NaN values counting as 0, in four independent running maxima: one
+/// running maximum is a chain of dependent comparisons, one per row (the short path's 560
+/// speed and acceleration rows on reach.seq).
+fn largest(v: &[f64], f: impl Fn(f64) -> f64) -> f64 {
+    let chunks = v.chunks_exact(4);
+    let rest = chunks.remainder().iter().fold(0.0, |m: f64, &x| m.max(f(x)));
+    let mut lanes = [0.0_f64; 4];
+    for chunk in chunks {
+        for (lane, &x) in lanes.iter_mut().zip(chunk) {
+            *lane = lane.max(f(x));
+        }
+    }
+    (lanes[0].max(lanes[1])).max(lanes[2].max(lanes[3])).max(rest)
 }
 
 /// A numerical fault while evaluating a problem (a NaN, a division by zero, a point outside

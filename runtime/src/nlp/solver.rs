@@ -773,9 +773,10 @@ impl Solver {
     /// points out of the box (`lo = hi` always).
     fn mark_active(&mut self, x: &[f64], pg: f64) {
         let eps = self.settings.active_set_tolerance.min(pg);
-        for i in 0..x.len() {
-            let (lo, hi, g) = (self.lower[i], self.upper[i], self.grad[i]);
-            self.fixed[i] = lo == hi || (x[i] - lo <= eps && g > 0.0) || (hi - x[i] <= eps && g < 0.0);
+        let bounds = self.lower.iter().zip(&self.upper);
+        for ((fixed, (&x, &g)), (&lo, &hi)) in self.fixed.iter_mut().zip(x.iter().zip(&self.grad)).zip(bounds) {
+            // `&` and `|`, not `&&` and `||`: no branches.
+            *fixed = (lo == hi) | ((x - lo <= eps) & (g > 0.0)) | ((hi - x <= eps) & (g < 0.0));
         }
     }
 
@@ -889,9 +890,11 @@ fn row_weights(dims: Dims, values: &[f64], multipliers: &[f64], mu: f64, weight:
     for (((w, kk), &v), &l) in w_eq.iter_mut().zip(k_eq).zip(v_eq).zip(l_eq) {
         (*w, *kk) = (l + 2.0 * mu * v, 2.0 * mu);
     }
+    // Without a branch, so that the loop vectorises (`t.max(0.0)` is `t` or a zero).
     for (((w, kk), &v), &l) in w_in.iter_mut().zip(k_in).zip(v_in).zip(l_in) {
         let t = l + 2.0 * mu * v;
-        (*w, *kk) = if t > 0.0 { (t, 2.0 * mu) } else { (0.0, 0.0) };
+        *w = t.max(0.0);
+        *kk = if t > 0.0 { 2.0 * mu } else { 0.0 };
     }
 }
 
@@ -956,11 +959,9 @@ fn project(v: f64, lo: f64, hi: f64) -> f64 {
 
 /// `‖x − Π(x − g)‖∞`.
 fn projected_norm(x: &[f64], g: &[f64], lower: &[f64], upper: &[f64]) -> f64 {
-    let mut norm = 0.0_f64;
-    for i in 0..x.len() {
-        norm = norm.max((x[i] - project(x[i] - g[i], lower[i], upper[i])).abs());
-    }
-    norm
+    let bounds = lower.iter().zip(upper);
+    let terms = x.iter().zip(g).zip(bounds).map(|((&x, &g), (&lo, &hi))| (x - project(x - g, lo, hi)).abs());
+    terms.fold(0.0, f64::max)
 }
 
 fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), NlpError> {

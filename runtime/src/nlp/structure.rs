@@ -174,11 +174,7 @@ impl Structure {
     /// skipped.
     pub(crate) fn gradient(&self, c: &[f64], w: &[f64], jac: &[f64], grad: &mut [f64]) {
         grad.copy_from_slice(c);
-        for (k, &wk) in w.iter().enumerate() {
-            if wk != 0.0 {
-                self.add_row(k, wk, jac, grad);
-            }
-        }
+        for_nonzero_rows(w, |k, wk| self.add_row(k, wk, jac, grad));
     }
 
     /// `grad += w J_kᵀ`: row `k`'s term of [`Structure::gradient`].
@@ -199,11 +195,11 @@ impl Structure {
     /// row with `κ_k ≠ 0`.
     pub(crate) fn gauss_newton(&self, kappa: &[f64], jac: &[f64], h: &mut [f64]) {
         h.copy_from_slice(&self.h_constant);
-        for ((k, &kk), &constant) in kappa.iter().enumerate().zip(&self.constant_residual) {
-            if kk != 0.0 && !constant {
+        for_nonzero_rows(kappa, |k, kk| {
+            if !self.constant_residual[k] {
                 self.add_row_outer(k, kk, jac, h);
             }
-        }
+        });
     }
 
     /// `h += κ J_kᵀ J_k` in pattern order: row `k`'s term of [`Structure::gauss_newton`].
@@ -325,6 +321,24 @@ impl Secant {
     }
 }
 
+/// Calls `f(k, v_k)` for the rows with `v_k ≠ 0`, increasing. The values are tested eight at a
+/// time for a nonzero one, by OR-ing their bits without the sign (an integer reduction, which
+/// vectorises, instead of a branch per row): most of a problem's rows can be inactive
+/// inequalities with zero weight (the short path's speed and acceleration limits, 560 of
+/// reach.seq's 700 rows).
+fn for_nonzero_rows(v: &[f64], mut f: impl FnMut(usize, f64)) {
+    const BLOCK: usize = 8;
+    for (b, block) in v.chunks(BLOCK).enumerate() {
+        if block.iter().fold(0_u64, |bits, x| bits | (x.to_bits() << 1)) != 0 {
+            for (i, &x) in block.iter().enumerate() {
+                if x != 0.0 {
+                    f(BLOCK * b + i, x);
+                }
+            }
+        }
+    }
+}
+
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|a| a * a).sum::<f64>().sqrt()
 }
@@ -333,4 +347,34 @@ fn slot_of(pattern: &UpperPattern, i: usize, j: usize) -> Result<usize, NlpError
     // Every pair was inserted into the pattern above, so this cannot fail; it is checked
     // rather than unwrapped to keep the build path panic-free.
     pattern.slot(i, j).ok_or(NlpError::Internal("pattern is missing an assembled entry"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::for_nonzero_rows;
+
+    #[test]
+    fn for_nonzero_rows_visits_exactly_the_nonzero_rows_in_order() {
+        for len in [0, 1, 7, 8, 9, 17, 30] {
+            // Nonzero rows at every third index, a negative zero and NaN among them.
+            let v: Vec<f64> = (0..len)
+                .map(|i| match i % 3 {
+                    0 => 0.0,
+                    1 if i == 4 => f64::NAN,
+                    1 => -(i as f64),
+                    _ => -0.0,
+                })
+                .collect();
+            let mut seen = Vec::new();
+            for_nonzero_rows(&v, |k, x| seen.push((k, x.to_bits())));
+            let expected: Vec<(usize, u64)> =
+                v.iter().enumerate().filter(|&(_, &x)| x != 0.0).map(|(k, x)| (k, x.to_bits())).collect();
+            assert_eq!(seen, expected, "length {len}");
+        }
+        let mut one = None;
+        let mut v = vec![0.0; 20];
+        v[19] = 1e-300;
+        for_nonzero_rows(&v, |k, _| one = Some(k));
+        assert_eq!(one, Some(19), "a tiny value in the last, partial block");
+    }
 }
