@@ -25,8 +25,10 @@
 //! on a piece, so it is bounded by its values at the two ends; the velocity is a quadratic
 //! Bézier curve with control points `u_t`, `3(p_{t+1} − p_t)/dt − u_t − u_{t+1}`, `u_{t+1}`,
 //! so it is bounded by them. Each bound is a pair of rows `±e(x)/((1 − m)·limit) − 1 ≤ 0`
-//! (`m` = [`LIMIT_MARGIN`]) after the running constraints' rows; joints without a limit have
-//! none.
+//! (`m` = [`LIMIT_MARGIN`]) after the running constraints' rows. A kind of bound no joint has
+//! a limit for has no rows; a joint without the limit of a kind others have gets rows
+//! `−1 ≤ 0` without Jacobian entries (so that the rows of one kind stay in step with the
+//! variables, see [`LimitRows`]).
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -37,7 +39,7 @@ use crate::feature::{EvalContext, TapeError};
 use crate::geom::{pose_parts, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
 use crate::nlp::{Dims, EvalError, Evaluated, Problem};
-use crate::program::{ConstraintKind, DofLayout, Mode, Pose, Program};
+use crate::program::{ConstraintKind, DofLayout, Joint, Mode, Pose, Program};
 use crate::sequence::{ModeState, Sequence};
 use crate::spline::hermite;
 
@@ -135,111 +137,145 @@ impl Linear {
     }
 }
 
-/// The most terms of one speed or acceleration row: an end acceleration of piece `t` depends on
-/// `q_{t−1} … q_{t+2}`.
+/// The terms of one bounded expression of piece `t`: the variables of steps `t − 2 … t + 1`
+/// (`q_{t−1} … q_{t+2}`; step `s`'s variables `x[s·n..(s + 1)·n]` are `q_{s+1}`).
 const LIMIT_TERMS: usize = 4;
 
 /// The speed and acceleration rows: for every bounded expression `e = Σ_k c_k x_k + b`
-/// (scaled by `1/((1 − m)·limit)`) the pair `e − 1 ≤ 0`, `−e − 1 ≤ 0`, rows `2i` and `2i + 1`.
-/// Expression `i`'s terms are `terms[i]`, padded to [`LIMIT_TERMS`] with zero coefficients: a
-/// loop of fixed length per expression takes about 9 k instead of 19 k instructions per
-/// evaluation of reach.seq's short path (280 expressions). The Jacobian entries
-/// ([`LimitRows::jacobian`]) are those of every row `2i` (`c`), in expression order,
-/// then those of every row `2i + 1` (`−c`): a constant block, the problem's
-/// [`Problem::constant_jacobian`]. Its constant `b = c_q q_{0,j} + c_v v_{0,j}` is set per
-/// solve from the start state. The rows stay in units of the limit: scaled to unit largest
-/// coefficient (joint-position units, like the tracking rows) the fast reach took 2.8 instead
-/// of 3.6 short-path iterations per cycle, but a solve that stops early enforces them less —
-/// `push` under `box_knocked` commanded 1.012 of an acceleration limit.
+/// (scaled by `1/((1 − m)·limit)`) the pair `e − 1 ≤ 0`, `−e − 1 ≤ 0`: rows `i` and `E + i` of
+/// the `2E` rows, expression `i` in the order kind, piece `t`, joint `j` ([`LimitKind`]). The
+/// Jacobian entries ([`LimitRows::jacobian`]) are those of rows `0..E` (`c`), then those of rows
+/// `E..2E` (`−c`): a constant block, the problem's [`Problem::constant_jacobian`]. The
+/// constants `b = c_q q_{0,j} + c_v v_{0,j}` are set per solve from the start state. The rows
+/// stay in units of the limit: scaled to unit largest coefficient (joint-position units, like
+/// the tracking rows) the fast reach took 2.8 instead of 3.6 short-path iterations per cycle,
+/// but a solve that stops early enforces them less — `push` under `box_knocked` commanded
+/// 1.012 of an acceleration limit.
+///
+/// In this order one kind's expressions `t·n + j` read the variables `x[(t − 2 + d)·n + j]`,
+/// `d < 4`: the variables shifted by `(d − 2)·n`. So the values are `b + Σ_d c_d ∘ shift_d(x)`,
+/// four passes of contiguous products per kind, which vectorise: 3.8 k instead of 10 k
+/// instructions per evaluation of reach.seq's short path (280 expressions), whose sums over
+/// each expression's own terms gathered one variable at a time.
 #[derive(Debug, Clone, Default)]
 struct LimitRows {
-    terms: Vec<LimitTerms>,
-    /// Per expression: its joint and the scaled coefficients `c_q`, `c_v` of its start state.
-    start_state: Vec<(usize, f64, f64)>,
+    n: usize,
+    kinds: Vec<LimitKind>,
+}
+
+/// One kind of bounded expression (a piece's middle velocity control point, end velocity, start
+/// or end acceleration), for every piece and joint: expression `t·n + j`. A kind is present if
+/// some joint has its limit; a joint without it has zero coefficients (its rows read
+/// `−1 ≤ 0`).
+#[derive(Debug, Clone)]
+struct LimitKind {
+    /// `coefficients[d][t·n + j]`: of `x[(t − 2 + d)·n + j]` (zero where that is no term).
+    coefficients: [Vec<f64>; LIMIT_TERMS],
+    /// Per expression: the coefficients `c_q`, `c_v` of its joint's start state.
+    start_state: Vec<(f64, f64)>,
+    /// Per expression: `b`.
     constant: Vec<f64>,
-}
-
-/// One expression's terms `(column, c)`: the first `len`, then `(0, 0.0)`.
-#[derive(Debug, Clone, Copy)]
-struct LimitTerms {
-    padded: [(usize, f64); LIMIT_TERMS],
-    len: usize,
-}
-
-impl LimitTerms {
-    /// The expression's own terms, without the padding.
-    fn own(&self) -> &[(usize, f64)] {
-        &self.padded[..self.len]
-    }
 }
 
 impl LimitRows {
     /// Number of rows (two per expression).
     fn len(&self) -> usize {
-        2 * self.constant.len()
+        2 * self.expressions()
     }
 
-    /// Adds the row pair `±scale·expr − 1 ≤ 0`.
-    ///
-    /// # Panics
-    /// If `expr` has more than [`LIMIT_TERMS`] terms (a bug in [`limit_rows`]).
-    fn push(&mut self, expr: &Linear, joint: usize, scale: f64) {
-        assert!(expr.terms.len() <= LIMIT_TERMS, "a limit row of {} terms", expr.terms.len());
-        let mut padded = [(0, 0.0); LIMIT_TERMS];
-        for (slot, &(k, a)) in padded.iter_mut().zip(&expr.terms) {
-            *slot = (k, scale * a);
-        }
-        self.terms.push(LimitTerms { padded, len: expr.terms.len() });
-        self.start_state.push((joint, scale * expr.q0, scale * expr.v0));
-        self.constant.push(0.0);
+    /// Number of expressions `E`.
+    fn expressions(&self) -> usize {
+        self.kinds.iter().map(|k| k.constant.len()).sum()
     }
 
-    /// The Jacobian entries, in [`LimitRows::structure`] order: the coefficients of every row
-    /// `2i`, then their negatives (rows `2i + 1`).
+    /// Each expression's Jacobian entries `(column, c)`, in expression order.
+    fn entries(&self) -> impl Iterator<Item = impl Iterator<Item = (usize, f64)> + '_> + '_ {
+        let n = self.n;
+        self.kinds.iter().flat_map(move |kind| {
+            (0..kind.constant.len()).map(move |i| {
+                kind.coefficients.iter().enumerate().filter(move |(_, c)| c[i] != 0.0).map(move |(d, c)| {
+                    // Expression `i = t·n + j` reads `x[(t − 2 + d)·n + j] = x[i + d·n − 2n]`.
+                    (i + d * n - 2 * n, c[i])
+                })
+            })
+        })
+    }
+
+    /// The Jacobian entries, in [`LimitRows::structure`] order: the coefficients of rows `0..E`,
+    /// then their negatives (rows `E..2E`).
     fn jacobian(&self) -> impl Iterator<Item = f64> + '_ {
-        let coefficients = || self.terms.iter().flat_map(|t| t.own().iter().map(|&(_, c)| c));
+        let coefficients = || self.entries().flatten().map(|(_, c)| c);
         coefficients().chain(coefficients().map(|c| -c))
     }
 
-    /// The Jacobian structure of the rows, numbered from `first`: every row `2i`'s entries,
-    /// then every row `2i + 1`'s.
+    /// The Jacobian structure of the rows, numbered from `first`: rows `0..E`' entries, then
+    /// rows `E..2E`'.
     fn structure(&self, first: usize) -> Vec<(usize, usize)> {
+        let e = self.expressions();
         (0..2)
             .flat_map(|sign| {
-                self.terms
-                    .iter()
+                self.entries()
                     .enumerate()
-                    .flat_map(move |(i, t)| t.own().iter().map(move |&(k, _)| (first + 2 * i + sign, k)))
+                    .flat_map(move |(i, terms)| terms.map(move |(k, _)| (first + sign * e + i, k)))
             })
             .collect()
     }
 
+    /// Sets the constants `b` from the start state `q0`, `v0`.
+    fn set_start_state(&mut self, q0: &[f64], v0: &[f64]) {
+        let n = self.n;
+        for kind in &mut self.kinds {
+            for (i, (b, &(cq, cv))) in kind.constant.iter_mut().zip(&kind.start_state).enumerate() {
+                *b = cq * q0[i % n] + cv * v0[i % n];
+            }
+        }
+    }
+
     /// The rows' values at `x` into `values` (length [`LimitRows::len`]).
     fn values(&self, x: &[f64], values: &mut [f64]) {
-        for ((pair, &b), terms) in values.chunks_exact_mut(2).zip(&self.constant).zip(&self.terms) {
-            // The padding adds `0 · x_0`: exactly nothing, `x` being finite.
-            let e = terms.padded.iter().fold(b, |e, &(k, c)| e + c * x[k]);
-            pair[0] = e - 1.0;
-            pair[1] = -e - 1.0;
+        let (upper, lower) = values.split_at_mut(self.expressions());
+        let mut upper_rest = &mut upper[..];
+        for kind in &self.kinds {
+            let (e, rest) = std::mem::take(&mut upper_rest).split_at_mut(kind.constant.len());
+            upper_rest = rest;
+            e.copy_from_slice(&kind.constant);
+            // The terms in increasing step, as a sum over each expression's own terms would add
+            // them; a missing term adds `0 · x`, exactly nothing (`x` being finite).
+            for (d, c) in kind.coefficients.iter().enumerate() {
+                // `e[i] += c[i]·x[i + (d − 2)·n]` where that variable exists.
+                let (lead, lag) = ((2 - d.min(2)) * self.n, (d.max(2) - 2) * self.n);
+                let len = e.len().min(x.len()).saturating_sub(lead + lag);
+                let terms = c[lead..lead + len].iter().zip(&x[lag..lag + len]);
+                for (e, (&c, &x)) in e[lead..lead + len].iter_mut().zip(terms) {
+                    *e += c * x;
+                }
+            }
+        }
+        for (u, l) in upper.iter_mut().zip(lower) {
+            let e = *u;
+            *u = e - 1.0;
+            *l = -e - 1.0;
         }
     }
 }
 
-/// The speed and acceleration rows of the path of `steps` knots after the start, `n` joints,
+/// The speed and acceleration rows of the path of `steps` knots after the start of `joints`,
 /// step `dt` (see the module docs), each at `1 −`[`LIMIT_MARGIN`] of its limit.
-fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> LimitRows {
-    let mut rows = LimitRows::default();
-    for (j, joint) in program.joints.iter().enumerate() {
-        let position = |t: usize| match t {
-            0 => Linear { q0: 1.0, ..Linear::default() },
-            _ => Linear { terms: vec![((t - 1) * n + j, 1.0)], ..Linear::default() },
-        };
-        let velocity = |t: usize| match t {
-            0 => Linear { v0: 1.0, ..Linear::default() },
-            t if t < steps => Linear::combine(&[(0.5 / dt, &position(t + 1)), (-0.5 / dt, &position(t - 1))]),
-            t => Linear::combine(&[(1.0 / dt, &position(t)), (-1.0 / dt, &position(t - 1))]),
-        };
-        for t in 0..steps {
+fn limit_rows(joints: &[Joint], steps: usize, dt: f64) -> LimitRows {
+    let n = joints.len();
+    // One joint's knots and knot velocities; `Linear` column `s` is step `s`, `q_{s+1}`.
+    let position = |t: usize| match t {
+        0 => Linear { q0: 1.0, ..Linear::default() },
+        _ => Linear { terms: vec![(t - 1, 1.0)], ..Linear::default() },
+    };
+    let velocity = |t: usize| match t {
+        0 => Linear { v0: 1.0, ..Linear::default() },
+        t if t < steps => Linear::combine(&[(0.5 / dt, &position(t + 1)), (-0.5 / dt, &position(t - 1))]),
+        t => Linear::combine(&[(1.0 / dt, &position(t)), (-1.0 / dt, &position(t - 1))]),
+    };
+    // Per piece, its four kinds' expressions.
+    let pieces: Vec<[Linear; 4]> = (0..steps)
+        .map(|t| {
             let (p0, u0, p1, u1) = (position(t), velocity(t), position(t + 1), velocity(t + 1));
             // The piece is linear in its end data: its coefficients are the Hermite piece of
             // each unit datum, `spline::hermite` being the one definition of the cubic.
@@ -254,20 +290,32 @@ fn limit_rows(program: &Program, n: usize, steps: usize, dt: f64) -> LimitRows {
             let accel_at = |s: f64| piece(&|a, b, c, d| hermite(a, b, c, d, dt, s).2);
             // The middle Bézier control point of q̇: 2 q̇(dt/2) − (u_t + u_{t+1})/2.
             let middle = piece(&|a, b, c, d| 2.0 * hermite(a, b, c, d, dt, 0.5 * dt).1 - 0.5 * (b + d));
-            let bounded = [
-                (joint.max_velocity, &middle),
-                (joint.max_velocity, &u1),
-                (joint.max_acceleration, &accel_at(0.0)),
-                (joint.max_acceleration, &accel_at(dt)),
-            ];
-            for (limit, expr) in bounded {
-                if limit.is_finite() {
-                    rows.push(expr, j, 1.0 / ((1.0 - LIMIT_MARGIN) * limit));
+            [middle, u1.clone(), accel_at(0.0), accel_at(dt)]
+        })
+        .collect();
+    let scale = |limit: f64| if limit.is_finite() { 1.0 / ((1.0 - LIMIT_MARGIN) * limit) } else { 0.0 };
+    let velocity_scale: Vec<f64> = joints.iter().map(|j| scale(j.max_velocity)).collect();
+    let acceleration_scale: Vec<f64> = joints.iter().map(|j| scale(j.max_acceleration)).collect();
+    let scales = [&velocity_scale, &velocity_scale, &acceleration_scale, &acceleration_scale];
+    let kinds = (0..4)
+        .filter(|&k| scales[k].iter().any(|&s| s != 0.0))
+        .map(|k| {
+            let mut coefficients: [Vec<f64>; LIMIT_TERMS] = std::array::from_fn(|_| vec![0.0; steps * n]);
+            let mut start_state = vec![(0.0, 0.0); steps * n];
+            for (t, exprs) in pieces.iter().enumerate() {
+                let expr = &exprs[k];
+                for (j, &s) in scales[k].iter().enumerate() {
+                    for &(step, a) in &expr.terms {
+                        // A term of steps t − 2 … t + 1 (see `LIMIT_TERMS`).
+                        coefficients[step + 2 - t][t * n + j] = s * a;
+                    }
+                    start_state[t * n + j] = (s * expr.q0, s * expr.v0);
                 }
             }
-        }
-    }
-    rows
+            LimitKind { coefficients, start_state, constant: vec![0.0; steps * n] }
+        })
+        .collect();
+    LimitRows { n, kinds }
 }
 
 struct Deps<'a> {
@@ -376,7 +424,7 @@ impl ShortPathProblem {
         let dof_layout = program.dof_layout();
         let (frames, objects) = (kin.frames(), attached.len());
         let lower = (0..vars).map(|i| program.joints[i % n].lower).collect();
-        let limits = limit_rows(program, n, steps, dt);
+        let limits = limit_rows(&program.joints, steps, dt);
         let upper = (0..vars).map(|i| program.joints[i % n].upper).collect();
         Ok(Self {
             shapes: Shapes::scoped(program, kin.scope()),
@@ -441,10 +489,7 @@ impl ShortPathProblem {
                 self.assembly.linear[self.accel_rows + n + j].target = -q0[j];
             }
         }
-        let limits = &mut self.limits;
-        for (b, &(j, cq, cv)) in limits.constant.iter_mut().zip(&limits.start_state) {
-            *b = cq * q0[j] + cv * v0[j];
-        }
+        self.limits.set_start_state(q0, v0);
         self.dofs.copy_from_slice(dofs);
         for (sensed, p) in self.sensed.iter_mut().zip(self.kin.scope().objects().iter().filter_map(|&o| objects.get(o)))
         {
@@ -573,5 +618,101 @@ impl ShortPathProblem {
             };
             self.assembly.eval_context(t, &ctx, values, jacobian.as_deref_mut());
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{LIMIT_MARGIN, limit_rows};
+    use crate::program::{Joint, JointKind};
+    use crate::spline::hermite;
+
+    fn joint(max_velocity: f64, max_acceleration: f64) -> Joint {
+        Joint {
+            name: "j".into(),
+            kind: JointKind::Revolute,
+            axis: [0.0, 0.0, 1.0],
+            lower: -3.0,
+            upper: 3.0,
+            max_velocity,
+            max_acceleration,
+            home: 0.0,
+            frame: 0,
+        }
+    }
+
+    #[test]
+    fn the_limit_rows_bound_each_pieces_velocity_control_points_and_end_accelerations() {
+        let inf = f64::INFINITY;
+        // Joint 1 has no speed limit and joints 0 and 2 no acceleration limit.
+        let joints = [joint(1.5, inf), joint(inf, 4.0), joint(2.0, inf)];
+        let (n, steps, dt) = (3, 5, 0.1);
+        let rows = limit_rows(&joints, steps, dt);
+        let (q0, v0) = ([0.1, -0.2, 0.3], [0.5, -1.0, 0.25]);
+        let x: Vec<f64> = (0..steps * n).map(|i| (0.37 * i as f64).sin()).collect();
+        let mut limits = rows.clone();
+        limits.set_start_state(&q0, &v0);
+        let mut values = vec![0.0; limits.len()];
+        limits.values(&x, &mut values);
+        // Every kind has a limited joint: E = 4 kinds × steps × n expressions.
+        let e = 4 * steps * n;
+        assert_eq!(values.len(), 2 * e);
+        // The path's knots and knot velocities (module docs), per joint.
+        let p = |t: usize, j: usize| if t == 0 { q0[j] } else { x[(t - 1) * n + j] };
+        let u = |t: usize, j: usize| match t {
+            0 => v0[j],
+            t if t < steps => (p(t + 1, j) - p(t - 1, j)) / (2.0 * dt),
+            t => (p(t, j) - p(t - 1, j)) / dt,
+        };
+        for kind in 0..4 {
+            for t in 0..steps {
+                for (j, joint) in joints.iter().enumerate() {
+                    let (a, b, c, d) = (p(t, j), u(t, j), p(t + 1, j), u(t + 1, j));
+                    let (expr, limit) = match kind {
+                        0 => (3.0 * (c - a) / dt - b - d, joint.max_velocity),
+                        1 => (d, joint.max_velocity),
+                        2 => (hermite(a, b, c, d, dt, 0.0).2, joint.max_acceleration),
+                        _ => (hermite(a, b, c, d, dt, dt).2, joint.max_acceleration),
+                    };
+                    let scaled = if limit.is_finite() { expr / ((1.0 - LIMIT_MARGIN) * limit) } else { 0.0 };
+                    let i = (kind * steps + t) * n + j;
+                    let tolerance = 1e-9 * (1.0 + scaled.abs());
+                    assert!(
+                        (values[i] - (scaled - 1.0)).abs() < tolerance,
+                        "{kind} {t} {j}: {} vs {scaled}",
+                        values[i]
+                    );
+                    assert!((values[e + i] - (-scaled - 1.0)).abs() < tolerance, "{kind} {t} {j}");
+                }
+            }
+        }
+        // The rows are linear in `x` with the declared constant Jacobian.
+        let structure = rows.structure(0);
+        let jacobian: Vec<f64> = rows.jacobian().collect();
+        assert_eq!(structure.len(), jacobian.len());
+        for k in 0..x.len() {
+            let mut moved = x.clone();
+            moved[k] += 1.0;
+            let mut shifted = vec![0.0; values.len()];
+            limits.values(&moved, &mut shifted);
+            let mut column = vec![0.0; values.len()];
+            for (&(row, col), &v) in structure.iter().zip(&jacobian) {
+                if col == k {
+                    column[row] += v;
+                }
+            }
+            for (row, (&after, &before)) in shifted.iter().zip(&values).enumerate() {
+                assert!((after - before - column[row]).abs() < 1e-9, "row {row}, column {k}");
+            }
+        }
+        // A joint without a limit has rows without entries, and no kind is present that no
+        // joint is limited in.
+        let unlimited_row = |row: usize| {
+            let (kind, joint) = ((row % e) / (steps * n), &joints[row % n]);
+            !if kind < 2 { joint.max_velocity } else { joint.max_acceleration }.is_finite()
+        };
+        assert!(structure.iter().all(|&(row, _)| !unlimited_row(row)));
+        let unlimited = limit_rows(&[joint(1.0, inf)], steps, dt);
+        assert_eq!(unlimited.len(), 2 * 2 * steps, "two velocity kinds only");
     }
 }
