@@ -223,10 +223,13 @@ impl LimitRows {
 
     /// Sets the constants `b` from the start state `q0`, `v0`.
     fn set_start_state(&mut self, q0: &[f64], v0: &[f64]) {
-        let n = self.n;
         for kind in &mut self.kinds {
-            for (i, (b, &(cq, cv))) in kind.constant.iter_mut().zip(&kind.start_state).enumerate() {
-                *b = cq * q0[i % n] + cv * v0[i % n];
+            // One piece's expressions at a time, joint by joint.
+            let pieces = kind.constant.chunks_exact_mut(self.n).zip(kind.start_state.chunks_exact(self.n));
+            for (b, start_state) in pieces {
+                for (((b, &(cq, cv)), &q), &v) in b.iter_mut().zip(start_state).zip(q0).zip(v0) {
+                    *b = cq * q + cv * v;
+                }
             }
         }
     }
