@@ -121,8 +121,15 @@ struct Accepted {
     length: f64,
     /// Whether it was the first trial (the full step).
     full_step: bool,
-    /// The merit at the accepted point.
-    merit: f64,
+    /// The merit and the objective at the accepted point.
+    merit: Merit,
+}
+
+/// The merit at a point, and its objective `cᵀx + Σ r²`.
+#[derive(Debug, Clone, Copy)]
+struct Merit {
+    value: f64,
+    objective: f64,
 }
 
 /// Which second-order term the Newton matrix of one iteration gets.
@@ -498,17 +505,18 @@ impl Solver {
         let use_secant = !use_second_order && self.secant.is_on();
         let mut iteration_start: Option<Instant> = None;
         // The merit at `x` when the line search has just computed it there.
-        let mut merit_known: Option<f64> = None;
+        let mut merit_known: Option<Merit> = None;
         loop {
             if let Some(t0) = iteration_start.take() {
                 self.iteration_time = t0.elapsed().max(self.iteration_time.mul_f64(0.9));
             }
             self.set_row_weights(run.mu);
-            let merit = merit_known.take().unwrap_or_else(|| self.merit(x, &self.values, run.mu));
+            let Merit { value: merit, objective } =
+                merit_known.take().unwrap_or_else(|| self.merit(x, &self.values, run.mu));
             self.structure.gradient(&self.cost, &self.weight, &self.jac, &mut self.grad);
             self.grad_current = true;
             let pg = projected_norm(x, &self.grad, &self.lower, &self.upper);
-            let scale = self.objective(x, &self.values).abs().max(1.0);
+            let scale = objective.abs().max(1.0);
             if pg <= self.settings.gradient_tolerance * scale {
                 return Inner::Converged;
             }
@@ -732,7 +740,8 @@ impl Solver {
                 evaluate_values(problem, &self.x_trial, &mut self.values_trial, jac_trial)
             };
             if let Ok(evaluated) = evaluated {
-                let m = self.merit(&self.x_trial, &self.values_trial, run.mu);
+                let trial_merit = self.merit(&self.x_trial, &self.values_trial, run.mu);
+                let m = trial_merit.value;
                 let slope: f64 =
                     self.grad.iter().zip(self.x_trial.iter().zip(x.iter())).map(|(g, (xt, x0))| g * (xt - x0)).sum();
                 let decrease = m <= merit + self.settings.armijo * slope;
@@ -753,7 +762,7 @@ impl Solver {
                     self.grad_current = false;
                     std::mem::swap(&mut self.values, &mut self.values_trial);
                     std::mem::swap(&mut self.jac, &mut self.jac_trial);
-                    return Some(Accepted { length: alpha * length, full_step: trial == full, merit: m });
+                    return Some(Accepted { length: alpha * length, full_step: trial == full, merit: trial_merit });
                 }
                 if trial == full && refinable {
                     refinable = false;
@@ -781,7 +790,7 @@ impl Solver {
     }
 
     /// The merit at `x` with row values `values`.
-    fn merit(&self, x: &[f64], values: &[f64], mu: f64) -> f64 {
+    fn merit(&self, x: &[f64], values: &[f64], mu: f64) -> Merit {
         let dims = self.dims();
         let (eq, ineq) = values[dims.residuals..].split_at(dims.equalities);
         let (l_eq, l_in) = self.multipliers.split_at(dims.equalities);
@@ -792,7 +801,8 @@ impl Solver {
             let t = (l + 2.0 * mu * g).max(0.0);
             t * t - l * l
         });
-        self.objective(x, values) + equalities + inequalities / (4.0 * mu)
+        let objective = self.objective(x, values);
+        Merit { value: objective + equalities + inequalities / (4.0 * mu), objective }
     }
 
     /// The row weights `w = φ'`, `κ = φ''` at the current point.
