@@ -23,6 +23,12 @@ pub(crate) struct Structure {
     row_ptr: Vec<usize>,
     row_entries: Vec<usize>,
     row_cols: Vec<usize>,
+    /// `residual_entries[residual_ptr[i]..residual_ptr[i+1]]`: the `(row, entry)` of column
+    /// `i`'s residual entries, by increasing row: the gradient sums a column's residual terms
+    /// in one running sum (all residual rows are in every gradient) instead of adding each
+    /// row's terms to memory.
+    residual_ptr: Vec<usize>,
+    residual_entries: Vec<(usize, usize)>,
     /// `pair_slot[pair_ptr[k]..pair_ptr[k+1]]`: the Newton-matrix slot of every pair
     /// `(p, q)`, `p ≤ q`, of row `k`'s entries, in the order `p = 0.., q = p..`.
     pair_ptr: Vec<usize>,
@@ -117,12 +123,31 @@ impl Structure {
         let hess_slot = hess.iter().map(|&(a, b)| slot_of(&pattern, a, b)).collect::<Result<Vec<_>, _>>()?;
         let max_row_len = row_ptr.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
         let row_cols = row_entries.iter().map(|&e| jac_col[e]).collect();
+        // The residual entries by column (a stable counting sort keeps their rows in order).
+        let residual_end = row_ptr[dims.residuals];
+        let mut residual_ptr = vec![0; n + 1];
+        for &e in &row_entries[..residual_end] {
+            residual_ptr[jac_col[e] + 1] += 1;
+        }
+        for i in 0..n {
+            residual_ptr[i + 1] += residual_ptr[i];
+        }
+        let mut fill = residual_ptr.clone();
+        let mut residual_entries = vec![(0, 0); residual_end];
+        for k in 0..dims.residuals {
+            for &e in &row_entries[row_ptr[k]..row_ptr[k + 1]] {
+                residual_entries[fill[jac_col[e]]] = (k, e);
+                fill[jac_col[e]] += 1;
+            }
+        }
         let (constant_residual, h_constant) = (vec![false; rows], vec![0.0; pattern.nnz()]);
         Ok(Self {
             dims,
             row_ptr,
             row_entries,
             row_cols,
+            residual_ptr,
+            residual_entries,
             pair_ptr,
             pair_slot,
             hess_slot,
@@ -169,12 +194,19 @@ impl Structure {
         &self.pattern
     }
 
-    /// `grad = c + Jᵀ w`, by row: rows with `w_k = 0` (inactive inequalities, often most of
-    /// a problem's Jacobian entries, e.g. the short path's speed and acceleration limits) are
-    /// skipped.
+    /// `grad = c + Jᵀ w`: the residual rows by column (each column's terms in one running
+    /// sum), then the other rows by row, skipping those with `w_k = 0` (inactive inequalities,
+    /// often most of a problem's Jacobian entries, e.g. the short path's speed and acceleration
+    /// limits). Every entry's terms are added in row order.
     pub(crate) fn gradient(&self, c: &[f64], w: &[f64], jac: &[f64], grad: &mut [f64]) {
-        grad.copy_from_slice(c);
-        for_nonzero_rows(w, |k, wk| self.add_row(k, wk, jac, grad));
+        // The residual rows, by column; the sums run in row order, as adding row by row would.
+        let columns = self.residual_ptr.windows(2);
+        for ((g, &c), column) in grad.iter_mut().zip(c).zip(columns) {
+            let entries = &self.residual_entries[column[0]..column[1]];
+            *g = entries.iter().fold(c, |g, &(k, e)| g + w[k] * jac[e]);
+        }
+        let r = self.dims.residuals;
+        for_nonzero_rows(&w[r..], |k, wk| self.add_row(r + k, wk, jac, grad));
     }
 
     /// `grad += w J_kᵀ`: row `k`'s term of [`Structure::gradient`].
@@ -351,7 +383,47 @@ fn slot_of(pattern: &UpperPattern, i: usize, j: usize) -> Result<usize, NlpError
 
 #[cfg(test)]
 mod tests {
-    use super::for_nonzero_rows;
+    use super::{Structure, for_nonzero_rows};
+    use crate::nlp::{Dims, EvalError, Problem};
+
+    /// A structure only: 3 residual rows, 1 equality, 3 inequalities over 4 variables, entries
+    /// given in no particular order.
+    struct Pattern;
+
+    const ENTRIES: [(usize, usize); 13] =
+        [(2, 3), (0, 0), (0, 2), (1, 1), (2, 0), (1, 3), (3, 0), (3, 3), (4, 1), (5, 2), (5, 0), (6, 3), (2, 1)];
+
+    impl Problem for Pattern {
+        fn dims(&self) -> Dims {
+            Dims { vars: 4, residuals: 3, equalities: 1, inequalities: 3 }
+        }
+
+        fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+            ENTRIES.to_vec()
+        }
+
+        fn eval(&mut self, _: &[f64], _: &mut [f64], _: &mut [f64]) -> Result<(), EvalError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn the_gradient_is_c_plus_the_jacobian_transposed_times_the_weights() {
+        let structure = Structure::new(&Pattern).expect("structure");
+        let jac: Vec<f64> = (0..ENTRIES.len()).map(|e| 0.3 * e as f64 - 1.7).collect();
+        let c = [0.5, -0.25, 0.0, 2.0];
+        // A zero residual weight and an inactive inequality among the rows.
+        let w = [1.5, 0.0, -0.75, 2.0, 0.0, 0.5, -3.0];
+        let mut grad = [f64::NAN; 4];
+        structure.gradient(&c, &w, &jac, &mut grad);
+        let mut expected = c;
+        for (e, &(row, col)) in ENTRIES.iter().enumerate() {
+            expected[col] += w[row] * jac[e];
+        }
+        for (g, x) in grad.iter().zip(expected) {
+            assert!((g - x).abs() < 1e-12, "{grad:?} vs {expected:?}");
+        }
+    }
 
     #[test]
     fn for_nonzero_rows_visits_exactly_the_nonzero_rows_in_order() {
