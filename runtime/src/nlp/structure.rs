@@ -41,6 +41,8 @@ pub(crate) struct Structure {
     /// Per row: a residual whose Jacobian entries are all constant
     /// ([`Structure::fix_constant_rows`]); its Gauss-Newton term is in `h_constant`.
     constant_residual: Vec<bool>,
+    /// The other residual rows, increasing.
+    varying_residuals: Vec<usize>,
     /// `Σ 2 J_kᵀ J_k` over the constant residual rows (a residual's `κ` is always 2), in
     /// pattern order.
     h_constant: Vec<f64>,
@@ -154,6 +156,7 @@ impl Structure {
             max_row_len,
             pattern,
             constant_residual,
+            varying_residuals: (0..dims.residuals).collect(),
             h_constant,
         })
     }
@@ -163,6 +166,7 @@ impl Structure {
     /// once, here, and [`Structure::gauss_newton`] starts from it.
     pub(crate) fn fix_constant_rows(&mut self, varying: usize, jac: &[f64]) {
         self.h_constant.fill(0.0);
+        self.varying_residuals.clear();
         for k in 0..self.dims.residuals {
             let entries = &self.row_entries[self.row_ptr[k]..self.row_ptr[k + 1]];
             self.constant_residual[k] = entries.iter().all(|&e| e >= varying);
@@ -170,6 +174,8 @@ impl Structure {
                 let mut h = std::mem::take(&mut self.h_constant);
                 self.add_row_outer(k, 2.0, jac, &mut h);
                 self.h_constant = h;
+            } else {
+                self.varying_residuals.push(k);
             }
         }
     }
@@ -223,15 +229,15 @@ impl Structure {
         self.row_entries[range.clone()].iter().zip(&self.row_cols[range]).map(|(&e, &col)| jac[e] * v[col]).sum()
     }
 
-    /// `h = Jᵀ diag(κ) J` in pattern order: the constant residual rows' sum, then every other
-    /// row with `κ_k ≠ 0`.
+    /// `h = Jᵀ diag(κ) J` in pattern order: the constant residual rows' sum, then the other
+    /// residual rows (`κ = 2`), then every constraint row with `κ_k ≠ 0`, in row order.
     pub(crate) fn gauss_newton(&self, kappa: &[f64], jac: &[f64], h: &mut [f64]) {
         h.copy_from_slice(&self.h_constant);
-        for_nonzero_rows(kappa, |k, kk| {
-            if !self.constant_residual[k] {
-                self.add_row_outer(k, kk, jac, h);
-            }
-        });
+        for &k in &self.varying_residuals {
+            self.add_row_outer(k, kappa[k], jac, h);
+        }
+        let r = self.dims.residuals;
+        for_nonzero_rows(&kappa[r..], |k, kk| self.add_row_outer(r + k, kk, jac, h));
     }
 
     /// `h += κ J_kᵀ J_k` in pattern order: row `k`'s term of [`Structure::gauss_newton`].
