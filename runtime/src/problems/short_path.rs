@@ -39,7 +39,7 @@ use crate::feature::{EvalContext, TapeError};
 use crate::geom::{pose_parts, relative_pose};
 use crate::kin::{FrameTable, Kinematics, ObjectSource, Scope};
 use crate::nlp::{Dims, EvalError, Evaluated, Problem};
-use crate::program::{ConstraintKind, DofLayout, Joint, Mode, Pose, Program};
+use crate::program::{ConstraintKind, DofLayout, Mode, Pose, Program};
 use crate::sequence::{ModeState, Sequence};
 use crate::spline::hermite;
 
@@ -262,10 +262,11 @@ impl LimitRows {
     }
 }
 
-/// The speed and acceleration rows of the path of `steps` knots after the start of `joints`,
-/// step `dt` (see the module docs), each at `1 −`[`LIMIT_MARGIN`] of its limit.
-fn limit_rows(joints: &[Joint], steps: usize, dt: f64) -> LimitRows {
-    let n = joints.len();
+/// The speed and acceleration rows of the path of `steps` knots after the start, step `dt`
+/// (see the module docs), for joints with the speed and acceleration `limits` (`+∞`: none),
+/// each at `1 −`[`LIMIT_MARGIN`] of its limit.
+fn limit_rows(limits: &[(f64, f64)], steps: usize, dt: f64) -> LimitRows {
+    let n = limits.len();
     // One joint's knots and knot velocities; `Linear` column `s` is step `s`, `q_{s+1}`.
     let position = |t: usize| match t {
         0 => Linear { q0: 1.0, ..Linear::default() },
@@ -297,8 +298,8 @@ fn limit_rows(joints: &[Joint], steps: usize, dt: f64) -> LimitRows {
         })
         .collect();
     let scale = |limit: f64| if limit.is_finite() { 1.0 / ((1.0 - LIMIT_MARGIN) * limit) } else { 0.0 };
-    let velocity_scale: Vec<f64> = joints.iter().map(|j| scale(j.max_velocity)).collect();
-    let acceleration_scale: Vec<f64> = joints.iter().map(|j| scale(j.max_acceleration)).collect();
+    let velocity_scale: Vec<f64> = limits.iter().map(|&(v, _)| scale(v)).collect();
+    let acceleration_scale: Vec<f64> = limits.iter().map(|&(_, a)| scale(a)).collect();
     let scales = [&velocity_scale, &velocity_scale, &acceleration_scale, &acceleration_scale];
     let kinds = (0..4)
         .filter(|&k| scales[k].iter().any(|&s| s != 0.0))
@@ -427,7 +428,9 @@ impl ShortPathProblem {
         let dof_layout = program.dof_layout();
         let (frames, objects) = (kin.frames(), attached.len());
         let lower = (0..vars).map(|i| program.joints[i % n].lower).collect();
-        let limits = limit_rows(&program.joints, steps, dt);
+        let joint_limits: Vec<(f64, f64)> =
+            program.joints.iter().map(|j| (j.max_velocity, j.max_acceleration)).collect();
+        let limits = limit_rows(&joint_limits, steps, dt);
         let upper = (0..vars).map(|i| program.joints[i % n].upper).collect();
         Ok(Self {
             shapes: Shapes::scoped(program, kin.scope()),
@@ -627,28 +630,14 @@ impl ShortPathProblem {
 #[cfg(test)]
 mod tests {
     use super::{LIMIT_MARGIN, limit_rows};
-    use crate::program::{Joint, JointKind};
     use crate::spline::hermite;
-
-    fn joint(max_velocity: f64, max_acceleration: f64) -> Joint {
-        Joint {
-            name: "j".into(),
-            kind: JointKind::Revolute,
-            axis: [0.0, 0.0, 1.0],
-            lower: -3.0,
-            upper: 3.0,
-            max_velocity,
-            max_acceleration,
-            home: 0.0,
-            frame: 0,
-        }
-    }
 
     #[test]
     fn the_limit_rows_bound_each_pieces_velocity_control_points_and_end_accelerations() {
         let inf = f64::INFINITY;
         // Joint 1 has no speed limit and joints 0 and 2 no acceleration limit.
-        let joints = [joint(1.5, inf), joint(inf, 4.0), joint(2.0, inf)];
+        // (speed, acceleration) limits.
+        let joints = [(1.5, inf), (inf, 4.0), (2.0, inf)];
         let (n, steps, dt) = (3, 5, 0.1);
         let rows = limit_rows(&joints, steps, dt);
         let (q0, v0) = ([0.1, -0.2, 0.3], [0.5, -1.0, 0.25]);
@@ -669,13 +658,13 @@ mod tests {
         };
         for kind in 0..4 {
             for t in 0..steps {
-                for (j, joint) in joints.iter().enumerate() {
+                for (j, &(max_velocity, max_acceleration)) in joints.iter().enumerate() {
                     let (a, b, c, d) = (p(t, j), u(t, j), p(t + 1, j), u(t + 1, j));
                     let (expr, limit) = match kind {
-                        0 => (3.0 * (c - a) / dt - b - d, joint.max_velocity),
-                        1 => (d, joint.max_velocity),
-                        2 => (hermite(a, b, c, d, dt, 0.0).2, joint.max_acceleration),
-                        _ => (hermite(a, b, c, d, dt, dt).2, joint.max_acceleration),
+                        0 => (3.0 * (c - a) / dt - b - d, max_velocity),
+                        1 => (d, max_velocity),
+                        2 => (hermite(a, b, c, d, dt, 0.0).2, max_acceleration),
+                        _ => (hermite(a, b, c, d, dt, dt).2, max_acceleration),
                     };
                     let scaled = if limit.is_finite() { expr / ((1.0 - LIMIT_MARGIN) * limit) } else { 0.0 };
                     let i = (kind * steps + t) * n + j;
@@ -711,11 +700,11 @@ mod tests {
         // A joint without a limit has rows without entries, and no kind is present that no
         // joint is limited in.
         let unlimited_row = |row: usize| {
-            let (kind, joint) = ((row % e) / (steps * n), &joints[row % n]);
-            !if kind < 2 { joint.max_velocity } else { joint.max_acceleration }.is_finite()
+            let (kind, (max_velocity, max_acceleration)) = ((row % e) / (steps * n), joints[row % n]);
+            !if kind < 2 { max_velocity } else { max_acceleration }.is_finite()
         };
         assert!(structure.iter().all(|&(row, _)| !unlimited_row(row)));
-        let unlimited = limit_rows(&[joint(1.0, inf)], steps, dt);
+        let unlimited = limit_rows(&[(1.0, inf)], steps, dt);
         assert_eq!(unlimited.len(), 2 * 2 * steps, "two velocity kinds only");
     }
 }
