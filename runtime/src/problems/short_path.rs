@@ -171,7 +171,9 @@ struct LimitRows {
 struct LimitKind {
     /// `coefficients[d][t·n + j]`: of `x[(t − 2 + d)·n + j]` (zero where that is no term).
     coefficients: [Vec<f64>; LIMIT_TERMS],
-    /// Per expression: the coefficients `c_q`, `c_v` of its joint's start state.
+    /// Per expression of the leading pieces that read the start state (the first two: piece
+    /// `t` reads `q_{t−1} … q_{t+2}` and `u_t`): the coefficients `c_q`, `c_v` of its joint's.
+    /// The later pieces' constants stay 0.
     start_state: Vec<(f64, f64)>,
     /// Per expression: `b`.
     constant: Vec<f64>,
@@ -316,6 +318,9 @@ fn limit_rows(limits: &[(f64, f64)], steps: usize, dt: f64) -> LimitRows {
                     start_state[t * n + j] = (s * expr.q0, s * expr.v0);
                 }
             }
+            // Only the leading pieces with a start-state term are set per solve.
+            let reading = start_state.iter().rposition(|&c| c != (0.0, 0.0)).map_or(0, |i| i / n.max(1) + 1);
+            start_state.truncate(reading * n);
             LimitKind { coefficients, start_state, constant: vec![0.0; steps * n] }
         })
         .collect();
